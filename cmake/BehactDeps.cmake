@@ -1,0 +1,52 @@
+# Every third-party dependency, found once. All come from Debian packages installed by
+# scripts/install-deps.
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(GTest REQUIRED)
+find_package(benchmark REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(CycloneDDS REQUIRED)
+find_package(urdfdom REQUIRED)
+find_package(ompl REQUIRED)
+find_package(Simbody REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(Torch REQUIRED)
+find_package(PCL REQUIRED COMPONENTS common filters)
+
+# Header-only libraries without CMake packages on Debian.
+find_path(HTTPLIB_INCLUDE_DIR httplib.h REQUIRED)
+add_library(behact_httplib INTERFACE)
+target_include_directories(behact_httplib SYSTEM INTERFACE ${HTTPLIB_INCLUDE_DIR})
+target_link_libraries(behact_httplib INTERFACE Threads::Threads)
+
+find_path(HNSWLIB_INCLUDE_DIR hnswlib/hnswlib.h REQUIRED)
+add_library(behact_hnswlib INTERFACE)
+target_include_directories(behact_hnswlib SYSTEM INTERFACE ${HNSWLIB_INCLUDE_DIR})
+
+# urdfdom exports plain variables, not targets.
+add_library(behact_urdfdom INTERFACE)
+target_include_directories(behact_urdfdom SYSTEM INTERFACE ${urdfdom_INCLUDE_DIRS})
+target_link_libraries(behact_urdfdom INTERFACE ${urdfdom_LIBRARIES})
+
+add_library(behact_ompl INTERFACE)
+target_include_directories(behact_ompl SYSTEM INTERFACE ${OMPL_INCLUDE_DIRS})
+target_link_libraries(behact_ompl INTERFACE ${OMPL_LIBRARIES})
+
+add_library(behact_simbody INTERFACE)
+target_include_directories(behact_simbody SYSTEM INTERFACE ${Simbody_INCLUDE_DIR})
+target_link_libraries(behact_simbody INTERFACE ${Simbody_LIBRARIES})
+
+# LibTorch: its config adds flags we do not want everywhere; wrap it.
+add_library(behact_torch INTERFACE)
+target_include_directories(behact_torch SYSTEM INTERFACE ${TORCH_INCLUDE_DIRS})
+target_link_libraries(behact_torch INTERFACE ${TORCH_LIBRARIES})
+
+add_library(behact_pcl INTERFACE)
+target_include_directories(behact_pcl SYSTEM INTERFACE ${PCL_INCLUDE_DIRS})
+target_link_libraries(behact_pcl INTERFACE ${PCL_LIBRARIES})
+target_compile_definitions(behact_pcl INTERFACE ${PCL_DEFINITIONS})

@@ -1,0 +1,17 @@
+add_library(behact_common
+  config.cc
+  log.cc
+  cell_config.cc
+  rotation.cc
+  status.cc
+  voxel_grid.cc
+)
+target_include_directories(behact_common PUBLIC ${CMAKE_SOURCE_DIR})
+target_compile_definitions(behact_common PRIVATE BEHACT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+target_link_libraries(behact_common
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE spdlog::spdlog)
+
+behact_test(common_test
+  SOURCES status_test.cc voxel_grid_test.cc rotation_test.cc config_test.cc
+  LIBS behact_common nlohmann_json::nlohmann_json)
