@@ -33,12 +33,14 @@ behact_proto_library(behact_actor_proto behact/v1/actor.proto DEPS behact_types_
 behact_proto_library(behact_bridge_proto behact/v1/robot_bridge.proto DEPS behact_types_proto)
 behact_proto_library(behact_sim_proto behact/v1/sim.proto DEPS behact_types_proto)
 
-# DDS types (ROS 2-compatible names) compiled by Cyclone's idlc.
+# DDS types (ROS 2-compatible names) compiled by Cyclone's idlc into one static library.
 idlc_generate(TARGET behact_dds_idl
   FILES
     dds/builtin_interfaces.idl dds/std_msgs.idl dds/geometry_msgs.idl dds/sensor_msgs.idl
     dds/trajectory_msgs.idl dds/tf2_msgs.idl dds/behact_msgs.idl
+  INCLUDES ${CMAKE_CURRENT_SOURCE_DIR}/dds
   WARNINGS no-implicit-extensibility)
-add_library(behact_dds INTERFACE)
-target_link_libraries(behact_dds INTERFACE behact_dds_idl CycloneDDS::ddsc)
-target_include_directories(behact_dds INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/dds)
+add_library(behact_dds STATIC)
+target_link_libraries(behact_dds PRIVATE behact_dds_idl PUBLIC CycloneDDS::ddsc)
+target_include_directories(behact_dds SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+target_include_directories(behact_dds PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/dds)

@@ -1,3 +1,6 @@
 add_subdirectory(common)
 add_subdirectory(kinematics)
 add_subdirectory(wire)
+add_subdirectory(dds)
+add_subdirectory(brain)
+add_subdirectory(actor)

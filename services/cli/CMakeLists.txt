@@ -1,0 +1,10 @@
+# The `behact` tool links whichever subcommand libraries exist.
+add_executable(behact main.cc)
+target_link_libraries(behact PRIVATE behact_common)
+foreach(part brain actor gateway eval)
+  if(TARGET behact_${part}_cli)
+    string(TOUPPER ${part} PART)
+    target_link_libraries(behact PRIVATE behact_${part}_cli)
+    target_compile_definitions(behact PRIVATE BEHACT_HAVE_${PART}_CLI)
+  endif()
+endforeach()

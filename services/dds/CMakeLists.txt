@@ -1,0 +1,4 @@
+add_library(behact_dds_runtime participant.cc)
+target_link_libraries(behact_dds_runtime PUBLIC behact_common behact_dds)
+
+behact_test(dds_participant_test SOURCES participant_test.cc LIBS behact_dds_runtime)
