@@ -19,10 +19,16 @@ find_package(Torch REQUIRED)
 find_package(PCL REQUIRED COMPONENTS common filters)
 
 # Header-only libraries without CMake packages on Debian.
+# Debian builds cpp-httplib as a compiled library (header plus libcpp-httplib.so).
 find_path(HTTPLIB_INCLUDE_DIR httplib.h REQUIRED)
+find_library(HTTPLIB_LIBRARY cpp-httplib REQUIRED)
 add_library(behact_httplib INTERFACE)
 target_include_directories(behact_httplib SYSTEM INTERFACE ${HTTPLIB_INCLUDE_DIR})
-target_link_libraries(behact_httplib INTERFACE Threads::Threads)
+target_link_libraries(behact_httplib INTERFACE ${HTTPLIB_LIBRARY} Threads::Threads)
+# The same feature macros the library was compiled with (its pkg-config Cflags), so the
+# header declares the same classes.
+target_compile_definitions(behact_httplib INTERFACE
+  CPPHTTPLIB_OPENSSL_SUPPORT CPPHTTPLIB_ZLIB_SUPPORT CPPHTTPLIB_BROTLI_SUPPORT)
 
 find_path(HNSWLIB_INCLUDE_DIR hnswlib/hnswlib.h REQUIRED)
 add_library(behact_hnswlib INTERFACE)

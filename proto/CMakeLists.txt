@@ -32,6 +32,8 @@ behact_proto_library(behact_brain_proto behact/v1/brain.proto)
 behact_proto_library(behact_actor_proto behact/v1/actor.proto DEPS behact_types_proto)
 behact_proto_library(behact_bridge_proto behact/v1/robot_bridge.proto DEPS behact_types_proto)
 behact_proto_library(behact_sim_proto behact/v1/sim.proto DEPS behact_types_proto)
+# Client stubs of the standard health service (servers use gRPC's built-in implementation).
+behact_proto_library(behact_health_proto grpc/health/v1/health.proto)
 
 # DDS types (ROS 2-compatible names) compiled by Cyclone's idlc into one static library.
 idlc_generate(TARGET behact_dds_idl

@@ -1,6 +1,6 @@
 # The `behact` tool links whichever subcommand libraries exist.
-add_executable(behact main.cc)
-target_link_libraries(behact PRIVATE behact_common)
+add_executable(behact main.cc probe.cc)
+target_link_libraries(behact PRIVATE behact_common behact_health_proto behact_httplib gRPC::grpc++)
 foreach(part brain actor gateway eval)
   if(TARGET behact_${part}_cli)
     string(TOUPPER ${part} PART)

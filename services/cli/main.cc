@@ -4,6 +4,8 @@
 #include <cstring>
 #include <string>
 
+#include "services/cli/probe.h"
+
 #ifdef BEHACT_HAVE_BRAIN_CLI
 #include "services/brain/plan_cli.h"
 #endif
@@ -38,6 +40,8 @@ const Subcommand kSubcommands[] = {
 #ifdef BEHACT_HAVE_EVAL_CLI
     {"eval", "evaluate a policy on every seen and unseen variation", behact::gateway::EvalMain},
 #endif
+    {"probe", "health probe: grpc://HOST:PORT or http://HOST:PORT/PATH (exit 0 = healthy)",
+     behact::cli::ProbeMain},
     {nullptr, nullptr, nullptr},
 };
 

@@ -1,0 +1,63 @@
+# syntax=docker/dockerfile:1
+# One image per service from one multi-stage build:
+#   builder  - Debian's -dev packages, the whole project built with Ninja
+#   runtime  - only the shared libraries the binaries load (found with ldd + dpkg -S in the builder),
+#              the binaries, configs and models; runs as an unprivileged user
+#   <service> targets (gateway, brain, actor, bridge, sim) set the entrypoint, port and health check.
+# Build: podman build -f docker/Dockerfile --target gateway -t behact-gateway .
+
+ARG DEBIAN_IMAGE=docker.io/library/debian:bookworm-slim
+
+FROM ${DEBIAN_IMAGE} AS builder
+ENV DEBIAN_FRONTEND=noninteractive
+WORKDIR /src
+COPY scripts/install-deps scripts/install-deps
+RUN scripts/install-deps && rm -rf /var/lib/apt/lists/*
+COPY . .
+RUN rm -rf build && cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release \
+ && cmake --build build -j"$(nproc)" --target behact behact-gateway behact-brain behact-actor behact-bridge behact-sim
+# The runtime packages: every shared library the binaries load, mapped back to its Debian package.
+RUN mkdir -p /out/bin \
+ && for b in behact behact-gateway behact-brain behact-actor behact-bridge behact-sim; do cp build/bin/$b /out/bin/; done \
+ && ldd /out/bin/* | awk '/=> \//{print $3}' | sort -u | xargs -r dpkg -S 2>/dev/null \
+    | cut -d: -f1 | sort -u > /out/runtime-packages.txt \
+ && echo "runtime packages: $(wc -l < /out/runtime-packages.txt)"
+
+FROM ${DEBIAN_IMAGE} AS runtime
+ENV DEBIAN_FRONTEND=noninteractive
+COPY --from=builder /out/runtime-packages.txt /tmp/runtime-packages.txt
+RUN apt-get update -qq \
+ && xargs -a /tmp/runtime-packages.txt apt-get install -y -qq --no-install-recommends \
+ && apt-get install -y -qq --no-install-recommends libopenblas0-pthread ca-certificates \
+ && rm -rf /var/lib/apt/lists/* /tmp/runtime-packages.txt \
+ && useradd --system --uid 10001 --home-dir /var/lib/behact --create-home behact
+COPY --from=builder /out/bin/ /opt/behact/bin/
+COPY configs/ /opt/behact/configs/
+COPY models/ /opt/behact/models/
+COPY gateway/web/ /opt/behact/gateway/web/
+ENV BEHACT_ROOT=/opt/behact PATH=/opt/behact/bin:$PATH OPENBLAS_NUM_THREADS=1 \
+    CYCLONEDDS_URI=""
+WORKDIR /opt/behact
+USER behact
+STOPSIGNAL SIGTERM
+
+FROM runtime AS gateway
+EXPOSE 8080
+HEALTHCHECK --interval=5s --timeout=2s --retries=6 CMD ["/opt/behact/bin/behact-gateway", "--probe", "http://127.0.0.1:8080/healthz"]
+ENTRYPOINT ["/opt/behact/bin/behact-gateway"]
+
+FROM runtime AS brain
+EXPOSE 50051
+ENTRYPOINT ["/opt/behact/bin/behact-brain"]
+
+FROM runtime AS actor
+EXPOSE 50052 9102
+ENTRYPOINT ["/opt/behact/bin/behact-actor"]
+
+FROM runtime AS bridge
+EXPOSE 50053
+ENTRYPOINT ["/opt/behact/bin/behact-bridge"]
+
+FROM runtime AS sim
+EXPOSE 50054
+ENTRYPOINT ["/opt/behact/bin/behact-sim"]
