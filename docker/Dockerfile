@@ -35,29 +35,34 @@ COPY --from=builder /out/bin/ /opt/behact/bin/
 COPY configs/ /opt/behact/configs/
 COPY models/ /opt/behact/models/
 COPY gateway/web/ /opt/behact/gateway/web/
+COPY docker/cyclonedds.xml /opt/behact/docker/cyclonedds.xml
 ENV BEHACT_ROOT=/opt/behact PATH=/opt/behact/bin:$PATH OPENBLAS_NUM_THREADS=1 \
-    CYCLONEDDS_URI=""
+    CYCLONEDDS_URI=file:///opt/behact/docker/cyclonedds.xml
 WORKDIR /opt/behact
 USER behact
 STOPSIGNAL SIGTERM
 
 FROM runtime AS gateway
 EXPOSE 8080
-HEALTHCHECK --interval=5s --timeout=2s --retries=6 CMD ["/opt/behact/bin/behact-gateway", "--probe", "http://127.0.0.1:8080/healthz"]
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "http://127.0.0.1:8080/healthz"]
 ENTRYPOINT ["/opt/behact/bin/behact-gateway"]
 
 FROM runtime AS brain
 EXPOSE 50051
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50051"]
 ENTRYPOINT ["/opt/behact/bin/behact-brain"]
 
 FROM runtime AS actor
 EXPOSE 50052 9102
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50052"]
 ENTRYPOINT ["/opt/behact/bin/behact-actor"]
 
 FROM runtime AS bridge
 EXPOSE 50053
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50053"]
 ENTRYPOINT ["/opt/behact/bin/behact-bridge"]
 
 FROM runtime AS sim
 EXPOSE 50054
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50054"]
 ENTRYPOINT ["/opt/behact/bin/behact-sim"]

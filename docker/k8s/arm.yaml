@@ -1,0 +1,58 @@
+# One pod per arm: the robot bridge next to its arm. Here the arm is the simulator, in the same pod
+# so that DDS stays on the pod's loopback. For a real cell, drop the sim container, run the pod on
+# the cell's computer (nodeSelector) with hostNetwork: true and the cell's own DDS configuration.
+apiVersion: apps/v1
+kind: StatefulSet
+metadata:
+  name: arm
+  namespace: behact
+  labels: { app.kubernetes.io/name: arm, app.kubernetes.io/part-of: behact }
+spec:
+  serviceName: arm
+  replicas: 1
+  selector:
+    matchLabels: { app.kubernetes.io/name: arm }
+  template:
+    metadata:
+      labels: { app.kubernetes.io/name: arm, app.kubernetes.io/part-of: behact }
+    spec:
+      terminationGracePeriodSeconds: 30
+      securityContext: { runAsNonRoot: true, runAsUser: 10001 }
+      containers:
+        - name: bridge
+          image: localhost/behact-bridge:latest
+          args: ["--listen", "0.0.0.0:50053", "--dds-domain", "0"]
+          env: [{ name: CYCLONEDDS_URI, value: "file:///etc/behact/cyclonedds.xml" }]
+          ports: [{ name: bridge, containerPort: 50053 }]
+          readinessProbe: { grpc: { port: 50053 }, periodSeconds: 5 }
+          livenessProbe: { grpc: { port: 50053 }, periodSeconds: 10, failureThreshold: 3 }
+          resources:
+            requests: { cpu: 500m, memory: 256Mi }
+            limits: { memory: 1Gi }
+          volumeMounts: [{ name: config, mountPath: /etc/behact, readOnly: true }]
+        - name: sim
+          image: localhost/behact-sim:latest
+          args: ["--listen", "0.0.0.0:50054", "--dds-domain", "0"]
+          env: [{ name: CYCLONEDDS_URI, value: "file:///etc/behact/cyclonedds.xml" }]
+          ports: [{ name: sim, containerPort: 50054 }]
+          readinessProbe: { grpc: { port: 50054 }, periodSeconds: 5 }
+          livenessProbe: { grpc: { port: 50054 }, periodSeconds: 10, failureThreshold: 3 }
+          resources:
+            requests: { cpu: "1", memory: 256Mi }
+            limits: { memory: 1Gi }
+          volumeMounts: [{ name: config, mountPath: /etc/behact, readOnly: true }]
+      volumes:
+        - name: config
+          configMap: { name: behact-config, items: [{ key: cyclonedds.xml, path: cyclonedds.xml }] }
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: arm
+  namespace: behact
+  labels: { app.kubernetes.io/name: arm, app.kubernetes.io/part-of: behact }
+spec:
+  selector: { app.kubernetes.io/name: arm }
+  ports:
+    - { name: bridge, port: 50053, targetPort: bridge }
+    - { name: sim, port: 50054, targetPort: sim }
