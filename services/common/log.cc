@@ -103,7 +103,11 @@ void Write(Level level, std::string_view event, std::initializer_list<Field> fie
     j["level"] = LevelName(level);
     j["service"] = service;
     j["event"] = event;
-    for (const Field& f : fields) j[std::string(f.key)] = f.value;
+    for (const Field& f : fields) {
+      // Unquoted fields are numbers or booleans: keep their JSON type.
+      nlohmann::json v = f.quoted ? nlohmann::json(f.value) : nlohmann::json::parse(f.value, nullptr, false);
+      j[std::string(f.key)] = v.is_discarded() ? nlohmann::json(f.value) : v;
+    }
     line = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   } else {
     line = service;
