@@ -104,6 +104,21 @@ void MergeFixedSubtree(const urdf::Link& link, const Eigen::Isometry3d& T_body_l
   }
 }
 
+// T <- T * T_parent_joint * Rot(axis, q). Joints about +z (every joint of a DH-style URDF)
+// take a shortcut: rotating the first two columns costs far less than an AngleAxis.
+inline void ApplyJoint(const JointInfo& j, double q, Eigen::Isometry3d* T) {
+  *T = *T * j.T_parent_joint;
+  if (j.axis.x() == 0.0 && j.axis.y() == 0.0 && j.axis.z() == 1.0) {
+    const double c = std::cos(q), s = std::sin(q);
+    auto R = T->linear();
+    const Eigen::Vector3d c0 = R.col(0), c1 = R.col(1);
+    R.col(0) = c * c0 + s * c1;
+    R.col(1) = c * c1 - s * c0;
+  } else {
+    *T = *T * Eigen::AngleAxisd(q, j.axis);
+  }
+}
+
 }  // namespace
 
 StatusOr<ArmModel> ArmModel::FromUrdfFile(const std::string& path, const std::string& base_link,
@@ -235,9 +250,7 @@ bool ArmModel::WithinLimits(const JointVector& q, double tol) const {
 
 Eigen::Isometry3d ArmModel::ForwardKinematics(const JointVector& q) const {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  for (int i = 0; i < kArmDof; ++i) {
-    T = T * joints_[i].T_parent_joint * Eigen::AngleAxisd(q[i], joints_[i].axis);
-  }
+  for (int i = 0; i < kArmDof; ++i) ApplyJoint(joints_[i], q[i], &T);
   return T * T_flange_tool_;
 }
 
@@ -247,7 +260,7 @@ void ArmModel::LinkPoses(const JointVector& q, std::vector<Eigen::Isometry3d>* p
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   (*poses)[0] = T;
   for (int i = 0; i < kArmDof; ++i) {
-    T = T * joints_[i].T_parent_joint * Eigen::AngleAxisd(q[i], joints_[i].axis);
+    ApplyJoint(joints_[i], q[i], &T);
     (*poses)[i + 1] = T;
   }
   if (T_base_tool) *T_base_tool = T * T_flange_tool_;
@@ -257,10 +270,10 @@ Jacobian ArmModel::ToolJacobian(const JointVector& q, Eigen::Isometry3d* T_base_
   std::array<Eigen::Vector3d, kArmDof> axes, origins;
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   for (int i = 0; i < kArmDof; ++i) {
-    T = T * joints_[i].T_parent_joint;
+    ApplyJoint(joints_[i], q[i], &T);
+    // A joint's axis and origin are unchanged by its own rotation.
     axes[i] = T.linear() * joints_[i].axis;
     origins[i] = T.translation();
-    T = T * Eigen::AngleAxisd(q[i], joints_[i].axis);
   }
   const Eigen::Isometry3d tool = T * T_flange_tool_;
   Jacobian J;
