@@ -58,11 +58,11 @@ HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact
 ENTRYPOINT ["/opt/behact/bin/behact-actor"]
 
 FROM runtime AS bridge
-EXPOSE 50053
-HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50053"]
+EXPOSE 50054
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50054"]
 ENTRYPOINT ["/opt/behact/bin/behact-bridge"]
 
 FROM runtime AS sim
-EXPOSE 50054
-HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50054"]
+EXPOSE 50055
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50055"]
 ENTRYPOINT ["/opt/behact/bin/behact-sim"]

@@ -17,11 +17,11 @@ services:
   sim:
     build: { <<: *build, target: sim }
     image: localhost/behact-sim:latest
-    command: ["--listen", "0.0.0.0:50054", "--dds-domain", "0"]
+    command: ["--listen", "0.0.0.0:50055", "--dds-domain", "0"]
     environment: *dds-env
     volumes: ["./cyclonedds.xml:/opt/behact/docker/cyclonedds.xml:ro"]
     healthcheck:
-      test: ["CMD", "/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50054"]
+      test: ["CMD", "/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50055"]
       interval: 5s
       timeout: 3s
       retries: 12
@@ -31,13 +31,13 @@ services:
     build: { <<: *build, target: bridge }
     image: localhost/behact-bridge:latest
     network_mode: "service:sim"
-    command: ["--listen", "0.0.0.0:50053", "--dds-domain", "0"]
+    command: ["--listen", "0.0.0.0:50054", "--dds-domain", "0"]
     environment: *dds-env
     volumes: ["./cyclonedds.xml:/opt/behact/docker/cyclonedds.xml:ro"]
     depends_on:
       sim: { condition: service_healthy }
     healthcheck:
-      test: ["CMD", "/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50053"]
+      test: ["CMD", "/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50054"]
       interval: 5s
       timeout: 3s
       retries: 12
@@ -78,8 +78,8 @@ services:
       - --listen=0.0.0.0:8080
       - --brain=brain:50051
       - --actor=actor:50052
-      - --bridge=sim:50053
-      - --sim=sim:50054
+      - --bridge=sim:50054
+      - --sim=sim:50055
       - --db=/var/lib/behact/gateway.db
     environment:
       BEHACT_API_TOKEN: ${BEHACT_API_TOKEN:-}

@@ -21,22 +21,22 @@ spec:
       containers:
         - name: bridge
           image: localhost/behact-bridge:latest
-          args: ["--listen", "0.0.0.0:50053", "--dds-domain", "0"]
+          args: ["--listen", "0.0.0.0:50054", "--dds-domain", "0"]
           env: [{ name: CYCLONEDDS_URI, value: "file:///etc/behact/cyclonedds.xml" }]
-          ports: [{ name: bridge, containerPort: 50053 }]
-          readinessProbe: { grpc: { port: 50053 }, periodSeconds: 5 }
-          livenessProbe: { grpc: { port: 50053 }, periodSeconds: 10, failureThreshold: 3 }
+          ports: [{ name: bridge, containerPort: 50054 }]
+          readinessProbe: { grpc: { port: 50054 }, periodSeconds: 5 }
+          livenessProbe: { grpc: { port: 50054 }, periodSeconds: 10, failureThreshold: 3 }
           resources:
             requests: { cpu: 500m, memory: 256Mi }
             limits: { memory: 1Gi }
           volumeMounts: [{ name: config, mountPath: /etc/behact, readOnly: true }]
         - name: sim
           image: localhost/behact-sim:latest
-          args: ["--listen", "0.0.0.0:50054", "--dds-domain", "0"]
+          args: ["--listen", "0.0.0.0:50055", "--dds-domain", "0"]
           env: [{ name: CYCLONEDDS_URI, value: "file:///etc/behact/cyclonedds.xml" }]
-          ports: [{ name: sim, containerPort: 50054 }]
-          readinessProbe: { grpc: { port: 50054 }, periodSeconds: 5 }
-          livenessProbe: { grpc: { port: 50054 }, periodSeconds: 10, failureThreshold: 3 }
+          ports: [{ name: sim, containerPort: 50055 }]
+          readinessProbe: { grpc: { port: 50055 }, periodSeconds: 5 }
+          livenessProbe: { grpc: { port: 50055 }, periodSeconds: 10, failureThreshold: 3 }
           resources:
             requests: { cpu: "1", memory: 256Mi }
             limits: { memory: 1Gi }
@@ -54,5 +54,5 @@ metadata:
 spec:
   selector: { app.kubernetes.io/name: arm }
   ports:
-    - { name: bridge, port: 50053, targetPort: bridge }
-    - { name: sim, port: 50054, targetPort: sim }
+    - { name: bridge, port: 50054, targetPort: bridge }
+    - { name: sim, port: 50055, targetPort: sim }

@@ -35,8 +35,8 @@ spec:
             - --listen=0.0.0.0:8080
             - --brain=brain:50051
             - --actor=actor:50052
-            - --bridge=arm-0.arm:50053
-            - --sim=arm-0.arm:50054
+            - --bridge=arm-0.arm:50054
+            - --sim=arm-0.arm:50055
             - --db=/var/lib/behact/gateway.db
           env:
             - name: BEHACT_API_TOKEN

@@ -1,1 +1,42 @@
-# The actor service (issue 4).
+# The actor service (issue 4): voxelizer, PerceiverIO policy (LibTorch), training, batched gRPC serving.
+add_library(behact_actor
+  actor_config.cc
+  augmentation.cc
+  dataset.cc
+  policy.cc
+  synthetic_scene.cc
+  trainer.cc
+  voxelizer.cc
+)
+target_link_libraries(behact_actor
+  PUBLIC behact_common nlohmann_json::nlohmann_json
+  PRIVATE behact_torch ${OpenCV_LIBS})
+
+add_library(behact_actor_cli train_cli.cc)
+target_link_libraries(behact_actor_cli PUBLIC behact_actor)
+
+add_executable(actor_synthetic_data synthetic_data_main.cc)
+target_link_libraries(actor_synthetic_data PRIVATE behact_actor)
+
+add_library(behact_actor_service actor_service.cc batcher.cc metrics.cc)
+target_link_libraries(behact_actor_service PUBLIC behact_actor PRIVATE behact_wire behact_actor_proto gRPC::grpc++)
+
+add_executable(behact-actor main.cc)
+target_link_libraries(behact-actor PRIVATE behact_actor_service behact_httplib gRPC::grpc++)
+
+add_executable(bench_voxelizer bench_voxelizer.cc)
+target_link_libraries(bench_voxelizer PRIVATE behact_actor behact_pcl)
+
+behact_test(actor_unit_test
+  SOURCES voxelizer_test.cc batcher_test.cc
+  LIBS behact_actor behact_actor_service)
+behact_test(actor_policy_test
+  SOURCES policy_test.cc
+  LIBS behact_actor behact_actor_service behact_wire behact_actor_proto behact_torch gRPC::grpc++)
+behact_test(actor_train_test
+  SOURCES train_test.cc
+  LIBS behact_actor
+  TIMEOUT 400)
+
+add_executable(bench_actor bench_actor.cc)
+target_link_libraries(bench_actor PRIVATE behact_actor_service behact_wire behact_actor_proto gRPC::grpc++)

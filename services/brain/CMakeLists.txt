@@ -1,1 +1,47 @@
-# The brain service (issue 5).
+# The brain service (issue 5): knowledge base, retrieval, planners, gRPC service, CLI.
+add_library(behact_brain
+  text.cc
+  knowledge_base.cc
+  document_store.cc
+  analyzer.cc
+  planner.cc
+  embedded_planner.cc
+  http_client.cc
+  embedder.cc
+  indices.cc
+  retriever.cc
+  llm_planner.cc
+  brain.cc
+)
+target_link_libraries(behact_brain
+  PUBLIC behact_common nlohmann_json::nlohmann_json
+  PRIVATE SQLite::SQLite3 behact_httplib behact_hnswlib)
+# hnswlib's distance kernels use AVX2 when compiled for it; only when the build host has it.
+if(EXISTS /proc/cpuinfo)
+  file(STRINGS /proc/cpuinfo BEHACT_CPU_FLAGS REGEX "^flags" LIMIT_COUNT 1)
+  if(BEHACT_CPU_FLAGS MATCHES " avx2 " AND BEHACT_CPU_FLAGS MATCHES " fma ")
+    set_source_files_properties(indices.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+  endif()
+endif()
+
+# `behact plan` (services/cli links this when the target exists).
+add_library(behact_brain_cli plan_cli.cc)
+target_link_libraries(behact_brain_cli PUBLIC behact_brain)
+
+behact_test(brain_test
+  SOURCES text_test.cc devset_test.cc plan_cli_test.cc
+  LIBS behact_brain_cli nlohmann_json::nlohmann_json)
+
+# The gRPC service and its binary.
+add_library(behact_brain_service brain_service.cc)
+target_link_libraries(behact_brain_service PUBLIC behact_brain behact_brain_proto behact_wire gRPC::grpc++)
+
+add_executable(behact-brain main.cc)
+target_link_libraries(behact-brain PRIVATE behact_brain_service)
+
+behact_test(brain_service_test
+  SOURCES brain_test.cc llm_planner_test.cc brain_service_test.cc
+  LIBS behact_brain_service behact_httplib nlohmann_json::nlohmann_json)
+
+add_executable(bench_brain bench_brain.cc)
+target_link_libraries(bench_brain PRIVATE behact_brain)

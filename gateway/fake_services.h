@@ -1,0 +1,227 @@
+#pragma once
+/// Small in-process fakes of the Brain, Actor, RobotBridge and SimControl gRPC services
+/// for the gateway's tests and benchmark. Each runs on its own loopback server (port 0)
+/// with health checking, so a test can shut one down to simulate a killed service.
+/// Handlers answer at once unless a Gate holds them.
+
+#include <grpcpp/grpcpp.h>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "behact/v1/actor.grpc.pb.h"
+#include "behact/v1/brain.grpc.pb.h"
+#include "behact/v1/robot_bridge.grpc.pb.h"
+#include "behact/v1/sim.grpc.pb.h"
+
+namespace behact::gateway::testing {
+
+/// Holds handlers until opened (or their call is cancelled). Thread-safe.
+class Gate {
+ public:
+  void Close() {
+    std::lock_guard<std::mutex> l(mu_);
+    open_ = false;
+  }
+  void Open() {
+    std::lock_guard<std::mutex> l(mu_);
+    open_ = true;
+    cv_.notify_all();
+  }
+  /// Returns false when the call was cancelled while waiting.
+  bool Pass(grpc::ServerContext* ctx) {
+    std::unique_lock<std::mutex> l(mu_);
+    ++waiting_;
+    cv_.notify_all();
+    while (!open_) {
+      if (ctx->IsCancelled()) {
+        --waiting_;
+        return false;
+      }
+      cv_.wait_for(l, std::chrono::milliseconds(5));
+    }
+    --waiting_;
+    return true;
+  }
+  /// Waits (bounded) until at least `n` handlers are held.
+  bool WaitForWaiting(int n, std::chrono::milliseconds timeout = std::chrono::seconds(10)) {
+    std::unique_lock<std::mutex> l(mu_);
+    return cv_.wait_for(l, timeout, [&] { return waiting_ >= n; });
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool open_ = true;
+  int waiting_ = 0;
+};
+
+class FakeBrain final : public v1::Brain::Service {
+ public:
+  grpc::Status Plan(grpc::ServerContext*, const v1::PlanRequest* req, v1::PlanResponse* resp) override {
+    ++plans;
+    const std::string& c = req->command();
+    if (c.empty()) return {grpc::StatusCode::INVALID_ARGUMENT, "empty command"};
+    if (c.find("cover") != std::string::npos) {
+      return {grpc::StatusCode::FAILED_PRECONDITION, "infeasible: the library has no behavior to cover an object"};
+    }
+    for (const char* b : {"get poker", "pull up", "drop box"}) resp->add_behaviors(b);
+    resp->set_planner("embedded");
+    auto* ctx = resp->add_context();
+    ctx->set_id("example/put_in_poker_box");
+    ctx->set_kind("example");
+    ctx->set_text("put the poker in the box");
+    ctx->set_score(1.0);
+    resp->set_latency_ms(0.01);
+    return grpc::Status::OK;
+  }
+  grpc::Status ListBehaviors(grpc::ServerContext*, const v1::ListBehaviorsRequest*,
+                             v1::ListBehaviorsResponse* resp) override {
+    for (const char* b : {"get poker", "pull up", "drop box"}) {
+      auto* x = resp->add_behaviors();
+      x->set_name(b);
+      x->set_effect(std::string("does ") + b);
+    }
+    return grpc::Status::OK;
+  }
+  std::atomic<int> plans{0};
+};
+
+class FakeActor final : public v1::Actor::Service {
+ public:
+  grpc::Status Predict(grpc::ServerContext* ctx, const v1::PredictRequest* req, v1::PredictResponse* resp) override {
+    {
+      std::lock_guard<std::mutex> l(mu);
+      instructions.push_back(req->instruction());
+    }
+    if (!gate.Pass(ctx)) return {grpc::StatusCode::CANCELLED, "cancelled"};
+    if (fail.load()) return {grpc::StatusCode::INTERNAL, "model exploded"};
+    auto* a = resp->mutable_action()->mutable_action();
+    a->mutable_voxel()->set_x(10);
+    a->mutable_voxel()->set_y(20);
+    a->mutable_voxel()->set_z(30);
+    a->mutable_rotation()->set_yaw(36);
+    a->set_suction_on(req->instruction().rfind("get", 0) == 0);
+    resp->mutable_action()->set_translation_confidence(0.9f);
+    resp->set_batch_size(1);
+    return grpc::Status::OK;
+  }
+  std::vector<std::string> Instructions() {
+    std::lock_guard<std::mutex> l(mu);
+    return instructions;
+  }
+  Gate gate;
+  std::atomic<bool> fail{false};
+  std::mutex mu;
+  std::vector<std::string> instructions;
+};
+
+class FakeBridge final : public v1::RobotBridge::Service {
+ public:
+  grpc::Status Observe(grpc::ServerContext*, const v1::ObserveRequest*, v1::ObserveResponse* resp) override {
+    ++observes;
+    auto* f = resp->mutable_observation()->add_frames();
+    f->set_camera_name("front");
+    f->mutable_intrinsics()->set_width(8);
+    f->mutable_intrinsics()->set_height(6);
+    f->mutable_intrinsics()->set_fx(10);
+    f->mutable_intrinsics()->set_fy(10);
+    f->mutable_intrinsics()->set_cx(4);
+    f->mutable_intrinsics()->set_cy(3);
+    f->mutable_base_from_camera()->mutable_orientation()->set_w(1);
+    std::string rgb(8 * 6 * 3, '\0');
+    for (size_t i = 0; i < rgb.size(); ++i) rgb[i] = static_cast<char>(i * 5);
+    f->set_rgb(rgb);
+    f->set_depth_m(std::string(8 * 6 * 4, '\0'));
+    f->set_stamp_ns(++stamp);
+    return grpc::Status::OK;
+  }
+  grpc::Status Execute(grpc::ServerContext* ctx, const v1::ExecuteRequest* req, v1::ExecuteResponse* resp) override {
+    ++executes;
+    if (!gate.Pass(ctx)) return {grpc::StatusCode::CANCELLED, "cancelled"};
+    if (refuse.load()) return {grpc::StatusCode::FAILED_PRECONDITION, "target outside the workspace"};
+    resp->set_suction_on(req->suction_on());
+    resp->set_holding(req->suction_on());
+    resp->set_position_error_m(0.001);
+    return grpc::Status::OK;
+  }
+  grpc::Status Stop(grpc::ServerContext*, const v1::StopRequest*, v1::StopResponse* resp) override {
+    ++stops;
+    return grpc::Status::OK;
+  }
+  Gate gate;
+  std::atomic<bool> refuse{false};
+  std::atomic<int> observes{0}, executes{0}, stops{0};
+  std::atomic<int64_t> stamp{0};
+};
+
+class FakeSim final : public v1::SimControl::Service {
+ public:
+  grpc::Status ResetScene(grpc::ServerContext*, const v1::ResetSceneRequest* req, v1::ResetSceneResponse* resp) override {
+    ++resets;
+    resp->mutable_variation()->set_id(req->variation_id());
+    return grpc::Status::OK;
+  }
+  grpc::Status CheckSuccess(grpc::ServerContext*, const v1::CheckSuccessRequest*, v1::CheckSuccessResponse* resp) override {
+    resp->set_success(true);
+    resp->set_reason("the poker rests inside the box");
+    return grpc::Status::OK;
+  }
+  grpc::Status ExpertAction(grpc::ServerContext*, const v1::ExpertActionRequest* req,
+                            v1::ExpertActionResponse* resp) override {
+    std::lock_guard<std::mutex> l(mu);
+    behaviors.push_back(req->behavior());
+    resp->mutable_action()->mutable_voxel()->set_x(50);
+    resp->set_suction_on(true);
+    resp->mutable_tool_pose()->mutable_orientation()->set_w(1);
+    return grpc::Status::OK;
+  }
+  std::atomic<int> resets{0};
+  std::mutex mu;
+  std::vector<std::string> behaviors;
+};
+
+/// One gRPC server on 127.0.0.1:0 hosting one service.
+class FakeServer {
+ public:
+  explicit FakeServer(grpc::Service* service) {
+    grpc::EnableDefaultHealthCheckService(true);
+    grpc::ServerBuilder b;
+    b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
+    b.RegisterService(service);
+    server_ = b.BuildAndStart();
+  }
+  ~FakeServer() { Shutdown(); }
+  std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
+  /// Stops at once, failing the calls in flight (a killed service).
+  void Shutdown() {
+    if (server_) {
+      server_->Shutdown(std::chrono::system_clock::now());
+      server_->Wait();
+      server_.reset();
+    }
+  }
+
+ private:
+  int port_ = 0;
+  std::unique_ptr<grpc::Server> server_;
+};
+
+/// The four fakes, each on its own server.
+struct FakeStack {
+  FakeBrain brain;
+  FakeActor actor;
+  FakeBridge bridge;
+  FakeSim sim;
+  FakeServer brain_server{&brain};
+  FakeServer actor_server{&actor};
+  FakeServer bridge_server{&bridge};
+  FakeServer sim_server{&sim};
+};
+
+}  // namespace behact::gateway::testing

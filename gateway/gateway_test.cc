@@ -1,0 +1,484 @@
+// Orchestration, queueing, cancel, persistence, auth, bad input and SSE, against
+// in-process fakes of the four services.
+#include <gtest/gtest.h>
+#include <httplib.h>
+
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "gateway/fake_services.h"
+#include "gateway/http_api.h"
+#include "gateway/job_store.h"
+#include "gateway/orchestrator.h"
+
+namespace behact::gateway {
+namespace {
+
+using nlohmann::json;
+using testing::FakeStack;
+
+std::string TempDb(const std::string& name) {
+  std::string dir = ::testing::TempDir() + "/behact_gateway_test_" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  std::string path = dir + "/" + name + ".db";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  return path;
+}
+
+struct HarnessOptions {
+  ActionSource source = ActionSource::kExpert;
+  int queue_capacity = 16;
+  std::string token;
+  std::string reset_variation;
+  std::string corrections_dir;
+  bool with_sim = true;
+};
+
+/// The gateway (store, orchestrator, HTTP API on port 0) over a FakeStack.
+class Harness {
+ public:
+  Harness(FakeStack* fakes, const std::string& db, HarnessOptions o = {}) {
+    auto s = JobStore::Open(db);
+    EXPECT_TRUE(s.ok()) << s.status().ToString();
+    store = std::move(*s);
+    auto marked = store->MarkInFlightFailed("gateway restarted");
+    EXPECT_TRUE(marked.ok());
+    OrchestratorOptions opts;
+    opts.endpoints = {fakes->brain_server.address(), fakes->actor_server.address(),
+                      fakes->bridge_server.address(), o.with_sim ? fakes->sim_server.address() : ""};
+    opts.action_source = o.source;
+    opts.queue_capacity = o.queue_capacity;
+    opts.reset_scene_variation = o.reset_variation;
+    opts.corrections_dir = o.corrections_dir;
+    orch = std::make_unique<Orchestrator>(opts, store.get(), &metrics);
+    orch->Start();
+    HttpOptions http;
+    http.token = o.token;
+    http.threads = 8;
+    api = std::make_unique<HttpApi>(orch.get(), &metrics, http);
+    auto p = api->Bind("127.0.0.1", 0);
+    EXPECT_TRUE(p.ok());
+    port = *p;
+    serve = std::thread([this] { api->Serve(); });
+    client = std::make_unique<httplib::Client>("127.0.0.1", port);
+    client->set_read_timeout(10, 0);
+    if (!o.token.empty()) client->set_bearer_token_auth(o.token.c_str());
+  }
+  ~Harness() {
+    orch->Stop(std::chrono::milliseconds(2000));
+    api->Stop();
+    serve.join();
+  }
+
+  std::string Submit(const std::string& text) {
+    auto r = client->Post("/v1/commands", json{{"text", text}}.dump(), "application/json");
+    EXPECT_TRUE(r);
+    if (!r) return "";
+    EXPECT_EQ(r->status, 202) << r->body;
+    return json::parse(r->body).value("id", "");
+  }
+  json GetJob(const std::string& id) {
+    auto r = client->Get(("/v1/commands/" + id).c_str());
+    EXPECT_TRUE(r);
+    return r ? json::parse(r->body) : json();
+  }
+  /// Bounded polling until the job is terminal.
+  json WaitTerminal(const std::string& id) {
+    for (int i = 0; i < 2000; ++i) {
+      auto st = orch->WaitForUpdate(id, 1 << 30, std::chrono::milliseconds(10));
+      if (st.ok() && IsTerminal(st->status)) return GetJob(id);
+    }
+    ADD_FAILURE() << "job " << id << " never finished";
+    return GetJob(id);
+  }
+  /// Bounded polling until the job reaches `status`.
+  bool WaitStatus(const std::string& id, JobStatus status) {
+    for (int i = 0; i < 2000; ++i) {
+      auto st = orch->Get(id);
+      if (st.ok() && st->status == status) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    return false;
+  }
+
+  Metrics metrics;
+  std::unique_ptr<JobStore> store;
+  std::unique_ptr<Orchestrator> orch;
+  std::unique_ptr<HttpApi> api;
+  std::thread serve;
+  int port = 0;
+  std::unique_ptr<httplib::Client> client;
+};
+
+TEST(Gateway, ExpertJobSucceedsWithThreeExecutedSteps) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("expert"), {.reset_variation = "put_in/poker_box"});
+  std::string id = h.Submit("put the poker in the box");
+  json job = h.WaitTerminal(id);
+  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  EXPECT_EQ(job["planner"], "embedded");
+  EXPECT_EQ(job["behaviors"], json({"get poker", "pull up", "drop box"}));
+  ASSERT_EQ(job["steps"].size(), 3u);
+  for (const json& s : job["steps"]) {
+    EXPECT_EQ(s["status"], "succeeded");
+    EXPECT_EQ(s["action"]["source"], "expert");
+    EXPECT_TRUE(s["timings_ms"].contains("execute"));
+    EXPECT_TRUE(s["error"].is_null());
+  }
+  EXPECT_EQ(job["check"]["success"], true);
+  EXPECT_EQ(fakes.bridge.executes.load(), 3);
+  EXPECT_EQ(fakes.sim.resets.load(), 1);
+  std::lock_guard<std::mutex> l(fakes.sim.mu);
+  EXPECT_EQ(fakes.sim.behaviors, (std::vector<std::string>{"get poker", "pull up", "drop box"}));
+}
+
+TEST(Gateway, ExpertJobsAreRecordedAsCorrectionEpisodes) {
+  FakeStack fakes;
+  std::string dir = ::testing::TempDir() + "/behact_gateway_corrections_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  Harness h(&fakes, TempDb("corrections"), {.reset_variation = "put_in/poker_box", .corrections_dir = dir});
+  std::string id = h.Submit("put the poker in the box");
+  ASSERT_EQ(h.WaitTerminal(id)["status"], "succeeded");
+  auto index = json::parse(std::ifstream(dir + "/index.json"), nullptr, false);
+  ASSERT_TRUE(index.is_object());
+  EXPECT_EQ(index["format"], "behact-demos/1");
+  EXPECT_EQ(index["episodes"], json({"corr-" + id}));
+  auto ep = json::parse(std::ifstream(dir + "/corr-" + id + "/episode.json"), nullptr, false);
+  ASSERT_TRUE(ep.is_object());
+  EXPECT_EQ(ep["command"], "put the poker in the box");
+  EXPECT_EQ(ep["variation"], "put_in/poker_box");
+  EXPECT_EQ(ep["success"], true);
+  ASSERT_EQ(ep["keyframes"].size(), 3u);
+  EXPECT_EQ(ep["keyframes"][1]["behavior"], "pull up");
+  EXPECT_EQ(ep["keyframes"][0]["action"]["voxel"], json({50, 0, 0}));
+  const std::string color = ep["keyframes"][0]["observation"]["frames"][0]["color"];
+  EXPECT_TRUE(std::filesystem::exists(dir + "/corr-" + id + "/" + color));
+}
+
+TEST(Gateway, ActorJobPredictsWithEachBehaviorAsInstruction) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("actor"), {.source = ActionSource::kActor});
+  json job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  EXPECT_EQ(fakes.actor.Instructions(), (std::vector<std::string>{"get poker", "pull up", "drop box"}));
+  EXPECT_EQ(job["steps"][0]["action"]["voxel"], json({10, 20, 30}));
+  EXPECT_EQ(job["steps"][0]["action"]["suction_on"], true);
+
+  // A job may ask for the expert instead (how corrections are demonstrated).
+  auto r = h.client->Post("/v1/commands", R"({"text": "put the poker in the box", "action_source": "expert"})",
+                          "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 202) << r->body;
+  job = h.WaitTerminal(json::parse(r->body)["id"]);
+  EXPECT_EQ(job["status"], "succeeded");
+  EXPECT_EQ(job["action_source"], "expert");
+  EXPECT_EQ(job["steps"][2]["action"]["source"], "expert");
+}
+
+TEST(Gateway, ActorJobRunsWithoutASim) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("nosim"), {.source = ActionSource::kActor, .corrections_dir = "unused", .with_sim = false});
+  json job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  EXPECT_TRUE(job["check"].is_null());
+  auto r = h.client->Post("/v1/commands", R"({"text": "put the poker in the box", "action_source": "expert"})",
+                          "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400) << "the expert needs a sim";
+  EXPECT_EQ(h.client->Get("/readyz")->status, 200);
+}
+
+TEST(Gateway, DryRunPlansWithoutMoving) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("dry"));
+  auto r = h.client->Post("/v1/commands", R"({"text": "put the poker in the box", "dry_run": true})", "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 202);
+  json job = h.WaitTerminal(json::parse(r->body)["id"]);
+  EXPECT_EQ(job["status"], "succeeded");
+  EXPECT_EQ(job["steps"][0]["status"], "skipped");
+  EXPECT_EQ(fakes.bridge.executes.load(), 0);
+}
+
+TEST(Gateway, InfeasibleCommandFailsJobAndAnswers422OnPlan) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("infeasible"));
+  json job = h.WaitTerminal(h.Submit("cover the poker"));
+  EXPECT_EQ(job["status"], "failed");
+  EXPECT_EQ(job["error"]["code"], "infeasible");
+  EXPECT_NE(job["error"]["message"].get<std::string>().find("infeasible"), std::string::npos);
+
+  auto r = h.client->Post("/v1/plan", R"({"text": "cover the poker"})", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 422);
+  EXPECT_EQ(json::parse(r->body)["error"]["code"], "infeasible");
+
+  r = h.client->Post("/v1/plan", R"({"text": "put the poker in the box"})", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200);
+  json plan = json::parse(r->body);
+  EXPECT_EQ(plan["behaviors"].size(), 3u);
+  EXPECT_EQ(plan["context"][0]["id"], "example/put_in_poker_box");
+}
+
+TEST(Gateway, FailedStepEndsJobNamingTheService) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("fail"), {.source = ActionSource::kActor});
+  fakes.actor.fail = true;
+  json job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "failed");
+  EXPECT_EQ(job["steps"][0]["status"], "failed");
+  EXPECT_EQ(job["steps"][1]["status"], "pending");
+  EXPECT_EQ(job["error"]["message"].get<std::string>().rfind("actor: Predict", 0), 0u) << job.dump();
+
+  fakes.actor.fail = false;
+  fakes.bridge.refuse = true;
+  job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "failed");
+  EXPECT_NE(job["error"]["message"].get<std::string>().find("bridge: Execute"), std::string::npos);
+  EXPECT_NE(job["error"]["message"].get<std::string>().find("outside the workspace"), std::string::npos);
+}
+
+TEST(Gateway, KilledServiceFailsTheJobAndTheGatewayKeepsServing) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("killed"), {.source = ActionSource::kActor});
+  fakes.actor.gate.Close();
+  std::string id = h.Submit("put the poker in the box");
+  ASSERT_TRUE(fakes.actor.gate.WaitForWaiting(1));
+  fakes.actor_server.Shutdown();  // killed mid-call
+  json job = h.WaitTerminal(id);
+  EXPECT_EQ(job["status"], "failed");
+  EXPECT_EQ(job["error"]["message"].get<std::string>().rfind("actor:", 0), 0u) << job.dump();
+  // The next job fails fast naming the actor, and health endpoints still answer.
+  job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "failed");
+  EXPECT_NE(job["error"]["message"].get<std::string>().find("actor: Predict failed (unavailable"), std::string::npos)
+      << job.dump();
+  auto r = h.client->Get("/healthz");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200);
+  r = h.client->Get("/readyz");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 503);
+  EXPECT_EQ(json::parse(r->body)["services"]["actor"], "not_serving");
+}
+
+TEST(Gateway, BridgeFailureNamesTheSimWhenItIsGone) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("simgone"), {.source = ActionSource::kActor});
+  fakes.bridge.gate.Close();
+  std::string id = h.Submit("put the poker in the box");
+  ASSERT_TRUE(fakes.bridge.gate.WaitForWaiting(1));
+  fakes.sim_server.Shutdown();
+  fakes.bridge_server.Shutdown();
+  json job = h.WaitTerminal(id);
+  EXPECT_EQ(job["status"], "failed");
+  std::string msg = job["error"]["message"];
+  EXPECT_EQ(msg.rfind("sim: not answering", 0), 0u) << msg;
+  EXPECT_NE(msg.find("bridge: Execute"), std::string::npos) << msg;
+}
+
+TEST(Gateway, JobsQueueBehindTheRunningOneAndAFullQueueAnswers503) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("queue"), {.queue_capacity = 2});
+  fakes.bridge.gate.Close();
+  std::string first = h.Submit("put the poker in the box");
+  ASSERT_TRUE(fakes.bridge.gate.WaitForWaiting(1));
+  std::string second = h.Submit("put the poker in the box");
+  std::string third = h.Submit("put the poker in the box");
+  EXPECT_EQ(h.GetJob(second)["status"], "queued");
+  auto r = h.client->Post("/v1/commands", R"({"text": "put the poker in the box"})", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 503);
+  EXPECT_EQ(r->get_header_value("Retry-After"), "5");
+  EXPECT_EQ(json::parse(r->body)["error"]["code"], "resource_exhausted");
+  fakes.bridge.gate.Open();
+  for (const std::string& id : {first, second, third}) EXPECT_EQ(h.WaitTerminal(id)["status"], "succeeded");
+  EXPECT_EQ(fakes.bridge.executes.load(), 9);
+}
+
+TEST(Gateway, CancelStopsRunningAndQueuedJobs) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("cancel"));
+  fakes.bridge.gate.Close();
+  std::string running = h.Submit("put the poker in the box");
+  ASSERT_TRUE(fakes.bridge.gate.WaitForWaiting(1));
+  std::string queued = h.Submit("put the poker in the box");
+
+  auto r = h.client->Post(("/v1/commands/" + queued + "/cancel").c_str(), "", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 202);
+  EXPECT_EQ(h.GetJob(queued)["status"], "cancelled");
+
+  r = h.client->Post(("/v1/commands/" + running + "/cancel").c_str(), "", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 202);
+  json job = h.WaitTerminal(running);
+  EXPECT_EQ(job["status"], "cancelled");
+  EXPECT_EQ(job["steps"][0]["status"], "cancelled");
+  EXPECT_GE(fakes.bridge.stops.load(), 1);
+
+  r = h.client->Post(("/v1/commands/" + running + "/cancel").c_str(), "", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 409);
+  r = h.client->Post("/v1/commands/cmd_nope/cancel", "", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404);
+}
+
+TEST(Gateway, RecordsSurviveARestartAndInFlightJobsAreMarkedFailed) {
+  FakeStack fakes;
+  std::string db = TempDb("restart");
+  std::string done, inflight;
+  {
+    Harness h(&fakes, db);
+    done = h.Submit("put the poker in the box");
+    EXPECT_EQ(h.WaitTerminal(done)["status"], "succeeded");
+  }
+  {
+    // A job the previous process left executing when it crashed.
+    auto store = JobStore::Open(db);
+    ASSERT_TRUE(store.ok());
+    JobRecord j;
+    j.id = inflight = "cmd_crashed";
+    j.text = "put the poker in the box";
+    j.status = JobStatus::kExecuting;
+    j.behaviors = {"get poker"};
+    j.steps.push_back({});
+    j.steps[0].behavior = "get poker";
+    j.steps[0].status = "running";
+    ASSERT_TRUE((*store)->Save(j).ok());
+  }
+  Harness h(&fakes, db);
+  json job = h.GetJob(done);
+  EXPECT_EQ(job["status"], "succeeded");
+  EXPECT_EQ(job["steps"].size(), 3u);
+  job = h.GetJob(inflight);
+  EXPECT_EQ(job["status"], "failed");
+  EXPECT_EQ(job["error"]["message"], "gateway restarted");
+  EXPECT_EQ(job["steps"][0]["status"], "failed");
+  auto r = h.client->Get("/v1/commands?limit=5");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(json::parse(r->body)["commands"].size(), 2u);
+}
+
+TEST(Gateway, TokenIsRequiredOnApiCallsButNotOnHealth) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("auth"), {.token = "s3cret"});
+  EXPECT_EQ(h.client->Get("/v1/behaviors")->status, 200);
+  httplib::Client anon("127.0.0.1", h.port);
+  auto r = anon.Get("/v1/behaviors");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 401);
+  EXPECT_EQ(json::parse(r->body)["error"]["code"], "unauthenticated");
+  anon.set_bearer_token_auth("wrong");
+  r = anon.Post("/v1/commands", R"({"text": "put the poker in the box"})", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 401);
+  EXPECT_EQ(anon.Get("/healthz")->status, 200);
+  EXPECT_EQ(anon.Get("/metrics")->status, 200);
+  auto list = h.store->List(10);
+  ASSERT_TRUE(list.ok());
+  EXPECT_TRUE(list->empty()) << "a rejected request must not write";
+}
+
+TEST(Gateway, BadInputGetsClear4xxAndWritesNothing) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("badinput"));
+  struct Case {
+    std::string body;
+    int status;
+    std::string needle;
+  };
+  std::vector<Case> cases = {
+      {"{not json", 400, "malformed JSON"},
+      {"[1,2]", 400, "JSON object"},
+      {"{}", 400, "missing required field 'text'"},
+      {R"({"text": 42})", 400, "'text' must be a string"},
+      {R"({"text": ""})", 400, "must not be empty"},
+      {R"({"text": "go", "dry_run": "yes"})", 400, "'dry_run' must be a boolean"},
+      {"{\"text\": \"\xff\xfe\"}", 400, "malformed JSON"},
+      {R"({"text": "go", "action_source": "robot"})", 400, "'action_source' must be"},
+      {R"({"text": ")" + std::string(70 * 1024, 'a') + R"("})", 413, "over the limit"},
+  };
+  for (const Case& c : cases) {
+    auto r = h.client->Post("/v1/commands", c.body, "application/json");
+    ASSERT_TRUE(r) << c.body.substr(0, 40);
+    EXPECT_EQ(r->status, c.status) << c.body.substr(0, 40) << " -> " << r->body;
+    json err = json::parse(r->body, nullptr, false);
+    ASSERT_TRUE(err.is_object()) << r->body;
+    EXPECT_NE(err["error"]["message"].get<std::string>().find(c.needle), std::string::npos) << r->body;
+  }
+  auto r = h.client->Get("/v1/commands/cmd_unknown");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404);
+  EXPECT_EQ(json::parse(r->body)["error"]["code"], "not_found");
+  r = h.client->Get("/v1/no/such/route");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404);
+  EXPECT_TRUE(json::parse(r->body, nullptr, false).contains("error"));
+  auto list = h.store->List(10);
+  ASSERT_TRUE(list.ok());
+  EXPECT_TRUE(list->empty());
+}
+
+TEST(Gateway, EventsStreamEveryStateChangeUntilTheEnd) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("sse"));
+  fakes.bridge.gate.Close();
+  std::string id = h.Submit("put the poker in the box");
+  std::string stream;
+  std::thread reader([&] {
+    httplib::Client c("127.0.0.1", h.port);
+    c.set_read_timeout(10, 0);
+    c.Get(("/v1/commands/" + id + "/events").c_str(), [&](const char* data, size_t n) {
+      stream.append(data, n);
+      return true;
+    });
+  });
+  ASSERT_TRUE(fakes.bridge.gate.WaitForWaiting(1));
+  fakes.bridge.gate.Open();
+  reader.join();
+  std::vector<json> events;
+  size_t pos = 0;
+  while ((pos = stream.find("event: job\ndata: ", pos)) != std::string::npos) {
+    pos += std::strlen("event: job\ndata: ");
+    size_t end = stream.find("\n\n", pos);
+    events.push_back(json::parse(stream.substr(pos, end - pos)));
+  }
+  ASSERT_GE(events.size(), 2u) << stream;
+  EXPECT_EQ(events.back()["status"], "succeeded");
+  bool saw_executing = false;
+  for (const json& e : events) saw_executing |= e["status"] == "executing";
+  EXPECT_TRUE(saw_executing) << stream;
+  EXPECT_NE(stream.find("event: end"), std::string::npos);
+  auto r = h.client->Get("/v1/commands/cmd_nope/events");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404);
+}
+
+TEST(Gateway, ServesCameraBehaviorsAndMetrics) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("misc"));
+  auto r = h.client->Get("/v1/camera/latest.png");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  EXPECT_EQ(r->get_header_value("Content-Type"), "image/png");
+  EXPECT_EQ(r->body.substr(1, 3), "PNG");
+  r = h.client->Get("/v1/behaviors");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(json::parse(r->body)["behaviors"][0]["name"], "get poker");
+  h.WaitTerminal(h.Submit("put the poker in the box"));
+  r = h.client->Get("/metrics");
+  ASSERT_TRUE(r);
+  EXPECT_NE(r->body.find("behact_gateway_jobs_total{status=\"succeeded\"} 1"), std::string::npos) << r->body;
+  EXPECT_NE(r->body.find("behact_gateway_step_seconds_count 3"), std::string::npos);
+  EXPECT_NE(r->body.find("# TYPE behact_gateway_http_requests_total counter"), std::string::npos);
+  r = h.client->Get("/readyz");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200) << r->body;
+}
+
+}  // namespace
+}  // namespace behact::gateway

@@ -1,0 +1,297 @@
+openapi: 3.0.3
+info:
+  title: BehAct gateway
+  version: 0.1.0
+  description: |
+    Commands in plain language become jobs: the brain plans them into library behaviors,
+    then each behavior runs as Observe (robot bridge) -> act (actor, or the simulator's
+    expert) -> Execute (robot bridge). One job executes at a time per arm; others queue.
+    With a token configured (`--token` or BEHACT_API_TOKEN) every /v1 call needs
+    `Authorization: Bearer <token>`; /healthz, /readyz and /metrics stay open.
+    Request bodies are limited to 64 KB. Errors are always `{"error": {"code", "message"}}`.
+servers:
+  - url: http://127.0.0.1:8080
+security:
+  - bearer: []
+paths:
+  /v1/commands:
+    post:
+      summary: Queue a command job
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [text]
+              properties:
+                text: {type: string, minLength: 1, maxLength: 4096, example: put the poker in the box}
+                dry_run: {type: boolean, default: false, description: plan only; steps are "skipped"}
+                action_source:
+                  type: string
+                  enum: [actor, expert]
+                  description: overrides the gateway's --action-source for this job
+      responses:
+        '202':
+          description: Queued
+          headers:
+            Location: {schema: {type: string}, description: '/v1/commands/{id}'}
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string, example: cmd_5f423c36ddee9b51}
+                  status: {type: string, example: queued}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+    get:
+      summary: Recent jobs, newest first
+      parameters:
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 500, default: 20}}
+      responses:
+        '200':
+          description: Jobs
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  commands: {type: array, items: {$ref: '#/components/schemas/Job'}}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+  /v1/commands/{id}:
+    get:
+      summary: One job with its plan and steps
+      parameters: [{$ref: '#/components/parameters/Id'}]
+      responses:
+        '200':
+          description: The job
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/commands/{id}/events:
+    get:
+      summary: Server-sent events, one per change of the job, until it ends
+      description: |
+        Each change is `id: <version>`, `event: job`, `data: <Job JSON>`; a final
+        `event: end` with `data: {"status": ...}` closes the stream. Comments
+        (`: keepalive`) are sent about once a second while nothing changes.
+      parameters: [{$ref: '#/components/parameters/Id'}]
+      responses:
+        '200':
+          description: The event stream
+          content:
+            text/event-stream:
+              schema: {type: string}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/commands/{id}/cancel:
+    post:
+      summary: Cancel a queued or running job (a running one stops the arm)
+      parameters: [{$ref: '#/components/parameters/Id'}]
+      responses:
+        '202':
+          description: Cancelled (queued) or cancelling (running); the job as it is now
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '409':
+          description: The job already ended
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+  /v1/plan:
+    post:
+      summary: Plan a command without executing it
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [text]
+              properties:
+                text: {type: string, example: I want to play blackjack}
+      responses:
+        '200':
+          description: The plan
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  behaviors: {type: array, items: {type: string}, example: [get poker, pull up, drop box]}
+                  planner: {type: string, example: embedded}
+                  context:
+                    type: array
+                    items:
+                      type: object
+                      properties:
+                        id: {type: string}
+                        kind: {type: string, enum: [scene, behavior, object, example]}
+                        text: {type: string}
+                        score: {type: number}
+                  latency_ms: {type: number}
+                  fallback_reason: {type: string}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '422':
+          description: The behavior library cannot express the command (code "infeasible")
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+  /v1/behaviors:
+    get:
+      summary: The brain's behavior library
+      responses:
+        '200':
+          description: Behaviors
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  behaviors:
+                    type: array
+                    items:
+                      type: object
+                      properties:
+                        name: {type: string}
+                        effect: {type: string}
+                        restrictions: {type: string}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+  /v1/camera/latest.png:
+    get:
+      summary: The latest camera image from the robot bridge (PNG)
+      responses:
+        '200':
+          description: PNG image; headers X-Camera-Name and X-Camera-Stamp-Ns
+          content:
+            image/png:
+              schema: {type: string, format: binary}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+  /healthz:
+    get:
+      summary: Liveness
+      security: []
+      responses:
+        '200': {description: '{"status": "ok"}'}
+  /readyz:
+    get:
+      summary: Readiness (the services a job needs answer their health checks)
+      security: []
+      responses:
+        '200': {description: '{"ready": true, "services": {"brain": "serving", ...}}'}
+        '503': {description: 'not ready; same body with "ready": false, and Retry-After'}
+  /metrics:
+    get:
+      summary: Prometheus metrics (text format 0.0.4)
+      security: []
+      responses:
+        '200':
+          description: behact_gateway_http_requests_total, behact_gateway_jobs_total, behact_gateway_service_failures_total, behact_gateway_jobs_queued, behact_gateway_jobs_running, behact_gateway_step_seconds, behact_gateway_plan_seconds, behact_gateway_job_seconds
+          content:
+            text/plain: {schema: {type: string}}
+components:
+  securitySchemes:
+    bearer: {type: http, scheme: bearer}
+  parameters:
+    Id:
+      name: id
+      in: path
+      required: true
+      schema: {type: string}
+  schemas:
+    Error:
+      type: object
+      properties:
+        error:
+          type: object
+          properties:
+            code: {type: string, example: invalid_argument}
+            message: {type: string}
+    StepError:
+      type: object
+      nullable: true
+      properties:
+        code: {type: string, example: unavailable}
+        message: {type: string, example: 'actor: Predict failed (unavailable: service not reachable): ...'}
+    Step:
+      type: object
+      properties:
+        behavior: {type: string, example: get poker}
+        status: {type: string, enum: [pending, running, succeeded, failed, cancelled, skipped]}
+        action:
+          type: object
+          nullable: true
+          properties:
+            voxel: {type: array, items: {type: integer}, minItems: 3, maxItems: 3}
+            rotation: {type: array, items: {type: integer}, minItems: 3, maxItems: 3, description: roll, pitch, yaw bins}
+            suction_on: {type: boolean}
+            source: {type: string, enum: [actor, expert]}
+            confidence: {type: object, description: actor only}
+            tool_pose: {type: object, description: expert only; the metric keyframe that was executed}
+        timings_ms:
+          type: object
+          description: observe, predict or expert, execute, total (and actor_queue, actor_compute)
+          additionalProperties: {type: number}
+        result:
+          type: object
+          nullable: true
+          description: the bridge's outcome (position_error_m, orientation_error_rad, holding, bridge_timings_ms, ...)
+        error: {$ref: '#/components/schemas/StepError'}
+    Job:
+      type: object
+      properties:
+        id: {type: string}
+        text: {type: string}
+        dry_run: {type: boolean}
+        action_source: {type: string, enum: [actor, expert]}
+        status: {type: string, enum: [queued, planning, executing, succeeded, failed, cancelled]}
+        planner: {type: string}
+        behaviors: {type: array, items: {type: string}}
+        steps: {type: array, items: {$ref: '#/components/schemas/Step'}}
+        error: {$ref: '#/components/schemas/StepError'}
+        check:
+          type: object
+          nullable: true
+          description: the simulator's success judgement after the last step, when a sim is configured
+        created_ms: {type: integer}
+        updated_ms: {type: integer}
+  responses:
+    BadRequest:
+      description: Malformed JSON, missing or non-string text, bad field types
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Unauthorized:
+      description: Missing or wrong bearer token (WWW-Authenticate Bearer)
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    NotFound:
+      description: Unknown id or route
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    TooLarge:
+      description: Body over 64 KB
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Unavailable:
+      description: Queue full (Retry-After 5) or a needed service down (Retry-After 1)
+      headers:
+        Retry-After: {schema: {type: integer}}
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}

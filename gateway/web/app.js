@@ -1,0 +1,216 @@
+// BehAct web client: plain JS, no build step. Talks to the gateway's REST API; follows a
+// job through its server-sent events (read with fetch so the bearer token can be sent).
+'use strict';
+
+const $ = (id) => document.getElementById(id);
+const state = { jobId: null, abort: null };
+
+function headers(json) {
+  const h = {};
+  const token = $('token').value.trim();
+  if (token) h['Authorization'] = 'Bearer ' + token;
+  if (json) h['Content-Type'] = 'application/json';
+  return h;
+}
+
+async function api(method, path, body) {
+  const res = await fetch(path, { method, headers: headers(body !== undefined),
+                                  body: body === undefined ? undefined : JSON.stringify(body) });
+  let data = null;
+  try { data = await res.json(); } catch (e) { data = null; }
+  if (!res.ok) {
+    const msg = data && data.error ? data.error.code + ': ' + data.error.message : res.status + ' ' + res.statusText;
+    throw new Error(msg);
+  }
+  return data;
+}
+
+function setBanner(cls, text) {
+  const b = $('banner');
+  b.className = 'banner ' + cls;
+  b.textContent = text;
+}
+
+function renderPlan(behaviors, planner) {
+  const ol = $('plan');
+  ol.innerHTML = '';
+  for (const b of behaviors || []) {
+    const li = document.createElement('li');
+    li.textContent = b;
+    ol.appendChild(li);
+  }
+  $('planner').textContent = planner ? '(' + planner + ')' : '';
+}
+
+function fmtAction(a) {
+  if (!a) return '';
+  const v = a.voxel ? 'voxel ' + a.voxel.join(',') : '';
+  const r = a.rotation ? ' rot ' + a.rotation.join(',') : '';
+  return v + r + (a.suction_on ? ' suction on' : ' suction off') + (a.source ? ' [' + a.source + ']' : '');
+}
+
+function renderJob(job) {
+  renderPlan(job.behaviors, job.planner);
+  const tbody = $('steps').querySelector('tbody');
+  tbody.innerHTML = '';
+  (job.steps || []).forEach((s, i) => {
+    const tr = document.createElement('tr');
+    const total = s.timings_ms && s.timings_ms.total !== undefined ? s.timings_ms.total.toFixed(1) : '';
+    const cells = [String(i + 1), s.behavior, s.status, fmtAction(s.action), total, s.error ? s.error.message : ''];
+    cells.forEach((text, k) => {
+      const td = document.createElement('td');
+      td.textContent = text;
+      if (k === 2) td.className = 'status ' + s.status;
+      if (k === 5) td.className = 'err';
+      tr.appendChild(td);
+    });
+    tbody.appendChild(tr);
+  });
+  let text = job.status + ': ' + job.text;
+  if (job.error) text += ' \u2014 ' + job.error.message;
+  if (job.check && job.check.success !== undefined) {
+    text += job.check.success ? ' \u2014 task check: success' : ' \u2014 task check: not done (' + job.check.reason + ')';
+  }
+  setBanner(job.status, text);
+  const terminal = ['succeeded', 'failed', 'cancelled'].includes(job.status);
+  $('run-btn').disabled = !terminal;
+  if (terminal) loadRecent();
+}
+
+// Reads the job's event stream; falls back to polling when streaming fails.
+async function follow(id) {
+  if (state.abort) state.abort.abort();
+  const ctrl = new AbortController();
+  state.abort = ctrl;
+  state.jobId = id;
+  try {
+    const res = await fetch('/v1/commands/' + id + '/events', { headers: headers(false), signal: ctrl.signal });
+    if (!res.ok || !res.body) throw new Error('no stream');
+    const reader = res.body.getReader();
+    const decoder = new TextDecoder();
+    let buf = '';
+    for (;;) {
+      const { value, done } = await reader.read();
+      if (done) break;
+      buf += decoder.decode(value, { stream: true });
+      let sep;
+      while ((sep = buf.indexOf('\n\n')) >= 0) {
+        const block = buf.slice(0, sep);
+        buf = buf.slice(sep + 2);
+        let event = 'message', data = '';
+        for (const line of block.split('\n')) {
+          if (line.startsWith('event: ')) event = line.slice(7);
+          else if (line.startsWith('data: ')) data += line.slice(6);
+        }
+        if (event === 'job' && data) renderJob(JSON.parse(data));
+      }
+    }
+  } catch (e) {
+    if (ctrl.signal.aborted) return;
+    for (let i = 0; i < 1200 && state.jobId === id; i++) {
+      const job = await api('GET', '/v1/commands/' + id);
+      renderJob(job);
+      if (['succeeded', 'failed', 'cancelled'].includes(job.status)) return;
+      await new Promise((r) => setTimeout(r, 500));
+    }
+  }
+}
+
+async function run(text) {
+  if (!text) { setBanner('failed', 'Type a command first.'); return; }
+  $('run-btn').disabled = true;
+  setBanner('queued', 'sending: ' + text);
+  try {
+    const body = { text, dry_run: false };
+    if ($('source').value) body.action_source = $('source').value;
+    const { id } = await api('POST', '/v1/commands', body);
+    await follow(id);
+  } catch (e) {
+    setBanner('failed', e.message);
+    $('run-btn').disabled = false;
+  }
+}
+
+async function planOnly(text) {
+  if (!text) { setBanner('failed', 'Type a command first.'); return; }
+  try {
+    const plan = await api('POST', '/v1/plan', { text });
+    renderPlan(plan.behaviors, plan.planner);
+    setBanner('idle', 'plan for "' + text + '": ' + plan.behaviors.join(' \u2192 '));
+  } catch (e) {
+    setBanner('failed', e.message);
+  }
+}
+
+async function refreshCamera() {
+  try {
+    const res = await fetch('/v1/camera/latest.png', { headers: headers(false), cache: 'no-store' });
+    if (res.ok) {
+      const blob = await res.blob();
+      const img = $('camera');
+      const old = img.src;
+      img.src = URL.createObjectURL(blob);
+      if (old.startsWith('blob:')) URL.revokeObjectURL(old);
+      $('camera-info').textContent = '(' + (res.headers.get('X-Camera-Name') || 'camera') + ')';
+    } else {
+      $('camera-info').textContent = '(no image: ' + res.status + ')';
+    }
+  } catch (e) {
+    $('camera-info').textContent = '(no image)';
+  }
+  setTimeout(refreshCamera, 500);
+}
+
+async function loadRecent() {
+  try {
+    const { commands } = await api('GET', '/v1/commands?limit=8');
+    const ul = $('recent');
+    ul.innerHTML = '';
+    for (const c of commands) {
+      const li = document.createElement('li');
+      const a = document.createElement('a');
+      a.textContent = c.text;
+      a.onclick = () => follow(c.id);
+      li.appendChild(a);
+      li.appendChild(document.createTextNode(' \u2014 ' + c.status));
+      ul.appendChild(li);
+    }
+  } catch (e) { /* the list is optional */ }
+}
+
+function setupSpeech() {
+  const Recognition = window.SpeechRecognition || window.webkitSpeechRecognition;
+  if (!Recognition) return;  // no speech recognition in this browser: typing only
+  const mic = $('mic');
+  mic.hidden = false;
+  const rec = new Recognition();
+  rec.lang = 'en-US';
+  rec.interimResults = false;
+  rec.onresult = (ev) => {
+    const text = ev.results[0][0].transcript;
+    $('command').value = text;
+    run(text);
+  };
+  rec.onend = () => mic.classList.remove('listening');
+  rec.onerror = (ev) => setBanner('failed', 'speech: ' + ev.error);
+  mic.onclick = () => { mic.classList.add('listening'); rec.start(); };
+}
+
+function init() {
+  $('token').value = localStorage.getItem('behact_token') || '';
+  $('token').onchange = () => localStorage.setItem('behact_token', $('token').value.trim());
+  $('command-form').onsubmit = (ev) => { ev.preventDefault(); run($('command').value.trim()); };
+  $('plan-btn').onclick = () => planOnly($('command').value.trim());
+  setupSpeech();
+  refreshCamera();
+  loadRecent();
+  // ?command=...&run=1[&source=expert] starts a command at once (demos, the headless browser test).
+  const params = new URLSearchParams(location.search);
+  if (params.get('source')) $('source').value = params.get('source');
+  if (params.get('command')) {
+    $('command').value = params.get('command');
+    if (params.get('run') === '1') run(params.get('command'));
+  }
+}
+
+init();

@@ -1,0 +1,91 @@
+// The web client in headless Chromium against the gateway over in-process fakes: the
+// page runs a command from its URL, follows the job's events and shows the result. The
+// screenshot is kept in build/artifacts/web_client.png.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <thread>
+
+#include "gateway/fake_services.h"
+#include "gateway/http_api.h"
+#include "gateway/job_store.h"
+#include "gateway/orchestrator.h"
+#include "services/common/config.h"
+
+namespace behact::gateway {
+namespace {
+
+std::string FindChromium() {
+  for (const char* p : {"/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome"}) {
+    if (access(p, X_OK) == 0) return p;
+  }
+  return "";
+}
+
+std::string RunCommand(const std::string& cmd) {
+  std::string out;
+  std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(cmd.c_str(), "r"), pclose);
+  if (!pipe) return out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), pipe.get())) > 0) out.append(buf.data(), n);
+  return out;
+}
+
+TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
+  const std::string chromium = FindChromium();
+  if (chromium.empty()) {
+    GTEST_SKIP() << "chromium is not installed (apt-get install chromium); skipping the browser test";
+  }
+  testing::FakeStack fakes;
+  std::string dir = ::testing::TempDir() + "/behact_web_test_" + std::to_string(getpid());
+  std::filesystem::create_directories(dir);
+  auto store = JobStore::Open(dir + "/jobs.db");
+  ASSERT_TRUE(store.ok());
+  Metrics metrics;
+  OrchestratorOptions opts;
+  opts.endpoints = {fakes.brain_server.address(), fakes.actor_server.address(), fakes.bridge_server.address(),
+                    fakes.sim_server.address()};
+  opts.action_source = ActionSource::kExpert;
+  Orchestrator orch(opts, store->get(), &metrics);
+  orch.Start();
+  HttpOptions http;
+  http.web_dir = ResolveProjectPath("gateway/web");
+  ASSERT_TRUE(std::filesystem::exists(http.web_dir + "/index.html")) << http.web_dir;
+  HttpApi api(&orch, &metrics, http);
+  auto port = api.Bind("127.0.0.1", 0);
+  ASSERT_TRUE(port.ok());
+  std::thread serve([&] { api.Serve(); });
+
+  const std::string url =
+      "'http://127.0.0.1:" + std::to_string(*port) + "/?command=put%20the%20poker%20in%20the%20box&run=1'";
+  const std::string flags =
+      " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking"
+      " --disable-component-update --disable-sync --disable-dev-shm-usage --virtual-time-budget=15000";
+  std::string profile = dir + "/profile-dom";
+  std::string dom = RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + profile + " --dump-dom " + url +
+                        " 2>/dev/null");
+  EXPECT_NE(dom.find("succeeded: put the poker in the box"), std::string::npos) << dom;
+  EXPECT_NE(dom.find("drop box"), std::string::npos);
+  EXPECT_NE(dom.find("voxel 50,0,0"), std::string::npos) << "each step's action is shown";
+
+  const std::string root = ResolveProjectPath(".");
+  std::filesystem::create_directories(root + "/build/artifacts");
+  const std::string shot = root + "/build/artifacts/web_client.png";
+  std::filesystem::remove(shot);
+  RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + dir + "/profile-shot --window-size=1280,900" +
+      " --screenshot=" + shot + " " + url + " 2>/dev/null");
+  ASSERT_TRUE(std::filesystem::exists(shot)) << "no screenshot at " << shot;
+  EXPECT_GT(std::filesystem::file_size(shot), 1000u);
+
+  orch.Stop(std::chrono::milliseconds(1000));
+  api.Stop();
+  serve.join();
+}
+
+}  // namespace
+}  // namespace behact::gateway

@@ -1,0 +1,341 @@
+// bench_bridge: the bridge's two quality bars, each against its baseline in the same run.
+//  (a) command -> state round trip over DDS through DdsArmClient (a suction command
+//      answered by an echoing fake arm in another process) vs `ddsperf ping`/`pong`;
+//  (b) OMPL (RRTConnect) planning time for table-top motions between random reachable
+//      top-down tool poses in the workspace.
+// Usage: bench_bridge [--round-trips N] [--plans N]; the last lines are the figures.
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "robot_bridge/collision_checker.h"
+#include "robot_bridge/dds_arm_client.h"
+#include "robot_bridge/motion_planner.h"
+#include "robot_bridge/testing/fake_arm.h"
+#include "services/common/cell_config.h"
+#include "services/dds/participant.h"
+#include "services/kinematics/ik_solver.h"
+
+namespace {
+
+using namespace behact;
+using namespace behact::bridge;
+using Clock = std::chrono::steady_clock;
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
+}
+
+std::vector<std::string> JointNames() {
+  return {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+          "wrist_3_joint"};
+}
+
+// The echoing arm, run in a child process until its parent goes away.
+int EchoArmMain(uint32_t domain) {
+  prctl(PR_SET_PDEATHSIG, SIGTERM);
+  testing::FakeArmOptions o;
+  o.domain_id = domain;
+  o.joint_names = JointNames();
+  o.state_rate_hz = 0.0;
+  o.echo = true;
+  auto arm = testing::FakeArm::Create(o);
+  if (!arm.ok()) {
+    std::fprintf(stderr, "echo arm: %s\n", arm.status().ToString().c_str());
+    return 1;
+  }
+  char c;
+  while (read(STDIN_FILENO, &c, 1) > 0) {
+  }
+  return 0;
+}
+
+// Median of the per-second "50%" figures of `ddsperf ping`, microseconds (0 on failure).
+double DdsperfMedianUs(uint32_t domain, int seconds) {
+  const std::string uri = dds::LoopbackConfigXml();
+  const std::string d = std::to_string(domain), s = std::to_string(seconds);
+  const std::string cmd = "command -v ddsperf >/dev/null || exit 3; export CYCLONEDDS_URI='" + uri +
+                          "'; ddsperf -D " + s + " -i " + d + " pong >/dev/null 2>&1 & ddsperf -D " + s + " -i " + d +
+                          " ping 2>&1; wait";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return 0.0;
+  std::vector<double> medians;
+  char line[1024];
+  while (std::fgets(line, sizeof(line), p)) {
+    const char* m = std::strstr(line, " 50% ");
+    if (!m) continue;
+    const double us = std::atof(m + 5);
+    if (us > 0) medians.push_back(us);
+  }
+  pclose(p);
+  return Median(medians);
+}
+
+struct RoundTrip {
+  std::vector<double> blocking_us, spinning_us, trajectory_us, ddsperf_us, listener_us, write_us;
+};
+
+// One command -> state round trip: a suction toggle answered by the echo arm.
+Status SuctionRoundTrip(DdsArmClient& arm, bool on, double* us, double* listener_us = nullptr,
+                        double* write_us = nullptr) {
+  const ArmSnapshot before = arm.Snapshot();
+  const auto t0 = Clock::now();
+  BEHACT_RETURN_IF_ERROR(arm.SendSuction(on));
+  if (write_us) *write_us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  uint64_t v = before.version;
+  for (;;) {
+    v = arm.WaitForUpdate(v, t0 + std::chrono::seconds(1));
+    const ArmSnapshot s = arm.Snapshot();
+    if (s.suction_count > before.suction_count && s.suction_on == on) {
+      if (listener_us) *listener_us = std::chrono::duration<double, std::micro>(s.suction_received - t0).count();
+      break;
+    }
+    if (Clock::now() - t0 > std::chrono::seconds(1)) return UnavailableError("no suction state echo");
+  }
+  *us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  return Status::Ok();
+}
+
+Status TrajectoryRoundTrip(DdsArmClient& arm, double q0, double* us) {
+  JointTrajectory one;
+  one.points.resize(1);
+  one.points[0].position[0] = q0;
+  one.points[0].time_from_start_s = 0.01;
+  const auto t0 = Clock::now();
+  BEHACT_RETURN_IF_ERROR(arm.SendTrajectory(one));
+  uint64_t v = arm.Snapshot().version;
+  for (;;) {
+    v = arm.WaitForUpdate(v, t0 + std::chrono::seconds(1));
+    if (std::abs(arm.Snapshot().position_rad[0] - q0) < 1e-12) break;
+    if (Clock::now() - t0 > std::chrono::seconds(1)) return UnavailableError("no joint state echo");
+  }
+  *us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  return Status::Ok();
+}
+
+// Rounds of [ddsperf ping/pong, bridge round trips], interleaved so that both see the
+// same machine load.
+StatusOr<RoundTrip> RoundTrips(uint32_t domain, int n, int rounds, int ddsperf_s) {
+  int to_child[2];
+  if (pipe(to_child) != 0) return InternalError("pipe failed");
+  const pid_t child = fork();
+  if (child == 0) {
+    dup2(to_child[0], STDIN_FILENO);
+    close(to_child[1]);
+    char exe[4096];
+    const ssize_t len = readlink("/proc/self/exe", exe, sizeof(exe) - 1);
+    if (len <= 0) _exit(127);
+    exe[len] = '\0';
+    const std::string dom = std::to_string(domain);
+    execl(exe, exe, "--echo-arm", dom.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  close(to_child[0]);
+  RoundTrip rt;
+  {
+    DdsArmClientOptions o;
+    o.domain_id = domain;
+    o.joint_names = JointNames();
+    auto client = DdsArmClient::Create(o);
+    if (!client.ok()) return client.status();
+    DdsArmClient& arm = **client;
+    if (!arm.WaitForCommandSubscribers(std::chrono::seconds(10))) return UnavailableError("echo arm never matched");
+    bool on = false;
+    double us;
+    // Warm up until the echo arm's writers have matched our readers as well.
+    for (int i = 0; i < 300; ++i) {
+      if (!SuctionRoundTrip(arm, on = !on, &us).ok() && i > 200) return UnavailableError("no suction state echo");
+    }
+    const int per_round = std::max(1, n / rounds);
+    for (int r = 0; r < rounds; ++r) {
+      rt.ddsperf_us.push_back(DdsperfMedianUs(domain + 1, ddsperf_s));
+      for (int spin = 0; spin < 2; ++spin) {
+        arm.set_wait_spin_us(spin ? 500 : 0);
+        for (int i = 0; i < per_round; ++i) {
+          double in_listener = 0, in_write = 0;
+          BEHACT_RETURN_IF_ERROR(SuctionRoundTrip(arm, on = !on, &us, &in_listener, &in_write));
+          (spin ? rt.spinning_us : rt.blocking_us).push_back(us);
+          if (!spin) {
+            rt.listener_us.push_back(in_listener);
+            rt.write_us.push_back(in_write);
+          }
+          if (!spin && i % 10 == 0) {
+            BEHACT_RETURN_IF_ERROR(TrajectoryRoundTrip(arm, 0.001 * (i + 1), &us));
+            rt.trajectory_us.push_back(us);
+          }
+        }
+      }
+      arm.set_wait_spin_us(0);
+    }
+  }
+  close(to_child[1]);
+  int status = 0;
+  waitpid(child, &status, 0);
+  return rt;
+}
+
+std::string ToString(const JointVector& q) {
+  std::string out;
+  for (int j = 0; j < kArmDof; ++j) out += std::to_string(q[j]) + " ";
+  return out;
+}
+
+struct PlanningFigures {
+  std::vector<double> all_ms, colliding_ms, wall_ms;
+  int failures = 0, wall_failures = 0;
+};
+
+StatusOr<PlanningFigures> PlanningBench(int pairs) {
+  BEHACT_ASSIGN_OR_RETURN(const CellConfig cell, LoadCellConfig(DefaultCellConfigPath()));
+  BEHACT_ASSIGN_OR_RETURN(const ArmModel model, ArmModel::FromUrdfFile(cell.urdf_path, cell.base_link, cell.tool_link));
+  CollisionOptions co;
+  co.table_height_m = cell.table_height_m;
+  CollisionChecker checker(&model, co);
+  PlannerOptions po;
+  po.planning_time_s = 1.0;
+  MotionPlanner planner(&checker, po);
+  IkSolver ik(&model);
+  std::mt19937 rng(1234);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  // A random reachable top-down tool pose in the workspace, solved near `seed` (as the
+  // bridge's Execute solves near the current joints).
+  const auto random_config_in = [&](const JointVector& seed, const CollisionChecker& chk, Eigen::Vector3d lo,
+                                    Eigen::Vector3d hi) -> JointVector {
+    for (;;) {
+      const Eigen::Vector3d p(lo.x() + u01(rng) * (hi.x() - lo.x()), lo.y() + u01(rng) * (hi.y() - lo.y()),
+                              lo.z() + u01(rng) * (hi.z() - lo.z()));
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.linear() = (Eigen::AngleAxisd(u01(rng) * M_PI - M_PI / 2, Eigen::Vector3d::UnitZ()) *
+                    Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))
+                       .toRotationMatrix();
+      T.translation() = p;
+      IkOptions o;
+      o.solutions_to_compare = 4;
+      auto r = ik.Solve(T, seed, o);
+      if (r.ok() && chk.IsValid(r->q)) return r->q;
+    }
+  };
+  const auto random_config = [&](const JointVector& seed) {
+    return random_config_in(seed, checker, cell.bounds.min_m, cell.bounds.max_m);
+  };
+  JointVector home;
+  home << -M_PI / 2, -1.0, 1.5, -M_PI / 2, -M_PI / 2, 0;  // elbow up, as the arm works
+  home = random_config(home);
+  PlanningFigures f;
+  for (int i = 0; i < pairs; ++i) {
+    const JointVector a = random_config(home), b = random_config(a);
+    const bool straight_free = checker.IsSegmentValid(a, b, po.check_resolution_rad);
+    auto plan = planner.PlanWithOmpl(a, b, "RRTConnect");
+    if (!plan.ok()) {
+      if (f.failures < 3) {
+        std::string ra, rb;
+        std::fprintf(stderr, "planning failure (straight free %d, start ok %d, goal ok %d): %s\n  a=%s\n  b=%s\n",
+                     straight_free, checker.IsValid(a, &ra), checker.IsValid(b, &rb), plan.status().ToString().c_str(),
+                     ToString(a).c_str(), ToString(b).c_str());
+      }
+      ++f.failures;
+      continue;
+    }
+    f.all_ms.push_back(plan->planning_ms);
+    if (!straight_free) f.colliding_ms.push_back(plan->planning_ms);
+  }
+  // Harder: a wall across the middle of the table (6 cm x 50 cm x 20 cm); low poses on
+  // either side, kept only when the straight joint motion hits the wall or the table.
+  CollisionOptions wall = co;
+  wall.obstacles.push_back({"wall", Eigen::Vector3d(0.0, -0.5, 0.1), Eigen::Vector3d(0.06, 0.5, 0.2)});
+  CollisionChecker wall_checker(&model, wall);
+  MotionPlanner wall_planner(&wall_checker, po);
+  const Eigen::Vector3d left_lo(-0.3, -0.7, 0.02), left_hi(-0.15, -0.3, 0.12);
+  const Eigen::Vector3d right_lo(0.15, -0.7, 0.02), right_hi(0.3, -0.3, 0.12);
+  for (int i = 0, tries = 0; i < pairs / 2 && tries < pairs * 20; ++tries) {
+    const JointVector a = random_config_in(home, wall_checker, left_lo, left_hi);
+    const JointVector b = random_config_in(a, wall_checker, right_lo, right_hi);
+    if (wall_checker.IsSegmentValid(a, b, po.check_resolution_rad)) continue;
+    ++i;
+    auto plan = wall_planner.PlanWithOmpl(a, b, "RRTConnect");
+    if (!plan.ok()) {
+      ++f.wall_failures;
+      continue;
+    }
+    f.wall_ms.push_back(plan->planning_ms);
+  }
+  return f;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc == 3 && !std::strcmp(argv[1], "--echo-arm")) return EchoArmMain(static_cast<uint32_t>(std::atoi(argv[2])));
+  int round_trips = 6000, plans = 200, ddsperf_s = 3;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    if (!std::strcmp(argv[i], "--round-trips")) round_trips = std::max(10, std::atoi(argv[i + 1]));
+    else if (!std::strcmp(argv[i], "--plans")) plans = std::max(1, std::atoi(argv[i + 1]));
+    else if (!std::strcmp(argv[i], "--ddsperf-s")) ddsperf_s = std::max(2, std::atoi(argv[i + 1]));
+    else {
+      std::fprintf(stderr, "usage: bench_bridge [--round-trips N] [--plans N] [--ddsperf-s S]\n");
+      return 2;
+    }
+  }
+  const uint32_t domain = 200 + static_cast<uint32_t>(getpid() % 30);
+  auto rt = RoundTrips(domain, round_trips, 3, ddsperf_s);
+  if (!rt.ok()) {
+    std::fprintf(stderr, "bench_bridge: round trip: %s\n", rt.status().ToString().c_str());
+    return 1;
+  }
+  const double ddsperf_us = Median(rt->ddsperf_us);
+  const double bridge_us = Median(rt->blocking_us);
+  const double spin_us = Median(rt->spinning_us);
+  auto planning = PlanningBench(plans);
+  if (!planning.ok()) {
+    std::fprintf(stderr, "bench_bridge: planning: %s\n", planning.status().ToString().c_str());
+    return 1;
+  }
+  std::printf("round trip over DDS, loopback, 3 interleaved rounds: suction command -> suction state through "
+              "DdsArmClient, %zu samples: median %.1f us (p99 %.1f us); with a 500 us spin before sleeping: median "
+              "%.1f us (p99 %.1f us); trajectory -> joint state median %.1f us\n",
+              rt->blocking_us.size(), bridge_us, Percentile(rt->blocking_us, 0.99), spin_us,
+              Percentile(rt->spinning_us, 0.99), Median(rt->trajectory_us));
+  std::printf("of which the command's write call: median %.1f us\n", Median(rt->write_us));
+  std::printf("of which command -> state arrival in the client's DDS listener: median %.1f us\n",
+              Median(rt->listener_us));
+  std::printf("ddsperf ping/pong (12-byte samples, %d s per round) per-round medians:", ddsperf_s);
+  for (double d : rt->ddsperf_us) std::printf(" %.1f", d);
+  std::printf(" us\n");
+  std::printf("OMPL RRTConnect (+ simplification), %zu table-top motions: median %.2f ms, p90 %.2f ms, failures %d; "
+              "%zu whose straight joint motion collides: median %.2f ms\n",
+              planning->all_ms.size(), Median(planning->all_ms), Percentile(planning->all_ms, 0.9),
+              planning->failures, planning->colliding_ms.size(), Median(planning->colliding_ms));
+  std::printf("OMPL RRTConnect over a 20 cm wall across the table, %zu motions whose straight joint motion collides: "
+              "median %.2f ms, p90 %.2f ms, failures %d\n",
+              planning->wall_ms.size(), Median(planning->wall_ms), Percentile(planning->wall_ms, 0.9),
+              planning->wall_failures);
+  std::printf("ddsperf_ping_median_us=%.1f\n", ddsperf_us);
+  std::printf("bridge_round_trip_median_us=%.1f\n", bridge_us);
+  std::printf("bridge_round_trip_spinning_median_us=%.1f\n", spin_us);
+  if (ddsperf_us > 0) {
+    std::printf("round_trip_ratio=%.2f (bar <= 2)\n", bridge_us / ddsperf_us);
+    std::printf("round_trip_ratio_spinning=%.2f\n", spin_us / ddsperf_us);
+  }
+  else std::printf("round_trip_ratio=n/a (ddsperf not available)\n");
+  std::printf("planning_median_ms=%.2f (bar <= 50)\n", Median(planning->all_ms));
+  return 0;
+}

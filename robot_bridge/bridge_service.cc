@@ -1,0 +1,106 @@
+#include "robot_bridge/bridge_service.h"
+
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include "services/common/log.h"
+#include "services/wire/wire.h"
+
+namespace behact::bridge {
+namespace {
+
+CallControl ControlOf(grpc::ServerContext* context) {
+  CallControl c;
+  const auto deadline = context->deadline();
+  if (deadline != std::chrono::system_clock::time_point::max()) {
+    c.deadline = std::chrono::steady_clock::now() + (deadline - std::chrono::system_clock::now());
+  }
+  c.cancelled = [context] { return context->IsCancelled(); };
+  return c;
+}
+
+}  // namespace
+
+grpc::Status RobotBridgeService::Observe(grpc::ServerContext* context, const v1::ObserveRequest* request,
+                                         v1::ObserveResponse* response) {
+  StatusOr<ObserveResult> r = executor_->Observe(request->min_stamp_ns(), ControlOf(context));
+  if (!r.ok()) return wire::ToGrpc(r.status());
+  wire::ToProto(r->observation, response->mutable_observation());
+  *response->mutable_tool_pose() = wire::ToProto(r->tool_pose);
+  return grpc::Status::OK;
+}
+
+grpc::Status RobotBridgeService::Execute(grpc::ServerContext* context, const v1::ExecuteRequest* request,
+                                         v1::ExecuteResponse* response) {
+  ExecuteCommand cmd;
+  cmd.speed_scale = request->speed_scale();
+  cmd.planner = request->planner();
+  cmd.suction_on = request->suction_on();
+  switch (request->target_case()) {
+    case v1::ExecuteRequest::kAction:
+      cmd.action = wire::FromProto(request->action());
+      break;
+    case v1::ExecuteRequest::kToolPose: {
+      StatusOr<Eigen::Isometry3d> pose = wire::FromProto(request->tool_pose());
+      if (!pose.ok()) return wire::ToGrpc(pose.status());
+      cmd.tool_pose = *pose;
+      break;
+    }
+    default:
+      return wire::ToGrpc(InvalidArgumentError("ExecuteRequest needs an action or a tool_pose"));
+  }
+  StatusOr<ExecuteOutcome> r = executor_->Execute(cmd, ControlOf(context));
+  if (!r.ok()) {
+    log::Warn("bridge.execute_failed", {{"code", std::string(StatusCodeName(r.status().code()))},
+                                        {"message", r.status().message()}});
+    return wire::ToGrpc(r.status());
+  }
+  *response->mutable_target_pose() = wire::ToProto(r->target_pose);
+  *response->mutable_reached_pose() = wire::ToProto(r->reached_pose);
+  response->set_position_error_m(r->position_error_m);
+  response->set_orientation_error_rad(r->orientation_error_rad);
+  response->set_suction_on(r->suction_on);
+  response->set_holding(r->holding);
+  response->set_waypoints(r->waypoints);
+  v1::ExecuteTimings* t = response->mutable_timings();
+  t->set_ik_ms(r->ik_ms);
+  t->set_planning_ms(r->planning_ms);
+  t->set_motion_ms(r->motion_ms);
+  t->set_total_ms(r->total_ms);
+  log::Info("bridge.execute", {{"planner", r->planner},
+                               {"position_error_m", r->position_error_m},
+                               {"holding", r->holding},
+                               {"total_ms", r->total_ms}});
+  return grpc::Status::OK;
+}
+
+grpc::Status RobotBridgeService::Stop(grpc::ServerContext*, const v1::StopRequest*, v1::StopResponse* response) {
+  response->set_was_moving(executor_->Stop());
+  return grpc::Status::OK;
+}
+
+grpc::Status RobotBridgeService::GetCellInfo(grpc::ServerContext*, const v1::GetCellInfoRequest*,
+                                             v1::CellInfo* response) {
+  const CellConfig& cell = executor_->cell();
+  *response->mutable_grid() = wire::ToProto(cell.grid(), cell.rotation_resolution_deg);
+  for (const std::string& n : executor_->model().joint_names()) response->add_joint_names(n);
+  for (const CameraConfig& c : cell.cameras) response->add_camera_names(c.name);
+  return grpc::Status::OK;
+}
+
+StatusOr<std::unique_ptr<grpc::Server>> StartBridgeServer(RobotBridgeService* service, const std::string& listen,
+                                                          int* bound_port) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), bound_port);
+  builder.RegisterService(service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || *bound_port == 0) return UnavailableError("cannot listen on " + listen);
+  if (auto* health = server->GetHealthCheckService()) {
+    health->SetServingStatus(true);
+    health->SetServingStatus(v1::RobotBridge::service_full_name(), true);
+  }
+  return server;
+}
+
+}  // namespace behact::bridge

@@ -1,0 +1,97 @@
+#include "services/actor/actor_config.h"
+
+#include "services/common/config.h"
+
+namespace behact::actor {
+
+Status ActorConfig::Validate() const {
+  auto bad = [&](const std::string& m) { return InvalidArgumentError("actor preset '" + name + "': " + m); };
+  if (grid_dims < 2 || patch < 1 || grid_dims % patch != 0) return bad("patch must divide grid_dims");
+  if (stem_channels < 1 || patch_dim < 1 || proprio_dim < 1 || num_latents < 1 || latent_dim < 1 || depth < 0 ||
+      heads < 1 || up_channels < 1 || head_hidden < 1) {
+    return bad("network sizes must be positive");
+  }
+  if (latent_dim % heads != 0) return bad("latent_dim must be a multiple of heads");
+  if (text.type != "token" && text.type != "torchscript") return bad("text_encoder.type must be token or torchscript");
+  if (text.type == "torchscript" && text.path.empty()) return bad("text_encoder.path is required for torchscript");
+  if (text.tokens < 1 || text.dim < 1) return bad("text_encoder tokens/dim must be positive");
+  if (text.unknown_words != "error" && text.unknown_words != "unk") return bad("text_encoder.unknown_words: error|unk");
+  if (training.batch_size < 1 || training.steps < 0 || !(training.learning_rate > 0)) return bad("bad training values");
+  return Status::Ok();
+}
+
+nlohmann::json ActorConfig::ToJson() const {
+  return {{"name", name},
+          {"grid_dims", grid_dims},
+          {"patch", patch},
+          {"stem_channels", stem_channels},
+          {"patch_dim", patch_dim},
+          {"proprio_dim", proprio_dim},
+          {"num_latents", num_latents},
+          {"latent_dim", latent_dim},
+          {"depth", depth},
+          {"heads", heads},
+          {"up_channels", up_channels},
+          {"head_hidden", head_hidden},
+          {"use_language", use_language},
+          {"text_encoder",
+           {{"type", text.type}, {"path", text.path}, {"tokens", text.tokens}, {"dim", text.dim},
+            {"unknown_words", text.unknown_words}}},
+          {"training",
+           {{"steps", training.steps},
+            {"batch_size", training.batch_size},
+            {"learning_rate", training.learning_rate},
+            {"weight_decay", training.weight_decay},
+            {"validate_every", training.validate_every},
+            {"checkpoint_every", training.checkpoint_every},
+            {"augment", training.augment},
+            {"augment_translation_fraction", training.augment_translation_fraction},
+            {"augment_yaw_deg", training.augment_yaw_deg},
+            {"val_fraction", training.val_fraction}}}};
+}
+
+StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::string& source) {
+  ConfigReader r(j, source);
+  ActorConfig c;
+  Status e;
+  c.name = r.GetStringOr("name", c.name, &e);
+  c.grid_dims = r.GetIntOr("grid_dims", c.grid_dims, &e);
+  c.patch = r.GetIntOr("patch", c.patch, &e);
+  c.stem_channels = r.GetIntOr("stem_channels", c.stem_channels, &e);
+  c.patch_dim = r.GetIntOr("patch_dim", c.patch_dim, &e);
+  c.proprio_dim = r.GetIntOr("proprio_dim", c.proprio_dim, &e);
+  c.num_latents = r.GetIntOr("num_latents", c.num_latents, &e);
+  c.latent_dim = r.GetIntOr("latent_dim", c.latent_dim, &e);
+  c.depth = r.GetIntOr("depth", c.depth, &e);
+  c.heads = r.GetIntOr("heads", c.heads, &e);
+  c.up_channels = r.GetIntOr("up_channels", c.up_channels, &e);
+  c.head_hidden = r.GetIntOr("head_hidden", c.head_hidden, &e);
+  c.use_language = r.GetBoolOr("use_language", c.use_language, &e);
+  c.text.type = r.GetStringOr("text_encoder.type", c.text.type, &e);
+  c.text.path = r.GetStringOr("text_encoder.path", c.text.path, &e);
+  c.text.tokens = r.GetIntOr("text_encoder.tokens", c.text.tokens, &e);
+  c.text.dim = r.GetIntOr("text_encoder.dim", c.text.dim, &e);
+  c.text.unknown_words = r.GetStringOr("text_encoder.unknown_words", c.text.unknown_words, &e);
+  auto& t = c.training;
+  t.steps = r.GetIntOr("training.steps", t.steps, &e);
+  t.batch_size = r.GetIntOr("training.batch_size", t.batch_size, &e);
+  t.learning_rate = r.GetDoubleOr("training.learning_rate", t.learning_rate, &e);
+  t.weight_decay = r.GetDoubleOr("training.weight_decay", t.weight_decay, &e);
+  t.validate_every = r.GetIntOr("training.validate_every", t.validate_every, &e);
+  t.checkpoint_every = r.GetIntOr("training.checkpoint_every", t.checkpoint_every, &e);
+  t.augment = r.GetBoolOr("training.augment", t.augment, &e);
+  t.augment_translation_fraction = r.GetDoubleOr("training.augment_translation_fraction", t.augment_translation_fraction, &e);
+  t.augment_yaw_deg = r.GetDoubleOr("training.augment_yaw_deg", t.augment_yaw_deg, &e);
+  t.val_fraction = r.GetDoubleOr("training.val_fraction", t.val_fraction, &e);
+  if (!e.ok()) return e;
+  BEHACT_RETURN_IF_ERROR(c.Validate());
+  return c;
+}
+
+StatusOr<ActorConfig> LoadActorConfig(const std::string& path) {
+  const std::string resolved = ResolveProjectPath(path);
+  BEHACT_ASSIGN_OR_RETURN(nlohmann::json j, LoadJsonFile(resolved));
+  return ActorConfigFromJson(j, path);
+}
+
+}  // namespace behact::actor

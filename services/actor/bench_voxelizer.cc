@@ -1,0 +1,121 @@
+// bench_voxelizer: the same point cloud (every valid-depth pixel of a 128x128 and of a 640x480
+// frame of a synthetic scene, as pcl::PointXYZRGB, base frame) through our single-pass voxelizer
+// and through PCL, onto the 100^3 cell grid. Ours crops to the bounds, bins and averages xyz and
+// rgb in one pass; PCL's equivalent is CropBox(bounds) then VoxelGrid(leaf = one voxel,
+// downsample all data). Also printed: VoxelGrid alone on the pre-cropped cloud, and VoxelGrid
+// alone on the uncropped cloud.
+// Last line: voxelizer_speedup_vs_pcl=<the smaller of the two frame sizes' ratios vs CropBox+VoxelGrid>.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <vector>
+
+#include <pcl/filters/crop_box.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include "services/actor/synthetic_scene.h"
+#include "services/actor/voxelizer.h"
+#include "services/common/config.h"
+
+using namespace behact;
+using namespace behact::actor;
+using Clock = std::chrono::steady_clock;
+
+template <typename F>
+double MedianMs(F&& f, int reps) {
+  std::vector<double> t;
+  for (int i = 0; i < reps; ++i) {
+    const auto t0 = Clock::now();
+    f();
+    t.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+  }
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
+int main() {
+  auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+  if (!cell.ok()) {
+    std::fprintf(stderr, "%s\n", cell.status().ToString().c_str());
+    return 1;
+  }
+  const VoxelGrid grid(cell->bounds, 100);
+  Voxelizer vox(grid);
+  double worst = 1e9;
+  const int sizes[2][2] = {{128, 128}, {640, 480}};
+  for (const auto& wh : sizes) {
+    SyntheticOptions so;
+    so.width = wh[0];
+    so.height = wh[1];
+    so.floor_height_m = 0.02;  // inside the bounds (z from 0.005), like a tabletop in PerAct's bounds
+    std::vector<Eigen::Vector3d> tops;
+    const Observation obs = RenderSyntheticScene(*cell, so, 42, &tops);
+    const RgbdFrame& f = obs.frames[0];
+    PointCloud all;
+    if (!BackProject(f, nullptr, &all).ok()) return 1;
+    pcl::PointCloud<pcl::PointXYZRGB>::Ptr raw(new pcl::PointCloud<pcl::PointXYZRGB>);
+    raw->resize(all.size());
+    for (size_t i = 0; i < all.size(); ++i) {
+      auto& p = (*raw)[i];
+      p.x = all.xyz[3 * i], p.y = all.xyz[3 * i + 1], p.z = all.xyz[3 * i + 2];
+      p.r = all.rgb[3 * i], p.g = all.rgb[3 * i + 1], p.b = all.rgb[3 * i + 2];
+    }
+    pcl::PointCloud<pcl::PointXYZRGB>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZRGB>);
+    pcl::CropBox<pcl::PointXYZRGB> crop;
+    crop.setMin(Eigen::Vector4f(float(grid.bounds().min_m.x()), float(grid.bounds().min_m.y()),
+                                float(grid.bounds().min_m.z()), 1.f));
+    crop.setMax(Eigen::Vector4f(float(grid.bounds().max_m.x()), float(grid.bounds().max_m.y()),
+                                float(grid.bounds().max_m.z()), 1.f));
+    crop.setInputCloud(raw);
+    crop.filter(*cloud);
+
+    auto view_of = [](const pcl::PointCloud<pcl::PointXYZRGB>& c) {
+      PointView v;
+      v.x = &c[0].x, v.y = &c[0].y, v.z = &c[0].z;
+      v.r = &c[0].r, v.g = &c[0].g, v.b = &c[0].b;
+      v.stride_bytes = sizeof(pcl::PointXYZRGB);
+      v.count = c.size();
+      return v;
+    };
+    const PointView raw_view = view_of(*raw);
+    SparseVoxels sparse;
+    size_t ours_voxels = 0;
+    const int reps = wh[0] > 200 ? 31 : 201;
+    const double ours = MedianMs([&] { vox.Voxelize(raw_view, &sparse); ours_voxels = sparse.size(); }, reps);
+
+    const Eigen::Vector3d leaf = grid.voxel_size_m();
+    pcl::PointCloud<pcl::PointXYZRGB>::Ptr cropped(new pcl::PointCloud<pcl::PointXYZRGB>);
+    pcl::PointCloud<pcl::PointXYZRGB> out;
+    pcl::VoxelGrid<pcl::PointXYZRGB> vg;
+    vg.setLeafSize(float(leaf.x()), float(leaf.y()), float(leaf.z()));
+    vg.setDownsampleAllData(true);
+    const double pcl_ms = MedianMs([&] {
+      crop.setInputCloud(raw);
+      crop.filter(*cropped);
+      vg.setInputCloud(cropped);
+      vg.filter(out);
+    }, reps);
+    const size_t pcl_voxels = out.size();
+    vg.setInputCloud(cloud);
+    const double vg_cropped_ms = MedianMs([&] { vg.filter(out); }, reps);
+    vg.setInputCloud(raw);
+    const double vg_raw_ms = MedianMs([&] { vg.filter(out); }, reps);
+
+    // For reference: the full path from the RGB-D frame (back-projection + crop in the same pass)
+    // to the dense 100^3 x 10 feature grid the network takes.
+    std::vector<float> dense(size_t(grid.num_voxels()) * kVoxelFeatures);
+    const double frame_ms = MedianMs([&] { (void)vox.VoxelizeFrames(obs.frames, dense.data()); }, std::max(5, reps / 5));
+
+    const double speedup = pcl_ms / ours;
+    worst = std::min(worst, speedup);
+    std::printf("frame %dx%d: %zu valid points, %zu in bounds -> ours %zu voxels %.4f ms | pcl CropBox+VoxelGrid "
+                "%zu voxels %.4f ms | speedup %.2fx | (VoxelGrid alone: pre-cropped %.4f ms = %.2fx, uncropped %.4f ms "
+                "= %.2fx) | ours frame->dense 100^3x10 features %.2f ms\n",
+                wh[0], wh[1], raw->size(), cloud->size(), ours_voxels, ours, pcl_voxels, pcl_ms, speedup, vg_cropped_ms,
+                vg_cropped_ms / ours, vg_raw_ms, vg_raw_ms / ours, frame_ms);
+  }
+  std::printf("voxelizer_speedup_vs_pcl=%.2f\n", worst);
+  return 0;
+}

@@ -1,0 +1,217 @@
+#include "services/actor/dataset.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "services/common/config.h"
+
+namespace behact::actor {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+StatusOr<Eigen::Isometry3d> PoseFromJson(const json& j, const std::string& where) {
+  try {
+    const auto& p = j.at("position_m");
+    const auto& q = j.at("orientation_xyzw");
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.translation() = Eigen::Vector3d(p.at(0).get<double>(), p.at(1).get<double>(), p.at(2).get<double>());
+    Eigen::Quaterniond quat(q.at(3).get<double>(), q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>());
+    if (!(quat.norm() > 1e-6) || !T.translation().allFinite()) return InvalidArgumentError(where + ": invalid pose");
+    T.linear() = quat.normalized().toRotationMatrix();
+    return T;
+  } catch (const std::exception& e) {
+    return InvalidArgumentError(where + ": invalid pose: " + e.what());
+  }
+}
+
+json PoseToJson(const Eigen::Isometry3d& T) {
+  const Eigen::Quaterniond q(T.linear());
+  const Eigen::Vector3d t = T.translation();
+  return {{"position_m", {t.x(), t.y(), t.z()}}, {"orientation_xyzw", {q.x(), q.y(), q.z(), q.w()}}};
+}
+
+StatusOr<RgbdFrame> LoadFrame(const fs::path& ep, const json& f, const std::string& where) {
+  RgbdFrame frame;
+  try {
+    frame.camera_name = f.value("camera", "");
+    const auto& in = f.at("intrinsics");
+    frame.intrinsics.width = in.at("width").get<int>();
+    frame.intrinsics.height = in.at("height").get<int>();
+    frame.intrinsics.fx = in.at("fx").get<double>();
+    frame.intrinsics.fy = in.at("fy").get<double>();
+    frame.intrinsics.cx = in.at("cx").get<double>();
+    frame.intrinsics.cy = in.at("cy").get<double>();
+    BEHACT_ASSIGN_OR_RETURN(frame.T_base_camera, PoseFromJson(f.at("base_from_camera"), where));
+    const double scale = f.value("depth_scale_m", 0.001);
+    const fs::path color_path = ep / f.at("color").get<std::string>();
+    const fs::path depth_path = ep / f.at("depth").get<std::string>();
+    cv::Mat bgr = cv::imread(color_path.string(), cv::IMREAD_COLOR);
+    if (bgr.empty()) return NotFoundError(where + ": cannot read " + color_path.string());
+    cv::Mat depth = cv::imread(depth_path.string(), cv::IMREAD_UNCHANGED);
+    if (depth.empty()) return NotFoundError(where + ": cannot read " + depth_path.string());
+    const int w = frame.intrinsics.width, h = frame.intrinsics.height;
+    if (bgr.cols != w || bgr.rows != h || depth.cols != w || depth.rows != h) {
+      return InvalidArgumentError(where + ": image size does not match the intrinsics");
+    }
+    if (depth.type() != CV_16UC1) return InvalidArgumentError(where + ": depth must be a 16-bit single-channel PNG");
+    cv::Mat rgb;
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+    frame.rgb.assign(rgb.data, rgb.data + size_t(w) * h * 3);
+    frame.depth_m.resize(size_t(w) * h);
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u) frame.depth_m[size_t(v) * w + u] = float(depth.at<uint16_t>(v, u) * scale);
+  } catch (const std::exception& e) {
+    return InvalidArgumentError(where + ": " + e.what());
+  }
+  return frame;
+}
+
+Status WriteTextAtomically(const fs::path& path, const std::string& text) {
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return InternalError("cannot write " + tmp.string());
+    out << text;
+    if (!out) return InternalError("write failed: " + tmp.string());
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) return InternalError("rename failed: " + path.string() + ": " + ec.message());
+  return Status::Ok();
+}
+
+}  // namespace
+
+StatusOr<Episode> LoadEpisode(const std::string& episode_dir) {
+  const fs::path ep(episode_dir);
+  const std::string file = (ep / "episode.json").string();
+  BEHACT_ASSIGN_OR_RETURN(json j, LoadJsonFile(file));
+  Episode e;
+  e.name = ep.filename().string();
+  try {
+    e.variation = j.value("variation", "");
+    e.task_family = j.value("task_family", "");
+    e.command = j.value("command", "");
+    e.seed = j.value("seed", int64_t{0});
+    e.seen = j.value("seen", true);
+    e.success = j.value("success", true);
+    for (const json& k : j.at("keyframes")) {
+      Keyframe kf;
+      kf.index = k.value("index", int(e.keyframes.size()));
+      kf.behavior = k.at("behavior").get<std::string>();
+      const std::string where = file + ": keyframe " + std::to_string(kf.index);
+      const json& o = k.at("observation");
+      kf.observation.suction_on = o.value("suction_on", false);
+      if (o.contains("joint_positions_rad")) kf.observation.joint_positions_rad = o["joint_positions_rad"].get<std::vector<double>>();
+      for (const json& f : o.at("frames")) {
+        BEHACT_ASSIGN_OR_RETURN(RgbdFrame frame, LoadFrame(ep, f, where));
+        kf.observation.frames.push_back(std::move(frame));
+      }
+      const json& a = k.at("action");
+      if (a.contains("voxel")) {
+        const auto v = a["voxel"].get<std::vector<int>>();
+        if (v.size() == 3) kf.action.voxel = Eigen::Vector3i(v[0], v[1], v[2]);
+      }
+      if (a.contains("rotation_bins")) {
+        const auto r = a["rotation_bins"].get<std::vector<int>>();
+        if (r.size() == 3) kf.action.rotation_bins = Eigen::Vector3i(r[0], r[1], r[2]);
+      }
+      kf.action.suction_on = a.value("suction_on", false);
+      kf.target.suction_on = kf.action.suction_on;
+      BEHACT_ASSIGN_OR_RETURN(kf.target.T_base_tool, PoseFromJson(a.at("tool_pose"), where + ": tool_pose"));
+      e.keyframes.push_back(std::move(kf));
+    }
+  } catch (const std::exception& ex) {
+    return InvalidArgumentError(file + ": " + ex.what());
+  }
+  return e;
+}
+
+StatusOr<std::vector<Episode>> LoadDataset(const std::string& dir) {
+  const std::string index = (fs::path(dir) / "index.json").string();
+  BEHACT_ASSIGN_OR_RETURN(json j, LoadJsonFile(index));
+  if (j.value("format", "") != "behact-demos/1") return InvalidArgumentError(index + ": format must be behact-demos/1");
+  std::vector<Episode> out;
+  try {
+    for (const json& name : j.at("episodes")) {
+      BEHACT_ASSIGN_OR_RETURN(Episode e, LoadEpisode((fs::path(dir) / name.get<std::string>()).string()));
+      out.push_back(std::move(e));
+    }
+  } catch (const std::exception& ex) {
+    return InvalidArgumentError(index + ": " + ex.what());
+  }
+  return out;
+}
+
+Status WriteEpisode(const std::string& dir, const Episode& e) {
+  const fs::path ep = fs::path(dir) / e.name;
+  std::error_code ec;
+  fs::create_directories(ep, ec);
+  if (ec) return InternalError("cannot create " + ep.string() + ": " + ec.message());
+  json kfs = json::array();
+  for (size_t n = 0; n < e.keyframes.size(); ++n) {
+    const Keyframe& k = e.keyframes[n];
+    char prefix[32];
+    std::snprintf(prefix, sizeof(prefix), "kf%02zu", n);
+    json frames = json::array();
+    for (const RgbdFrame& f : k.observation.frames) {
+      const int w = f.intrinsics.width, h = f.intrinsics.height;
+      if (f.rgb.size() != size_t(w) * h * 3 || f.depth_m.size() != size_t(w) * h) {
+        return InvalidArgumentError("frame size does not match its intrinsics");
+      }
+      const std::string color = std::string(prefix) + "_" + f.camera_name + "_color.png";
+      const std::string depth = std::string(prefix) + "_" + f.camera_name + "_depth.png";
+      cv::Mat rgb(h, w, CV_8UC3, const_cast<uint8_t*>(f.rgb.data())), bgr;
+      cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+      cv::Mat d(h, w, CV_16UC1);
+      for (int v = 0; v < h; ++v)
+        for (int u = 0; u < w; ++u) {
+          const float z = f.depth_m[size_t(v) * w + u];
+          d.at<uint16_t>(v, u) = (std::isfinite(z) && z > 0) ? uint16_t(std::min(65535.0, std::round(z * 1000.0))) : 0;
+        }
+      if (!cv::imwrite((ep / color).string(), bgr) || !cv::imwrite((ep / depth).string(), d)) {
+        return InternalError("cannot write images under " + ep.string());
+      }
+      frames.push_back({{"camera", f.camera_name},
+                        {"color", color},
+                        {"depth", depth},
+                        {"depth_scale_m", 0.001},
+                        {"intrinsics",
+                         {{"width", w}, {"height", h}, {"fx", f.intrinsics.fx}, {"fy", f.intrinsics.fy},
+                          {"cx", f.intrinsics.cx}, {"cy", f.intrinsics.cy}}},
+                        {"base_from_camera", PoseToJson(f.T_base_camera)}});
+    }
+    const auto& a = k.action;
+    kfs.push_back({{"index", k.index},
+                   {"behavior", k.behavior},
+                   {"observation",
+                    {{"suction_on", k.observation.suction_on},
+                     {"joint_positions_rad", k.observation.joint_positions_rad},
+                     {"frames", frames}}},
+                   {"action",
+                    {{"voxel", {a.voxel.x(), a.voxel.y(), a.voxel.z()}},
+                     {"rotation_bins", {a.rotation_bins.x(), a.rotation_bins.y(), a.rotation_bins.z()}},
+                     {"suction_on", a.suction_on},
+                     {"tool_pose", PoseToJson(k.target.T_base_tool)}}}});
+  }
+  json j = {{"variation", e.variation}, {"task_family", e.task_family}, {"command", e.command}, {"seed", e.seed},
+            {"seen", e.seen}, {"success", e.success}, {"keyframes", kfs}};
+  return WriteTextAtomically(ep / "episode.json", j.dump(1));
+}
+
+Status WriteIndex(const std::string& dir, const std::vector<std::string>& names) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  json j = {{"format", "behact-demos/1"}, {"episodes", names}};
+  return WriteTextAtomically(fs::path(dir) / "index.json", j.dump(1));
+}
+
+}  // namespace behact::actor

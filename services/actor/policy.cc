@@ -1,0 +1,592 @@
+// The actor's network, text encoders, checkpoints and batched prediction (LibTorch).
+#include <fcntl.h>
+#include <malloc.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <algorithm>
+#include <set>
+#include <sstream>
+
+#include "services/actor/model_internal.h"
+#include "services/common/config.h"
+
+extern "C" void openblas_set_num_threads(int) __attribute__((weak));
+
+namespace behact::actor {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double MsSince(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+
+constexpr char kMagic[] = "BEHACT-ACTOR-CKPT/1\n";
+
+uint64_t Fnv1a(const std::string& s, uint64_t h = 1469598103934665603ull) {
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
+void PutU64(std::string* out, uint64_t v) {
+  for (int i = 0; i < 8; ++i) out->push_back(char((v >> (8 * i)) & 0xff));
+}
+bool GetU64(const std::string& s, size_t* pos, uint64_t* v) {
+  if (*pos + 8 > s.size()) return false;
+  *v = 0;
+  for (int i = 0; i < 8; ++i) *v |= uint64_t(static_cast<unsigned char>(s[*pos + i])) << (8 * i);
+  *pos += 8;
+  return true;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- text encoders
+
+TokenTextEncoder::TokenTextEncoder(std::vector<std::string> vocab, int tokens, int dim, bool closed)
+    : vocab_(std::move(vocab)), tokens_(tokens), dim_(dim), closed_(closed) {
+  for (size_t i = 0; i < vocab_.size(); ++i) ids_[vocab_[i]] = int64_t(i) + 2;
+}
+
+std::vector<std::string> TokenTextEncoder::Words(const std::string& text) {
+  std::vector<std::string> words;
+  std::string cur;
+  for (char ch : text) {
+    if (std::isalnum(static_cast<unsigned char>(ch))) {
+      cur.push_back(char(std::tolower(static_cast<unsigned char>(ch))));
+    } else if (!cur.empty()) {
+      words.push_back(cur), cur.clear();
+    }
+  }
+  if (!cur.empty()) words.push_back(cur);
+  return words;
+}
+
+std::vector<std::string> TokenTextEncoder::BuildVocab(const std::vector<std::string>& texts) {
+  std::set<std::string> s;
+  for (const auto& t : texts)
+    for (auto& w : Words(t)) s.insert(w);
+  return {s.begin(), s.end()};
+}
+
+StatusOr<torch::Tensor> TokenTextEncoder::Encode(const std::string& text) {
+  const auto words = Words(text);
+  if (words.empty()) return InvalidArgumentError("empty instruction");
+  if (int(words.size()) > tokens_) {
+    return InvalidArgumentError("instruction '" + text + "' has " + std::to_string(words.size()) +
+                                " words; the encoder takes at most " + std::to_string(tokens_));
+  }
+  auto ids = torch::zeros({tokens_}, torch::kInt64);
+  auto* p = ids.data_ptr<int64_t>();
+  for (size_t i = 0; i < words.size(); ++i) {
+    auto it = ids_.find(words[i]);
+    if (it == ids_.end()) {
+      if (closed_) {
+        return InvalidArgumentError("unknown word '" + words[i] + "' in instruction '" + text +
+                                    "' (closed vocabulary of " + std::to_string(vocab_.size()) + " words)");
+      }
+      p[i] = 1;
+    } else {
+      p[i] = it->second;
+    }
+  }
+  return ids;
+}
+
+nlohmann::json TokenTextEncoder::ToJson() const {
+  return {{"type", "token"}, {"vocab", vocab_}, {"tokens", tokens_}, {"dim", dim_}, {"closed", closed_}};
+}
+
+StatusOr<std::unique_ptr<TorchScriptTextEncoder>> TorchScriptTextEncoder::Load(const std::string& path, int tokens,
+                                                                                int dim) {
+  std::unique_ptr<TorchScriptTextEncoder> e(new TorchScriptTextEncoder());
+  e->path_ = path;
+  e->tokens_ = tokens;
+  e->dim_ = dim;
+  if (!std::filesystem::exists(path)) return NotFoundError("text encoder not found: " + path);
+  try {
+    e->module_ = torch::jit::load(path);
+    e->module_.eval();
+  } catch (const std::exception& ex) {
+    return InvalidArgumentError("cannot load TorchScript text encoder " + path + ": " + ex.what());
+  }
+  // Probe once so that a module with the wrong signature or shape fails at load, not at serve time.
+  auto probe = e->Encode("probe");
+  if (!probe.ok()) return probe.status();
+  e->cache_.clear();
+  return e;
+}
+
+StatusOr<torch::Tensor> TorchScriptTextEncoder::Encode(const std::string& text) {
+  if (text.empty()) return InvalidArgumentError("empty instruction");
+  auto it = cache_.find(text);
+  if (it != cache_.end()) return it->second;
+  try {
+    torch::NoGradGuard no_grad;
+    c10::List<std::string> texts;
+    texts.push_back(text);
+    torch::Tensor out = module_.forward({texts}).toTensor();
+    if (out.dim() != 3 || out.size(0) != 1 || out.size(1) != tokens_ || out.size(2) != dim_) {
+      return InvalidArgumentError("TorchScript text encoder " + path_ + " returned shape " +
+                                  c10::str(out.sizes()) + ", expected [1, " + std::to_string(tokens_) + ", " +
+                                  std::to_string(dim_) + "]");
+    }
+    torch::Tensor t = out[0].to(torch::kFloat32).contiguous();
+    if (cache_.size() > 4096) cache_.clear();
+    cache_[text] = t;
+    return t;
+  } catch (const std::exception& ex) {
+    return InvalidArgumentError("TorchScript text encoder failed on '" + text + "': " + ex.what());
+  }
+}
+
+nlohmann::json TorchScriptTextEncoder::ToJson() const {
+  return {{"type", "torchscript"}, {"path", path_}, {"tokens", tokens_}, {"dim", dim_}};
+}
+
+StatusOr<std::unique_ptr<TextEncoder>> MakeTextEncoder(const ActorConfig& c, const std::vector<std::string>& vocab) {
+  if (c.text.type == "torchscript") {
+    BEHACT_ASSIGN_OR_RETURN(auto e, TorchScriptTextEncoder::Load(ResolveProjectPath(c.text.path), c.text.tokens, c.text.dim));
+    return std::unique_ptr<TextEncoder>(std::move(e));
+  }
+  return std::unique_ptr<TextEncoder>(
+      std::make_unique<TokenTextEncoder>(vocab, c.text.tokens, c.text.dim, c.text.unknown_words == "error"));
+}
+
+// ---------------------------------------------------------------- network
+
+AttentionImpl::AttentionImpl(int q_dim, int kv_dim, int inner, int heads_, bool self)
+    : heads(heads_), self_attention(self) {
+  nq = register_module("nq", torch::nn::LayerNorm(torch::nn::LayerNormOptions({q_dim})));
+  if (!self) nkv = register_module("nkv", torch::nn::LayerNorm(torch::nn::LayerNormOptions({kv_dim})));
+  q = register_module("q", torch::nn::Linear(torch::nn::LinearOptions(q_dim, inner).bias(false)));
+  k = register_module("k", torch::nn::Linear(torch::nn::LinearOptions(kv_dim, inner).bias(false)));
+  v = register_module("v", torch::nn::Linear(torch::nn::LinearOptions(kv_dim, inner).bias(false)));
+  o = register_module("o", torch::nn::Linear(inner, q_dim));
+}
+
+torch::Tensor AttentionImpl::forward(const torch::Tensor& xq, const torch::Tensor& xkv) {
+  const auto qn = nq(xq);
+  const auto kvn = self_attention ? qn : nkv(xkv);
+  const int64_t B = xq.size(0), Lq = xq.size(1), Lk = kvn.size(1);
+  auto Q = q(qn), K = k(kvn), V = v(kvn);
+  const int64_t inner = Q.size(2), dh = inner / heads;
+  Q = Q.view({B, Lq, heads, dh}).transpose(1, 2);
+  K = K.view({B, Lk, heads, dh}).transpose(1, 2);
+  V = V.view({B, Lk, heads, dh}).transpose(1, 2);
+  auto att = torch::softmax(torch::matmul(Q, K.transpose(-2, -1)) * (1.0 / std::sqrt(double(dh))), -1);
+  auto out = torch::matmul(att, V).transpose(1, 2).reshape({B, Lq, inner});
+  return xq + o(out);
+}
+
+FeedForwardImpl::FeedForwardImpl(int dim, int mult) {
+  norm = register_module("norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({dim})));
+  in = register_module("proj_in", torch::nn::Linear(dim, 2 * mult * dim));
+  out = register_module("proj_out", torch::nn::Linear(mult * dim, dim));
+}
+
+torch::Tensor FeedForwardImpl::forward(const torch::Tensor& x) {
+  auto h = in(norm(x)).chunk(2, -1);
+  return x + out(h[0] * torch::gelu(h[1]));
+}
+
+ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, int bins)
+    : c(cfg), text_tokens(tt), text_dim(td), rotation_bins(bins) {
+  const int p3 = c.patch * c.patch * c.patch;
+  const int E = c.token_dim(), T = c.tokens_per_axis() * c.tokens_per_axis() * c.tokens_per_axis();
+  stem = register_module("stem", torch::nn::Linear(kVoxelFeatures, c.stem_channels));
+  patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
+  proprio = register_module("proprio", torch::nn::Linear(1, c.proprio_dim));
+  if (vocab > 0) {
+    lang_embed = register_module("lang_embed", torch::nn::Embedding(vocab, text_dim));
+    lang_pos = register_parameter("lang_pos", torch::randn({text_tokens, text_dim}) * 0.02);
+  }
+  lang_proj = register_module("lang_proj", torch::nn::Linear(text_dim, E));
+  lang_tile = register_module("lang_tile", torch::nn::Linear(E, E));
+  pos = register_parameter("pos", torch::randn({text_tokens + T, E}) * 0.02);
+  latents = register_parameter("latents", torch::randn({c.num_latents, c.latent_dim}) * 0.02);
+  enc_cross = register_module("enc_cross", Attention(c.latent_dim, E, c.latent_dim, 1, false));
+  enc_ff = register_module("enc_ff", FeedForward(c.latent_dim));
+  self_attn = register_module("self_attn", torch::nn::ModuleList());
+  self_ff = register_module("self_ff", torch::nn::ModuleList());
+  for (int i = 0; i < c.depth; ++i) {
+    self_attn->push_back(Attention(c.latent_dim, c.latent_dim, c.latent_dim, c.heads, true));
+    self_ff->push_back(FeedForward(c.latent_dim));
+  }
+  dec_cross = register_module("dec_cross", Attention(E, c.latent_dim, c.latent_dim, 1, false));
+  up = register_module("up", torch::nn::Linear(E, p3 * c.up_channels));
+  trans_up = register_module("trans_up", torch::nn::Linear(c.up_channels, 1));
+  trans_skip = register_module("trans_skip", torch::nn::Linear(torch::nn::LinearOptions(c.stem_channels, 1).bias(false)));
+  head1 = register_module("head1", torch::nn::Linear(E + c.latent_dim, c.head_hidden));
+  head2 = register_module("head2", torch::nn::Linear(c.head_hidden, 3 * bins + 2));
+}
+
+NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text) {
+  const int64_t B = voxels.size(0), D = c.grid_dims, p = c.patch, t = c.tokens_per_axis(), T = t * t * t;
+  const int64_t N = D * D * D;
+  // Everything per voxel runs in patch order ([B, T, p^3, C]), so that patchify is a plain reshape
+  // and the transposed-conv upsampling needs no copy back; only the 10 input channels and the
+  // one-channel translation map are permuted. Per-voxel tensors are the memory-bound part of this
+  // network on a CPU, so each is touched as few times as possible.
+  auto x = voxels.view({B, t, p, t, p, t, p, kVoxelFeatures})
+               .permute({0, 1, 3, 5, 2, 4, 6, 7})
+               .reshape({B, T, p * p * p, kVoxelFeatures});
+  auto s0 = torch::relu(stem(x));  // [B, T, p^3, Cs]
+  auto patches = s0.view({B, T, p * p * p * c.stem_channels});
+  auto vox_tokens = torch::relu(patch(patches));                                   // [B, T, Pd]
+  auto prop = torch::relu(proprio(suction)).unsqueeze(1).expand({B, T, c.proprio_dim});  // tiled
+  auto tokens = torch::cat({vox_tokens, prop}, -1);                                 // [B, T, E]
+  torch::Tensor lang;
+  if (text.scalar_type() == torch::kInt64) {
+    lang = lang_embed(text) + lang_pos;
+  } else {
+    lang = text;
+  }
+  lang = lang_proj(lang);
+  if (!c.use_language) lang = torch::zeros_like(lang);
+  // Besides the prepended tokens, the pooled instruction is tiled over the voxel tokens like the
+  // suction state: with a few dozen demonstrations, attention alone takes thousands of steps to
+  // route the one word that tells "get red box" from "get blue box".
+  tokens = tokens + lang_tile(lang.mean(1)).unsqueeze(1);
+  auto seq = torch::cat({lang, tokens}, 1) + pos;  // [B, L + T, E]
+  auto lat = latents.unsqueeze(0).expand({B, c.num_latents, c.latent_dim});
+  lat = enc_ff(enc_cross(lat, seq));
+  for (int i = 0; i < c.depth; ++i) {
+    lat = self_attn[i]->as<Attention>()->forward(lat, lat);
+    lat = self_ff[i]->as<FeedForward>()->forward(lat);
+  }
+  auto dec = dec_cross(seq.narrow(1, text_tokens, T), lat);  // [B, T, E]
+  auto u = torch::relu(up(dec)).view({B, T, p * p * p, c.up_channels});
+  auto q = (trans_up(u) + trans_skip(s0)).view({B, t, t, t, p, p, p});  // [B, T, p^3] in patch order
+  NetOutput out;
+  out.translation = q.permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
+  // Pooled over tokens, not voxels: a max over every voxel costs more in backward than the whole
+  // transformer on this CPU.
+  auto pooled = torch::cat({dec.amax(1), lat.mean(1)}, -1);
+  auto h = head2(torch::relu(head1(pooled)));
+  out.rotation = h.narrow(1, 0, 3 * rotation_bins).view({B, 3, rotation_bins});
+  out.suction = h.narrow(1, 3 * rotation_bins, 2);
+  return out;
+}
+
+double ActorNetImpl::FlopsPerSample() const {
+  const double p3 = c.patch * c.patch * c.patch, t = c.tokens_per_axis(), T = t * t * t;
+  const double N = double(c.grid_dims) * c.grid_dims * c.grid_dims, E = c.token_dim(), L = text_tokens;
+  const double M = c.num_latents, Dl = c.latent_dim, S = L + T;
+  double mac = 0;
+  mac += N * kVoxelFeatures * c.stem_channels;                     // stem
+  mac += T * p3 * c.stem_channels * c.patch_dim;                   // patchify
+  mac += L * text_dim * E + E * E;                                 // language projection, tiling
+  mac += M * Dl * Dl + 2 * S * E * Dl + 2 * M * S * Dl + M * Dl * Dl;  // encoder cross-attention
+  const double ff = M * Dl * 4 * Dl + M * 2 * Dl * Dl;             // GEGLU, mult 2
+  mac += ff;
+  mac += c.depth * (4 * M * Dl * Dl + 2 * M * M * Dl + ff);        // self-attention stack
+  mac += T * E * Dl + 2 * M * Dl * Dl + 2 * T * M * Dl + T * Dl * E;  // decoder cross-attention
+  mac += T * E * p3 * c.up_channels;                               // transposed-conv upsampling
+  mac += N * (c.up_channels + c.stem_channels);                    // translation head
+  mac += (E + Dl) * c.head_hidden + c.head_hidden * (3.0 * rotation_bins + 2);
+  return 2 * mac;
+}
+
+// ---------------------------------------------------------------- checkpoints
+
+std::string SaveModuleBytes(const torch::nn::Module& m) {
+  torch::serialize::OutputArchive ar;
+  m.save(ar);
+  std::ostringstream os;
+  ar.save_to(os);
+  return os.str();
+}
+
+Status LoadModuleBytes(torch::nn::Module& m, const std::string& bytes, const std::string& what) {
+  try {
+    torch::serialize::InputArchive ar;
+    std::istringstream is(bytes);
+    ar.load_from(is);
+    m.load(ar);
+  } catch (const std::exception& e) {
+    std::string msg = e.what();
+    if (msg.size() > 300) msg.resize(300);
+    return DataLossError(what + ": cannot load weights: " + msg);
+  }
+  return Status::Ok();
+}
+
+Status WriteCheckpointFile(const std::string& path, const nlohmann::json& meta, const std::string& model_bytes,
+                           const std::string& optimizer_bytes) {
+  std::string blob(kMagic);
+  const std::string m = meta.dump();
+  PutU64(&blob, m.size());
+  blob += m;
+  PutU64(&blob, model_bytes.size());
+  blob += model_bytes;
+  PutU64(&blob, optimizer_bytes.size());
+  blob += optimizer_bytes;
+  PutU64(&blob, Fnv1a(blob));
+  const std::string tmp = path + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0) return InternalError("cannot write checkpoint " + tmp + ": " + std::strerror(errno));
+  size_t off = 0;
+  while (off < blob.size()) {
+    const ssize_t n = ::write(fd, blob.data() + off, blob.size() - off);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      ::close(fd);
+      return InternalError("write failed: " + tmp + ": " + std::strerror(errno));
+    }
+    off += size_t(n);
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0) return InternalError("fsync failed: " + tmp);
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    return InternalError("rename " + tmp + " -> " + path + " failed: " + std::strerror(errno));
+  }
+  // Persist the rename itself.
+  const std::string dir = std::filesystem::path(path).parent_path().string();
+  const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+  return Status::Ok();
+}
+
+StatusOr<CheckpointContents> ReadCheckpointFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFoundError("checkpoint not found: " + path);
+  std::string blob((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t magic = std::strlen(kMagic);
+  if (blob.size() < magic + 32 || blob.compare(0, magic, kMagic) != 0) {
+    return DataLossError("corrupt checkpoint " + path + ": not a BehAct actor checkpoint (bad header)");
+  }
+  size_t pos = blob.size() - 8;
+  uint64_t stored;
+  GetU64(blob, &pos, &stored);
+  if (Fnv1a(blob.substr(0, blob.size() - 8)) != stored) {
+    return DataLossError("corrupt checkpoint " + path + ": checksum mismatch (truncated or modified file)");
+  }
+  CheckpointContents c;
+  pos = magic;
+  uint64_t n;
+  std::string meta;
+  if (!GetU64(blob, &pos, &n) || pos + n > blob.size()) return DataLossError("corrupt checkpoint " + path);
+  meta = blob.substr(pos, n);
+  pos += n;
+  if (!GetU64(blob, &pos, &n) || pos + n > blob.size()) return DataLossError("corrupt checkpoint " + path);
+  c.model_bytes = blob.substr(pos, n);
+  pos += n;
+  if (!GetU64(blob, &pos, &n) || pos + n > blob.size()) return DataLossError("corrupt checkpoint " + path);
+  c.optimizer_bytes = blob.substr(pos, n);
+  try {
+    c.meta = nlohmann::json::parse(meta);
+  } catch (const std::exception& e) {
+    return DataLossError("corrupt checkpoint " + path + ": bad metadata: " + e.what());
+  }
+  return c;
+}
+
+// ---------------------------------------------------------------- policy
+
+PolicyImpl::PolicyImpl(const ActorConfig& c, const CellConfig& cl)
+    : config(c),
+      cell(cl),
+      actor_grid(cl.bounds, c.grid_dims),
+      cell_grid(cl.grid()),
+      binner(cl.rotation_resolution_deg),
+      voxelizer(actor_grid) {}
+
+StatusOr<torch::Tensor> PolicyImpl::EncodeTexts(const std::vector<std::string>& texts) {
+  std::vector<torch::Tensor> rows;
+  rows.reserve(texts.size());
+  for (const auto& t : texts) {
+    BEHACT_ASSIGN_OR_RETURN(torch::Tensor r, text->Encode(t));
+    rows.push_back(r);
+  }
+  return torch::stack(rows);
+}
+
+nlohmann::json PolicyImpl::Meta() const {
+  return {{"format", "behact-actor/1"},
+          {"config", config.ToJson()},
+          {"text_encoder", text->ToJson()},
+          {"training_steps", training_steps},
+          {"trainer", trainer_state},
+          {"cell_bounds_min_m", {cell.bounds.min_m.x(), cell.bounds.min_m.y(), cell.bounds.min_m.z()}},
+          {"cell_bounds_max_m", {cell.bounds.max_m.x(), cell.bounds.max_m.y(), cell.bounds.max_m.z()}},
+          {"rotation_resolution_deg", cell.rotation_resolution_deg}};
+}
+
+Prediction PolicyImpl::Decode(const NetOutput& out, int64_t row) const {
+  Prediction p;
+  auto tr = torch::softmax(out.translation[row], 0);
+  const int64_t flat = tr.argmax().item<int64_t>();
+  p.translation_confidence = tr[flat].item<float>();
+  p.actor_voxel = actor_grid.UnflattenIndex(flat);
+  p.position_m = *actor_grid.IndexToCenter(p.actor_voxel);
+  Eigen::Vector3i cell_idx;
+  if (!cell_grid.TryPointToIndex(p.position_m, &cell_idx)) cell_idx = cell_grid.dims() / 2;
+  p.action.voxel = cell_idx;
+  auto rot = torch::softmax(out.rotation[row], -1);
+  auto rmax = rot.max(-1);
+  auto rv = std::get<0>(rmax), ri = std::get<1>(rmax);
+  p.rotation_confidence = 1.f;
+  for (int a = 0; a < 3; ++a) {
+    p.action.rotation_bins[a] = int(ri[a].item<int64_t>());
+    p.rotation_confidence *= rv[a].item<float>();
+  }
+  auto su = torch::softmax(out.suction[row], -1);
+  p.action.suction_on = su[1].item<float>() > su[0].item<float>();
+  p.suction_confidence = std::max(su[0].item<float>(), su[1].item<float>());
+  return p;
+}
+
+Policy::Policy(std::unique_ptr<PolicyImpl> impl) : impl_(std::move(impl)) {}
+Policy::~Policy() = default;
+
+StatusOr<std::unique_ptr<Policy>> Policy::Create(const ActorConfig& config, const CellConfig& cell,
+                                                 const std::vector<std::string>& instructions, uint64_t seed) {
+  BEHACT_RETURN_IF_ERROR(config.Validate());
+  BEHACT_RETURN_IF_ERROR(cell.bounds.Validate());
+  try {
+    auto impl = std::make_unique<PolicyImpl>(config, cell);
+    BEHACT_ASSIGN_OR_RETURN(impl->text, MakeTextEncoder(config, TokenTextEncoder::BuildVocab(instructions)));
+    torch::manual_seed(seed);
+    impl->net = ActorNet(config, impl->text->tokens(), impl->text->dim(), impl->text->vocab_size(),
+                         impl->binner.bins_per_axis());
+    return std::unique_ptr<Policy>(new Policy(std::move(impl)));
+  } catch (const std::exception& e) {
+    return InternalError(std::string("cannot build the actor network: ") + e.what());
+  }
+}
+
+StatusOr<std::unique_ptr<Policy>> Policy::Load(const std::string& path_in, const CellConfig& cell) {
+  std::string path = path_in;
+  if (std::filesystem::is_directory(path)) path = (std::filesystem::path(path) / "model.pt").string();
+  BEHACT_ASSIGN_OR_RETURN(CheckpointContents ck, ReadCheckpointFile(path));
+  try {
+    if (ck.meta.value("format", "") != "behact-actor/1") return DataLossError(path + ": unknown checkpoint format");
+    BEHACT_ASSIGN_OR_RETURN(ActorConfig config, ActorConfigFromJson(ck.meta.at("config"), path + ": config"));
+    auto impl = std::make_unique<PolicyImpl>(config, cell);
+    const auto& te = ck.meta.at("text_encoder");
+    std::vector<std::string> vocab;
+    if (te.value("type", "token") == "token") vocab = te.at("vocab").get<std::vector<std::string>>();
+    BEHACT_ASSIGN_OR_RETURN(impl->text, MakeTextEncoder(config, vocab));
+    impl->net = ActorNet(config, impl->text->tokens(), impl->text->dim(), impl->text->vocab_size(),
+                         impl->binner.bins_per_axis());
+    BEHACT_RETURN_IF_ERROR(LoadModuleBytes(*impl->net, ck.model_bytes, path));
+    impl->training_steps = ck.meta.value("training_steps", int64_t{0});
+    impl->trainer_state = ck.meta.value("trainer", nlohmann::json::object());
+    impl->optimizer_bytes = std::move(ck.optimizer_bytes);
+    return std::unique_ptr<Policy>(new Policy(std::move(impl)));
+  } catch (const std::exception& e) {
+    return DataLossError(path + ": bad checkpoint: " + e.what());
+  }
+}
+
+std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput>& inputs, PredictTiming* timing) {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  PolicyImpl& m = *impl_;
+  std::vector<StatusOr<Prediction>> results(inputs.size(), Status(StatusCode::kInternal, "not computed"));
+  const auto t0 = Clock::now();
+  const int64_t N = m.actor_grid.num_voxels();
+  try {
+    torch::NoGradGuard no_grad;
+    auto voxels = torch::empty({int64_t(inputs.size()), N, kVoxelFeatures});
+    std::vector<float> suction;
+    std::vector<torch::Tensor> texts;
+    std::vector<size_t> ok_items;
+    for (size_t i = 0; i < inputs.size(); ++i) {
+      if (!inputs[i].observation) {
+        results[i] = InvalidArgumentError("missing observation");
+        continue;
+      }
+      const int64_t row = int64_t(ok_items.size());
+      Status s = m.voxelizer.VoxelizeFrames(inputs[i].observation->frames, voxels[row].data_ptr<float>());
+      if (!s.ok()) {
+        results[i] = s;
+        continue;
+      }
+      auto text = m.text->Encode(inputs[i].instruction);
+      if (!text.ok()) {
+        results[i] = text.status();
+        continue;
+      }
+      texts.push_back(*text);
+      suction.push_back(inputs[i].observation->suction_on ? 1.f : 0.f);
+      ok_items.push_back(i);
+    }
+    if (timing) timing->preprocess_ms = MsSince(t0), timing->batch = int(ok_items.size());
+    if (ok_items.empty()) return results;
+    const int64_t B = int64_t(ok_items.size());
+    const auto t1 = Clock::now();
+    m.net->eval();
+    auto out = m.net->forward(voxels.narrow(0, 0, B), torch::tensor(suction).view({B, 1}), torch::stack(texts));
+    const double model_ms = MsSince(t1);
+    if (timing) timing->model_ms = model_ms;
+    m.stats.items += B, m.stats.batches += 1, m.stats.model_ms += model_ms;
+    for (int64_t r = 0; r < B; ++r) results[ok_items[size_t(r)]] = m.Decode(out, r);
+  } catch (const std::exception& e) {
+    std::string msg = e.what();
+    if (msg.size() > 300) msg.resize(300);
+    for (auto& r : results)
+      if (!r.ok() && r.status().code() == StatusCode::kInternal) r = InternalError("actor forward failed: " + msg);
+  }
+  return results;
+}
+
+Status Policy::Save(const std::string& path) const {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  try {
+    return WriteCheckpointFile(path, impl_->Meta(), SaveModuleBytes(*impl_->net), impl_->optimizer_bytes);
+  } catch (const std::exception& e) {
+    return InternalError(std::string("cannot serialise the actor: ") + e.what());
+  }
+}
+
+const ActorConfig& Policy::config() const { return impl_->config; }
+const CellConfig& Policy::cell() const { return impl_->cell; }
+std::string Policy::text_encoder_name() const { return impl_->text->name(); }
+int64_t Policy::parameter_count() const {
+  int64_t n = 0;
+  for (const auto& p : impl_->net->parameters()) n += p.numel();
+  return n;
+}
+int64_t Policy::training_steps() const { return impl_->training_steps; }
+double Policy::forward_flops_per_sample() const { return impl_->net->FlopsPerSample(); }
+Policy::ForwardStats Policy::forward_stats() const {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  return impl_->stats;
+}
+void Policy::ResetForwardStats() {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  impl_->stats = ForwardStats{};
+}
+
+double Policy::MeasureMatmulFlops(int n, int reps) {
+  torch::NoGradGuard no_grad;
+  auto a = torch::randn({n, n}), b = torch::randn({n, n});
+  torch::mm(a, b);
+  std::vector<double> ms;
+  for (int i = 0; i < std::max(1, reps); ++i) {
+    const auto t0 = Clock::now();
+    auto c = torch::mm(a, b);
+    ms.push_back(MsSince(t0));
+  }
+  std::sort(ms.begin(), ms.end());
+  return 2.0 * n * double(n) * n / (ms[ms.size() / 2] / 1000.0);
+}
+
+void Policy::SetThreads(int threads) {
+  // glibc serves allocations above 32 MB with fresh mmaps, so every batched per-voxel tensor
+  // would page-fault its way in (measured: 5x slower per item at batch 8 than at batch 1). Keep
+  // large blocks on the heap and reuse them instead.
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_ARENA_MAX, 1);  // the batch worker's tensors come from the same (grown, reused) heap
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  if (threads > 0) torch::set_num_threads(threads);
+  // LibTorch parallelises around BLAS calls itself; OpenBLAS's own pool would oversubscribe.
+  if (openblas_set_num_threads) openblas_set_num_threads(1);
+}
+
+}  // namespace behact::actor

@@ -1,0 +1,94 @@
+#pragma once
+/// The actor's policy: voxelizer + language encoder + PerceiverIO network, behind a torch-free
+/// interface (LibTorch stays in the .cc files of this folder).
+///
+/// Outputs are always expressed on the CELL grid (configs/cell.json): the predicted voxel of the
+/// actor's own (possibly coarser) grid is turned into its metric centre, which is then indexed on
+/// the cell grid with VoxelGrid::PointToIndex.
+///
+/// Thread safety: Predict and Save may be called from any thread; calls are serialised inside.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "services/actor/actor_config.h"
+#include "services/common/cell_config.h"
+#include "services/common/status.h"
+#include "services/common/types.h"
+
+namespace behact::actor {
+
+struct Prediction {
+  Action action;                      ///< on the cell grid
+  Eigen::Vector3d position_m;         ///< metric centre of the predicted actor voxel, base frame
+  Eigen::Vector3i actor_voxel;        ///< index on the actor's own grid
+  float translation_confidence = 0;   ///< softmax probability of the chosen voxel
+  float rotation_confidence = 0;      ///< product of the three axes' probabilities
+  float suction_confidence = 0;
+};
+
+struct PredictInput {
+  const Observation* observation = nullptr;
+  std::string instruction;
+};
+
+/// Timing of the last Predict call, milliseconds.
+struct PredictTiming {
+  double preprocess_ms = 0;  ///< voxelization + text encoding
+  double model_ms = 0;       ///< network forward
+  int batch = 0;             ///< items that reached the network
+};
+
+struct PolicyImpl;
+
+class Policy {
+ public:
+  /// A freshly initialised policy (seeded). `instructions` build the token encoder's vocabulary
+  /// (ignored by the TorchScript encoder, which loads config.text.path).
+  static StatusOr<std::unique_ptr<Policy>> Create(const ActorConfig& config, const CellConfig& cell,
+                                                  const std::vector<std::string>& instructions, uint64_t seed);
+  /// Loads a checkpoint written by Save (or by training: RUN_DIR/model.pt). A truncated or corrupt
+  /// file is a DATA_LOSS error naming the file; a missing one NOT_FOUND.
+  static StatusOr<std::unique_ptr<Policy>> Load(const std::string& path, const CellConfig& cell);
+  ~Policy();
+
+  /// One result per input; a malformed observation or an instruction the encoder cannot encode
+  /// fails that item only (INVALID_ARGUMENT). Valid items go through the network as one batch.
+  std::vector<StatusOr<Prediction>> Predict(const std::vector<PredictInput>& inputs, PredictTiming* timing = nullptr);
+
+  /// Atomic: writes PATH.tmp, fsyncs, renames over PATH.
+  Status Save(const std::string& path) const;
+
+  const ActorConfig& config() const;
+  const CellConfig& cell() const;
+  std::string text_encoder_name() const;
+  int64_t parameter_count() const;
+  int64_t training_steps() const;
+  /// Multiply-add FLOPs (2 per MAC) of one forward pass, counted from the layer shapes.
+  double forward_flops_per_sample() const;
+  /// Sets LibTorch's intra-op thread count (process-wide) and OpenBLAS's to 1 (LibTorch's
+  /// threads call into BLAS; two pools on two cores oversubscribe). Also keeps glibc malloc from
+  /// serving large tensors with fresh mmaps (process-wide; call once at startup).
+  static void SetThreads(int threads);
+  /// FLOP/s of torch::mm on n x n float matrices with the current thread settings (median of reps).
+  static double MeasureMatmulFlops(int n, int reps);
+
+  /// Sum of network-forward time and items over every Predict call since the last reset.
+  struct ForwardStats {
+    int64_t items = 0;
+    int64_t batches = 0;
+    double model_ms = 0;
+  };
+  ForwardStats forward_stats() const;
+  void ResetForwardStats();
+
+  PolicyImpl* impl() { return impl_.get(); }
+
+ private:
+  explicit Policy(std::unique_ptr<PolicyImpl> impl);
+  std::unique_ptr<PolicyImpl> impl_;
+};
+
+}  // namespace behact::actor

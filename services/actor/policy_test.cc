@@ -1,0 +1,245 @@
+#include "services/actor/policy.h"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <torch/script.h>
+
+#include "behact/v1/actor.grpc.pb.h"
+#include "services/actor/actor_service.h"
+#include "services/actor/synthetic_scene.h"
+#include "services/common/config.h"
+#include "services/wire/wire.h"
+
+namespace behact::actor {
+namespace {
+
+ActorConfig TinyConfig() {
+  ActorConfig c;
+  c.name = "tiny";
+  c.grid_dims = 20;
+  c.patch = 5;
+  c.stem_channels = 8;
+  c.patch_dim = 16;
+  c.proprio_dim = 8;
+  c.num_latents = 16;
+  c.latent_dim = 32;
+  c.depth = 1;
+  c.heads = 2;
+  c.up_channels = 8;
+  c.head_hidden = 32;
+  c.text.tokens = 4;
+  c.text.dim = 16;
+  return c;
+}
+
+class PolicyTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    Policy::SetThreads(1);
+    auto c = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+    ASSERT_TRUE(c.ok());
+    cell_ = *c;
+    std::vector<Eigen::Vector3d> tops;
+    obs_ = RenderSyntheticScene(cell_, SyntheticOptions{}, 5, &tops);
+    dir_ = ::testing::TempDir() + "/behact_policy_test";
+    std::filesystem::create_directories(dir_);
+  }
+  std::unique_ptr<Policy> Make(const ActorConfig& c) {
+    auto p = Policy::Create(c, cell_, {"get red box", "get blue box"}, 3);
+    EXPECT_TRUE(p.ok()) << p.status().ToString();
+    return p.ok() ? std::move(*p) : nullptr;
+  }
+  CellConfig cell_;
+  Observation obs_;
+  std::string dir_;
+};
+
+TEST_F(PolicyTest, PredictsOnTheCellGridAndFailsBadItemsAlone) {
+  auto p = Make(TinyConfig());
+  ASSERT_TRUE(p);
+  Observation bad = obs_;
+  bad.frames[0].depth_m.resize(10);
+  Observation empty = obs_;
+  std::fill(empty.frames[0].depth_m.begin(), empty.frames[0].depth_m.end(), 0.f);
+  auto r = p->Predict({{&obs_, "get red box"}, {&bad, "get red box"}, {&obs_, "get purple box"}, {&empty, "get red box"},
+                       {&obs_, "get blue box"}});
+  ASSERT_EQ(r.size(), 5u);
+  ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
+  EXPECT_EQ(r[1].status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(r[2].status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(r[2].status().message().find("unknown word 'purple'"), std::string::npos) << r[2].status().message();
+  EXPECT_EQ(r[3].status().code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(r[4].ok());
+  const VoxelGrid cell_grid = cell_.grid();
+  EXPECT_TRUE(cell_grid.IsValidIndex(r[0]->action.voxel));
+  Eigen::Vector3i again;
+  ASSERT_TRUE(cell_grid.TryPointToIndex(r[0]->position_m, &again));
+  EXPECT_EQ(again, r[0]->action.voxel);
+  EXPECT_GT(p->forward_flops_per_sample(), 0);
+}
+
+TEST_F(PolicyTest, UnknownWordsMapToUnkWhenConfigured) {
+  ActorConfig c = TinyConfig();
+  c.text.unknown_words = "unk";
+  auto p = Make(c);
+  auto r = p->Predict({{&obs_, "get purple box"}});
+  EXPECT_TRUE(r[0].ok()) << r[0].status().ToString();
+}
+
+TEST_F(PolicyTest, CheckpointRoundTripAndCorruption) {
+  auto p = Make(TinyConfig());
+  const std::string path = dir_ + "/model.pt";
+  ASSERT_TRUE(p->Save(path).ok());
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  auto q = Policy::Load(path, cell_);
+  ASSERT_TRUE(q.ok()) << q.status().ToString();
+  auto a = p->Predict({{&obs_, "get red box"}});
+  auto b = (*q)->Predict({{&obs_, "get red box"}});
+  ASSERT_TRUE(a[0].ok() && b[0].ok());
+  EXPECT_EQ(a[0]->action.voxel, b[0]->action.voxel);
+  EXPECT_FLOAT_EQ(a[0]->translation_confidence, b[0]->translation_confidence);
+
+  // A crash mid-write leaves only PATH.tmp behind; PATH itself is untouched and loads.
+  { std::ofstream(path + ".tmp") << "half a checkpoint"; }
+  EXPECT_TRUE(Policy::Load(path, cell_).ok());
+  ASSERT_TRUE(p->Save(path).ok());  // and the next save replaces the stale tmp
+
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const std::string flipped = dir_ + "/flipped.pt", truncated = dir_ + "/truncated.pt", junk = dir_ + "/junk.pt";
+  std::string f = bytes;
+  f[f.size() / 2] ^= 0x5a;
+  std::ofstream(flipped, std::ios::binary) << f;
+  std::ofstream(truncated, std::ios::binary) << bytes.substr(0, bytes.size() / 3);
+  std::ofstream(junk, std::ios::binary) << "not a checkpoint at all";
+  for (const std::string& bad : {flipped, truncated, junk}) {
+    auto r = Policy::Load(bad, cell_);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.status().code(), StatusCode::kDataLoss);
+    EXPECT_NE(r.status().message().find("corrupt checkpoint"), std::string::npos) << r.status().message();
+  }
+  EXPECT_EQ(Policy::Load(dir_ + "/nope.pt", cell_).status().code(), StatusCode::kNotFound);
+}
+
+// A CLIP-style encoder: a TorchScript module with forward(List[str]) -> [B, 77, 512], written by
+// the test itself.
+TEST_F(PolicyTest, LoadsATorchScriptTextEncoder) {
+  const std::string path = dir_ + "/clip_like.pt";
+  {
+    torch::jit::Module m("ClipLike");
+    m.register_buffer("table", torch::randn({256, 512}));
+    m.define(R"(
+      def forward(self, texts: List[str]) -> Tensor:
+          out = torch.zeros([len(texts), 77, 512])
+          for b in range(len(texts)):
+              t = texts[b]
+              for i in range(min(len(t), 77)):
+                  out[b, i] = self.table[ord(t[i]) % 256]
+          return out
+    )");
+    m.save(path);
+  }
+  ActorConfig c = TinyConfig();
+  c.text.type = "torchscript";
+  c.text.path = path;
+  c.text.tokens = 77;
+  c.text.dim = 512;
+  auto p = Policy::Create(c, cell_, {}, 1);
+  ASSERT_TRUE(p.ok()) << p.status().ToString();
+  EXPECT_NE((*p)->text_encoder_name().find("torchscript"), std::string::npos);
+  auto r = (*p)->Predict({{&obs_, "any words at all"}});
+  EXPECT_TRUE(r[0].ok()) << r[0].status().ToString();
+  const std::string ck = dir_ + "/with_script.pt";
+  ASSERT_TRUE((*p)->Save(ck).ok());
+  EXPECT_TRUE(Policy::Load(ck, cell_).ok());
+
+  // Wrong output shape: a clear load error.
+  c.text.tokens = 10;
+  auto wrong = Policy::Create(c, cell_, {}, 1);
+  ASSERT_FALSE(wrong.ok());
+  EXPECT_NE(wrong.status().message().find("expected [1, 10, 512]"), std::string::npos) << wrong.status().message();
+  c.text.path = dir_ + "/missing.pt";
+  EXPECT_EQ(Policy::Create(c, cell_, {}, 1).status().code(), StatusCode::kNotFound);
+}
+
+TEST_F(PolicyTest, ServesOverGrpcWithPerItemErrors) {
+  auto p = Make(TinyConfig());
+  BatcherOptions o;
+  o.max_batch_size = 4;
+  ActorService service(p.get(), o, "tiny");
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(service.grpc_service());
+  auto server = builder.BuildAndStart();
+  ASSERT_TRUE(server);
+  auto channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials());
+  auto stub = v1::Actor::NewStub(channel);
+
+  v1::PredictRequest good;
+  wire::ToProto(obs_, good.mutable_observation());
+  good.set_instruction("get red box");
+  v1::PredictResponse resp;
+  {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    grpc::Status s = stub->Predict(&ctx, good, &resp);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_TRUE(resp.has_action());
+    EXPECT_GE(resp.batch_size(), 1);
+  }
+  v1::PredictRequest bad = good;
+  bad.mutable_observation()->mutable_frames(0)->mutable_intrinsics()->set_width(64);
+  {
+    grpc::ClientContext ctx;
+    grpc::Status s = stub->Predict(&ctx, bad, &resp);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  v1::PredictRequest unknown = good;
+  unknown.set_instruction("get purple box");
+  {
+    grpc::ClientContext ctx;
+    grpc::Status s = stub->Predict(&ctx, unknown, &resp);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  v1::PredictBatchRequest batch;
+  *batch.add_requests() = good;
+  *batch.add_requests() = bad;
+  *batch.add_requests() = unknown;
+  *batch.add_requests() = good;
+  v1::PredictBatchResponse bresp;
+  {
+    grpc::ClientContext ctx;
+    grpc::Status s = stub->PredictBatch(&ctx, batch, &bresp);
+    ASSERT_TRUE(s.ok());
+    ASSERT_EQ(bresp.responses_size(), 4);
+    EXPECT_TRUE(bresp.responses(0).has_action());
+    EXPECT_FALSE(bresp.responses(0).has_error());
+    EXPECT_EQ(bresp.responses(1).error().code(), "invalid_argument");
+    EXPECT_EQ(bresp.responses(2).error().code(), "invalid_argument");
+    EXPECT_TRUE(bresp.responses(3).has_action());
+  }
+  {
+    grpc::ClientContext ctx;
+    v1::ModelInfo info;
+    ASSERT_TRUE(stub->GetModelInfo(&ctx, v1::GetModelInfoRequest(), &info).ok());
+    EXPECT_EQ(info.preset(), "tiny");
+    EXPECT_EQ(info.grid().dims().x(), 100);  // actions are on the cell grid
+    EXPECT_GT(info.parameters(), 0);
+  }
+  const std::string metrics = service.metrics().Render();
+  EXPECT_NE(metrics.find("behact_actor_requests_total 7"), std::string::npos) << metrics;
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  service.Shutdown(std::chrono::steady_clock::now() + std::chrono::seconds(5));
+}
+
+}  // namespace
+}  // namespace behact::actor

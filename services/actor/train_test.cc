@@ -1,0 +1,118 @@
+#include "services/actor/trainer.h"
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "services/actor/policy.h"
+#include "services/actor/synthetic_scene.h"
+#include "services/common/config.h"
+
+namespace behact::actor {
+namespace {
+namespace fs = std::filesystem;
+
+class TrainTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    auto c = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+    ASSERT_TRUE(c.ok());
+    root_ = ::testing::TempDir() + "/behact_train_test";
+    fs::remove_all(root_);
+    SyntheticOptions so;  // 3 behaviors: get red / green / blue box
+    so.episodes = 2;
+    so.seed = 3;
+    ASSERT_TRUE(WriteSyntheticDataset(root_ + "/data", *c, so).ok());
+    so.episodes = 1;
+    so.seed = 11;
+    ASSERT_TRUE(WriteSyntheticDataset(root_ + "/corrections", *c, so).ok());
+  }
+  TrainOptions Base(const std::string& run) {
+    TrainOptions o;
+    o.data_dirs = {root_ + "/data"};
+    o.preset = "configs/actor_cpu.json";
+    o.out_dir = root_ + "/" + run;
+    o.threads = 1;
+    o.progress = 0;
+    o.batch_size = 2;
+    o.seed = 5;
+    return o;
+  }
+  static std::string root_;
+};
+std::string TrainTest::root_;
+
+std::string LastLossColumn(const std::string& csv) {
+  std::ifstream in(csv);
+  std::string line, last;
+  while (std::getline(in, line)) last = line;
+  return last.substr(0, last.find(',', last.find(',') + 1));
+}
+
+// The cpu preset overfits 3 behaviors x 2 scenes. Validation here is on the training keyframes
+// (the "overfits"). Without augmentation: with it on, 800 steps (a minute here) stay at
+// chance (0.33); the augmented path is exercised by the resume test below and by
+// AugmentationKeepsTheTargetOnItsObject.
+TEST_F(TrainTest, CpuPresetOverfitsThreeBehaviors) {
+  TrainOptions o = Base("overfit");
+  o.steps = 600;
+  o.augment = false;
+  o.validate_on_train = true;
+  o.stop_at_accuracy = 0.95;
+  std::ostringstream log;
+  auto r = Train(o, log);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_GE(r->val_translation_acc, 0.95) << log.str();
+  EXPECT_EQ(r->val_samples, 6);
+  EXPECT_TRUE(fs::exists(o.out_dir + "/model.pt"));
+  EXPECT_TRUE(fs::exists(o.out_dir + "/curve.csv"));
+  EXPECT_TRUE(fs::exists(o.out_dir + "/curve.png"));
+  EXPECT_TRUE(fs::exists(o.out_dir + "/report.json"));
+  std::cerr << "overfit: steps=" << r->steps << " val_translation_acc=" << r->val_translation_acc
+            << " ms_per_step=" << r->ms_per_step << "\n";
+}
+
+// Same seed -> same run, also when interrupted and resumed; then HG-DAgger corrections continue
+// the same run from its last checkpoint.
+TEST_F(TrainTest, ResumeIsRepeatableAndCorrectionsContinue) {
+  std::ostringstream log;
+  TrainOptions a = Base("straight");
+  a.steps = 4;
+  ASSERT_TRUE(Train(a, log).ok()) << log.str();
+  TrainOptions b = Base("resumed");
+  b.steps = 2;
+  ASSERT_TRUE(Train(b, log).ok());
+  b.steps = 4;
+  b.resume = true;
+  ASSERT_TRUE(Train(b, log).ok());
+  EXPECT_EQ(LastLossColumn(a.out_dir + "/curve.csv"), LastLossColumn(b.out_dir + "/curve.csv"));
+
+  TrainOptions d = Base("resumed");
+  d.data_dirs.clear();
+  d.append_corrections = root_ + "/corrections";
+  d.extra_steps = 2;
+  auto r = Train(d, log);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(r->steps, 6);
+  EXPECT_EQ(r->train_samples + r->val_samples > 6, true);
+  EXPECT_TRUE(fs::exists(b.out_dir + "/corrections/set000/index.json"));
+  auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+  auto p = Policy::Load(b.out_dir, *cell);
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ((*p)->training_steps(), 6);
+
+  // A corrupt checkpoint is a clear error, not a crash.
+  { std::ofstream(b.out_dir + "/model.pt", std::ios::binary | std::ios::trunc) << "garbage"; }
+  TrainOptions e = Base("resumed");
+  e.resume = true;
+  e.steps = 8;
+  auto bad = Train(e, log);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("corrupt checkpoint"), std::string::npos) << bad.status().message();
+}
+
+}  // namespace
+}  // namespace behact::actor

@@ -1,0 +1,457 @@
+// Behavior-cloning training loop for the actor (LibTorch).
+#include "services/actor/trainer.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <random>
+#include <sstream>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "services/actor/augmentation.h"
+#include "services/actor/dataset.h"
+#include "services/actor/model_internal.h"
+#include "services/common/config.h"
+#include "services/common/log.h"
+
+namespace behact::actor {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct Sample {
+  PointCloud cloud;            // base frame, cropped to the bounds grown by the augmentation range
+  Eigen::Vector3d target_m;    // tool position
+  Eigen::Quaterniond target_q;
+  bool suction_target = false;
+  bool suction_state = false;
+  std::string instruction;
+  torch::Tensor text;          // encoded instruction
+  int episode = 0;
+};
+
+struct Labels {
+  int64_t flat = 0;
+  Eigen::Vector3i voxel, bins;
+  bool suction = false;
+};
+
+struct Batch {
+  torch::Tensor voxels, suction, text, trans, rot, suc;
+  std::vector<Labels> labels;
+};
+
+std::string FormatDuration(double s) {
+  char buf[32];
+  if (s >= 3600) std::snprintf(buf, sizeof(buf), "%dh%02dm", int(s / 3600), int(std::fmod(s, 3600) / 60));
+  else if (s >= 60) std::snprintf(buf, sizeof(buf), "%dm%02ds", int(s / 60), int(std::fmod(s, 60)));
+  else std::snprintf(buf, sizeof(buf), "%.0fs", s);
+  return buf;
+}
+
+Status CopyCorrections(const std::string& src_in, const fs::path& run_dir, std::vector<std::string>* dirs) {
+  std::error_code ec;
+  // A file names its directory: DIR/index.json or EPISODE/episode.json.
+  const std::string src = fs::is_regular_file(src_in) ? fs::path(src_in).parent_path().string() : src_in;
+  const fs::path root = run_dir / "corrections";
+  fs::create_directories(root, ec);
+  int n = 0;
+  for (auto& e : fs::directory_iterator(root, ec)) (void)e, ++n;
+  char name[32];
+  std::snprintf(name, sizeof(name), "set%03d", n);
+  const fs::path dst = root / name;
+  if (fs::exists(fs::path(src) / "index.json")) {
+    fs::copy(src, dst, fs::copy_options::recursive, ec);
+  } else if (fs::exists(fs::path(src) / "episode.json")) {
+    const std::string ep = fs::path(src).filename().string();
+    fs::create_directories(dst, ec);
+    fs::copy(src, dst / ep, fs::copy_options::recursive, ec);
+    if (!ec) BEHACT_RETURN_IF_ERROR(WriteIndex(dst.string(), {ep}));
+  } else {
+    return InvalidArgumentError("--append-corrections: " + src + " has neither index.json nor episode.json");
+  }
+  if (ec) return InternalError("cannot copy corrections from " + src + ": " + ec.message());
+  dirs->push_back(dst.string());
+  return Status::Ok();
+}
+
+void WritePlot(const fs::path& png, const std::vector<std::array<double, 3>>& loss_pts,
+               const std::vector<std::array<double, 3>>& acc_pts) {
+  const int W = 800, H = 400, m = 50;
+  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
+  if (loss_pts.empty()) return;
+  double max_step = std::max(1.0, loss_pts.back()[0]);
+  double lmin = 1e9, lmax = -1e9;
+  for (auto& p : loss_pts) lmin = std::min(lmin, std::log10(std::max(p[1], 1e-4))), lmax = std::max(lmax, std::log10(std::max(p[1], 1e-4)));
+  if (lmax - lmin < 1e-6) lmax = lmin + 1;
+  auto X = [&](double s) { return int(m + (W - 2 * m) * s / max_step); };
+  auto YL = [&](double l) { return int(H - m - (H - 2 * m) * (std::log10(std::max(l, 1e-4)) - lmin) / (lmax - lmin)); };
+  auto YA = [&](double a) { return int(H - m - (H - 2 * m) * a); };
+  cv::rectangle(img, {m, m}, {W - m, H - m}, cv::Scalar(0, 0, 0), 1);
+  for (size_t i = 1; i < loss_pts.size(); ++i)
+    cv::line(img, {X(loss_pts[i - 1][0]), YL(loss_pts[i - 1][1])}, {X(loss_pts[i][0]), YL(loss_pts[i][1])},
+             cv::Scalar(200, 60, 30), 1, cv::LINE_AA);
+  for (size_t i = 1; i < acc_pts.size(); ++i)
+    cv::line(img, {X(acc_pts[i - 1][0]), YA(acc_pts[i - 1][1])}, {X(acc_pts[i][0]), YA(acc_pts[i][1])},
+             cv::Scalar(30, 160, 30), 2, cv::LINE_AA);
+  for (auto& a : acc_pts) cv::circle(img, {X(a[0]), YA(a[1])}, 3, cv::Scalar(30, 160, 30), -1);
+  cv::putText(img, "loss (log, blue)  val translation acc (green, 0..1)", {m, 30}, cv::FONT_HERSHEY_SIMPLEX, 0.5,
+              cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  cv::putText(img, "step " + std::to_string(int(max_step)), {W - m - 100, H - 15}, cv::FONT_HERSHEY_SIMPLEX, 0.5,
+              cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  const fs::path tmp = png.string() + ".tmp.png";
+  if (cv::imwrite(tmp.string(), img)) {
+    std::error_code ec;
+    fs::rename(tmp, png, ec);
+  }
+}
+
+class TrainerImpl {
+ public:
+  TrainerImpl(const TrainOptions& o, std::ostream& log) : o_(o), log_(log) {}
+
+  StatusOr<TrainReport> Run();
+
+ private:
+  Status LoadSamples(const std::vector<std::string>& dirs);
+  Labels MakeLabels(const Eigen::Vector3d& p, const Eigen::Quaterniond& q, bool suction) const;
+  void BuildBatch(const std::vector<int>& idx, bool augment, std::mt19937_64& rng, Batch* b);
+  std::array<double, 3> Validate();
+  Status Checkpoint(torch::optim::Optimizer& opt, int64_t step);
+
+  TrainOptions o_;
+  std::ostream& log_;
+  CellConfig cell_;
+  ActorConfig cfg_;
+  std::unique_ptr<Policy> policy_;
+  PolicyImpl* m_ = nullptr;
+  std::vector<Sample> samples_;
+  std::vector<int> train_idx_, val_idx_;
+  fs::path run_;
+  json run_json_;
+  PointCloud scratch_;
+  SparseVoxels sparse_;
+};
+
+Labels TrainerImpl::MakeLabels(const Eigen::Vector3d& p, const Eigen::Quaterniond& q, bool suction) const {
+  Labels l;
+  if (!m_->actor_grid.TryPointToIndex(p, &l.voxel)) {
+    l.voxel = m_->actor_grid.dims() / 2;
+  }
+  l.flat = m_->actor_grid.FlatIndex(l.voxel);
+  auto bins = m_->binner.QuaternionToBins(q);
+  l.bins = bins.ok() ? *bins : Eigen::Vector3i::Zero();
+  l.suction = suction;
+  return l;
+}
+
+Status TrainerImpl::LoadSamples(const std::vector<std::string>& dirs) {
+  SceneBounds crop = cell_.bounds;
+  const Eigen::Vector3d grow = 0.35 * cell_.bounds.extent_m();
+  crop.min_m -= grow;
+  crop.max_m += grow;
+  int episode_counter = 0;
+  for (const std::string& dir : dirs) {
+    BEHACT_ASSIGN_OR_RETURN(std::vector<Episode> eps, LoadDataset(dir));
+    for (const Episode& e : eps) {
+      for (const Keyframe& k : e.keyframes) {
+        Sample s;
+        for (const RgbdFrame& f : k.observation.frames) {
+          auto n = BackProject(f, &crop, &s.cloud);
+          if (!n.ok()) return n.status().WithContext(dir + "/" + e.name);
+        }
+        s.target_m = k.target.T_base_tool.translation();
+        s.target_q = Eigen::Quaterniond(k.target.T_base_tool.linear());
+        s.suction_target = k.target.suction_on;
+        s.suction_state = k.observation.suction_on;
+        s.instruction = o_.condition == "command" ? e.command : k.behavior;
+        s.episode = episode_counter;
+        samples_.push_back(std::move(s));
+      }
+      ++episode_counter;
+    }
+  }
+  if (samples_.empty()) return InvalidArgumentError("no keyframes in the training data");
+  return Status::Ok();
+}
+
+void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt19937_64& rng, Batch* b) {
+  const int64_t B = int64_t(idx.size()), N = m_->actor_grid.num_voxels();
+  b->voxels = torch::empty({B, N, kVoxelFeatures});
+  b->suction = torch::empty({B, 1});
+  b->trans = torch::empty({B}, torch::kInt64);
+  b->rot = torch::empty({B, 3}, torch::kInt64);
+  b->suc = torch::empty({B}, torch::kInt64);
+  b->labels.clear();
+  std::vector<torch::Tensor> texts;
+  AugmentationOptions ao;
+  ao.translation_fraction = cfg_.training.augment_translation_fraction;
+  ao.max_yaw_deg = cfg_.training.augment_yaw_deg;
+  ao.rotation_resolution_deg = cell_.rotation_resolution_deg;
+  for (int64_t r = 0; r < B; ++r) {
+    const Sample& s = samples_[size_t(idx[size_t(r)])];
+    const Eigen::Isometry3d T =
+        augment ? SampleAugmentation(cell_.bounds, s.target_m, ao, rng) : Eigen::Isometry3d::Identity();
+    scratch_ = s.cloud;
+    if (!T.isApprox(Eigen::Isometry3d::Identity())) TransformCloud(T, &scratch_);
+    m_->voxelizer.Voxelize(ViewOf(scratch_), &sparse_);
+    m_->voxelizer.ToDense(sparse_, b->voxels[r].data_ptr<float>());
+    const Labels l = MakeLabels(T * s.target_m, Eigen::Quaterniond(T.linear()) * s.target_q, s.suction_target);
+    b->suction[r][0] = s.suction_state ? 1.f : 0.f;
+    b->trans[r] = l.flat;
+    for (int a = 0; a < 3; ++a) b->rot[r][a] = int64_t(l.bins[a]);
+    b->suc[r] = l.suction ? 1 : 0;
+    b->labels.push_back(l);
+    texts.push_back(s.text);
+  }
+  b->text = torch::stack(texts);
+}
+
+std::array<double, 3> TrainerImpl::Validate() {
+  torch::NoGradGuard no_grad;
+  m_->net->eval();
+  std::mt19937_64 rng(0);
+  int t_ok = 0, r_ok = 0, s_ok = 0, n = 0;
+  const int bs = std::max(1, cfg_.training.batch_size);
+  for (size_t i = 0; i < val_idx_.size(); i += size_t(bs)) {
+    std::vector<int> idx(val_idx_.begin() + long(i), val_idx_.begin() + long(std::min(val_idx_.size(), i + size_t(bs))));
+    Batch b;
+    BuildBatch(idx, false, rng, &b);
+    auto out = m_->net->forward(b.voxels, b.suction, b.text);
+    auto tr = out.translation.argmax(1);
+    auto rot = out.rotation.argmax(2);
+    auto su = out.suction.argmax(1);
+    for (size_t r = 0; r < idx.size(); ++r) {
+      const Eigen::Vector3i pv = m_->actor_grid.UnflattenIndex(tr[long(r)].item<int64_t>());
+      const Labels& l = b.labels[r];
+      t_ok += (pv - l.voxel).cwiseAbs().maxCoeff() <= 1;
+      bool rr = true;
+      for (int a = 0; a < 3; ++a) rr = rr && rot[long(r)][a].item<int64_t>() == l.bins[a];
+      r_ok += rr;
+      s_ok += su[long(r)].item<int64_t>() == (l.suction ? 1 : 0);
+      ++n;
+    }
+  }
+  m_->net->train();
+  if (n == 0) return {0, 0, 0};
+  return {double(t_ok) / n, double(r_ok) / n, double(s_ok) / n};
+}
+
+Status TrainerImpl::Checkpoint(torch::optim::Optimizer& opt, int64_t step) {
+  m_->training_steps = step;
+  m_->trainer_state = {{"step", step}, {"seed", o_.seed}};
+  torch::serialize::OutputArchive ar;
+  opt.save(ar);
+  std::ostringstream os;
+  ar.save_to(os);
+  m_->optimizer_bytes = os.str();
+  BEHACT_RETURN_IF_ERROR(policy_->Save((run_ / "model.pt").string()));
+  std::ofstream(run_ / "run.json.tmp") << run_json_.dump(1);
+  std::error_code ec;
+  fs::rename(run_ / "run.json.tmp", run_ / "run.json", ec);
+  return Status::Ok();
+}
+
+StatusOr<TrainReport> TrainerImpl::Run() {
+  if (o_.out_dir.empty()) return InvalidArgumentError("--out RUN_DIR is required");
+  if (o_.condition != "behavior" && o_.condition != "command") {
+    return InvalidArgumentError("--condition must be behavior or command");
+  }
+  run_ = o_.out_dir;
+  std::error_code ec;
+  fs::create_directories(run_, ec);
+  if (ec) return InternalError("cannot create " + run_.string() + ": " + ec.message());
+  BEHACT_ASSIGN_OR_RETURN(cell_, LoadCellConfig(ResolveProjectPath(o_.cell)));
+  const fs::path model_path = run_ / "model.pt";
+  bool resume = o_.resume || !o_.append_corrections.empty();
+  std::vector<std::string> dirs = o_.data_dirs;
+  if (resume && fs::exists(run_ / "run.json")) {
+    BEHACT_ASSIGN_OR_RETURN(run_json_, LoadJsonFile((run_ / "run.json").string()));
+    if (dirs.empty()) dirs = run_json_.value("data", std::vector<std::string>{});
+    o_.condition = run_json_.value("condition", o_.condition);
+  }
+  int64_t target_steps = o_.steps;
+  if (!o_.append_corrections.empty()) {
+    if (!fs::exists(model_path)) return FailedPreconditionError("--append-corrections needs " + model_path.string());
+    BEHACT_RETURN_IF_ERROR(CopyCorrections(o_.append_corrections, run_, &dirs));
+  }
+  if (dirs.empty()) return InvalidArgumentError("--data DIR is required");
+  for (auto& d : dirs) d = fs::absolute(d).string();
+
+  int64_t start_step = 0;
+  if (resume && fs::exists(model_path)) {
+    BEHACT_ASSIGN_OR_RETURN(policy_, Policy::Load(model_path.string(), cell_));
+    cfg_ = policy_->config();
+    start_step = policy_->training_steps();
+    if (!o_.append_corrections.empty()) {
+      const int extra = o_.extra_steps > 0 ? o_.extra_steps : std::max(1, cfg_.training.steps / 4);
+      target_steps = start_step + extra;
+    }
+  } else {
+    if (!o_.append_corrections.empty()) return FailedPreconditionError("no checkpoint to continue from");
+    BEHACT_ASSIGN_OR_RETURN(cfg_, LoadActorConfig(o_.preset));
+    if (!o_.language) cfg_.use_language = false;
+    if (!o_.augment) cfg_.training.augment = false;
+    if (o_.batch_size > 0) cfg_.training.batch_size = o_.batch_size;
+  }
+  if (target_steps < 0) target_steps = cfg_.training.steps;
+  Policy::SetThreads(o_.threads);
+  run_json_["data"] = dirs;
+  run_json_["condition"] = o_.condition;
+  run_json_["preset"] = o_.preset;
+  run_json_["seed"] = o_.seed;
+
+  // Instructions first: a fresh policy's vocabulary comes from them.
+  BEHACT_RETURN_IF_ERROR(LoadSamples(dirs));
+  if (!policy_) {
+    std::vector<std::string> texts;
+    for (auto& s : samples_) texts.push_back(s.instruction);
+    BEHACT_ASSIGN_OR_RETURN(policy_, Policy::Create(cfg_, cell_, texts, o_.seed));
+  }
+  m_ = policy_->impl();
+  for (auto& s : samples_) {
+    auto t = m_->text->Encode(s.instruction);
+    if (!t.ok()) {
+      return t.status().WithContext("instruction outside the trained model's vocabulary (train a new run)");
+    }
+    s.text = *t;
+  }
+  // Held-out episodes: every k-th episode, k from val_fraction.
+  const int episodes = samples_.back().episode + 1;
+  const double vf = cfg_.training.val_fraction;
+  const int every = (vf > 0 && episodes > 1) ? std::max(2, int(std::round(1.0 / vf))) : 0;
+  for (size_t i = 0; i < samples_.size(); ++i) {
+    const bool held = !o_.validate_on_train && every > 0 && (samples_[i].episode % every) == every - 1;
+    (held ? val_idx_ : train_idx_).push_back(int(i));
+  }
+  if (o_.validate_on_train || val_idx_.empty()) val_idx_ = train_idx_;
+
+  torch::optim::AdamW opt(m_->net->parameters(), torch::optim::AdamWOptions(cfg_.training.learning_rate)
+                                                     .weight_decay(cfg_.training.weight_decay));
+  if (start_step > 0 && !m_->optimizer_bytes.empty()) {
+    try {
+      torch::serialize::InputArchive ar;
+      std::istringstream is(m_->optimizer_bytes);
+      ar.load_from(is);
+      opt.load(ar);
+    } catch (const std::exception& e) {
+      return DataLossError(model_path.string() + ": cannot load optimizer state: " + e.what());
+    }
+  }
+  log::Info("actor_train_start", {{"samples", int64_t(samples_.size())}, {"train", int64_t(train_idx_.size())},
+                                  {"val", int64_t(val_idx_.size())}, {"from_step", start_step},
+                                  {"to_step", target_steps}, {"params", policy_->parameter_count()}});
+
+  const bool bar = o_.progress == 1 || (o_.progress < 0 && ::isatty(STDERR_FILENO));
+  const fs::path csv_path = run_ / "curve.csv";
+  const bool new_csv = start_step == 0 || !fs::exists(csv_path);
+  std::ofstream csv(csv_path, new_csv ? std::ios::trunc : std::ios::app);
+  if (new_csv) csv << "step,loss,translation_loss,rotation_loss,suction_loss,val_translation_acc,val_rotation_acc,val_suction_acc,elapsed_s\n";
+  std::vector<std::array<double, 3>> loss_pts, acc_pts;
+  TrainReport rep;
+  rep.train_samples = int(train_idx_.size());
+  rep.val_samples = int(val_idx_.size());
+  const auto t0 = Clock::now();
+  m_->net->train();
+  double ema = -1;
+  const int64_t total = target_steps - start_step;
+  const int plain_every = int(std::max<int64_t>(1, total / 20));
+  std::array<double, 3> acc = {0, 0, 0};
+  bool have_acc = false;
+  for (int64_t step = start_step; step < target_steps; ++step) {
+    std::mt19937_64 rng(o_.seed * 0x9E3779B97F4A7C15ull + uint64_t(step) * 0xBF58476D1CE4E5B9ull);
+    std::uniform_int_distribution<size_t> pick(0, train_idx_.size() - 1);
+    std::vector<int> idx;
+    for (int b = 0; b < cfg_.training.batch_size; ++b) idx.push_back(train_idx_[pick(rng)]);
+    Batch b;
+    BuildBatch(idx, cfg_.training.augment, rng, &b);
+    auto out = m_->net->forward(b.voxels, b.suction, b.text);
+    auto lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
+    auto lr = torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;
+    auto ls = torch::nn::functional::cross_entropy(out.suction, b.suc);
+    auto loss = lt + lr + ls;
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+    const double l = loss.item<double>();
+    ema = ema < 0 ? l : 0.9 * ema + 0.1 * l;
+    const int64_t done = step + 1;
+    const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    const double eta = elapsed / double(done - start_step) * double(target_steps - done);
+    const int val_every = o_.stop_at_accuracy > 0 ? std::min(25, std::max(1, cfg_.training.validate_every)) : cfg_.training.validate_every;
+    const bool val_now = (val_every > 0 && done % val_every == 0) || done == target_steps;
+    if (val_now) acc = Validate(), have_acc = true;
+    const bool early = val_now && o_.stop_at_accuracy > 0 && acc[0] >= o_.stop_at_accuracy;
+    csv << done << ',' << l << ',' << lt.item<double>() << ',' << lr.item<double>() << ',' << ls.item<double>() << ',';
+    if (val_now) csv << acc[0] << ',' << acc[1] << ',' << acc[2];
+    else csv << ",,";
+    csv << ',' << elapsed << '\n';
+    loss_pts.push_back({double(done), l, 0});
+    if (val_now) acc_pts.push_back({double(done), acc[0], 0});
+    if (bar) {
+      const int width = 30, fill = int(width * double(done) / double(target_steps));
+      log_ << "\r[" << std::string(size_t(fill), '#') << std::string(size_t(width - fill), '-') << "] " << done << '/'
+           << target_steps << " loss " << std::fixed << std::setprecision(3) << ema;
+      if (have_acc) log_ << " val_t " << std::setprecision(2) << acc[0];
+      log_ << " ETA " << FormatDuration(eta) << "   " << std::flush;
+      if (done == target_steps) log_ << '\n';
+    } else if (done % plain_every == 0 || done == target_steps || val_now) {
+      log_ << "step " << done << '/' << target_steps << " loss " << std::fixed << std::setprecision(4) << ema;
+      if (val_now) log_ << " val_translation_acc " << acc[0] << " val_rotation_acc " << acc[1] << " val_suction_acc " << acc[2];
+      log_ << " elapsed " << FormatDuration(elapsed) << " eta " << FormatDuration(eta) << '\n' << std::flush;
+    }
+    if ((cfg_.training.checkpoint_every > 0 && done % cfg_.training.checkpoint_every == 0) || done == target_steps || early) {
+      csv.flush();
+      BEHACT_RETURN_IF_ERROR(Checkpoint(opt, done));
+      WritePlot(run_ / "curve.png", loss_pts, acc_pts);
+    }
+    rep.final_loss = l;
+    rep.steps = done;
+    if (early) {
+      if (bar) log_ << '\n';
+      log_ << "reached val_translation_acc " << acc[0] << " at step " << done << "; stopping\n";
+      break;
+    }
+  }
+  if (total <= 0) {
+    acc = Validate();
+    BEHACT_RETURN_IF_ERROR(Checkpoint(opt, start_step));
+  }
+  if (total <= 0) rep.steps = start_step;
+  rep.val_translation_acc = acc[0];
+  rep.val_rotation_acc = acc[1];
+  rep.val_suction_acc = acc[2];
+  rep.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  rep.ms_per_step = rep.steps > start_step ? 1000.0 * rep.seconds / double(rep.steps - start_step) : 0;
+  json report = {{"steps", rep.steps}, {"final_loss", rep.final_loss}, {"val_translation_acc", rep.val_translation_acc},
+                 {"val_rotation_acc", rep.val_rotation_acc}, {"val_suction_acc", rep.val_suction_acc},
+                 {"train_samples", rep.train_samples}, {"val_samples", rep.val_samples},
+                 {"seconds", rep.seconds}, {"ms_per_step", rep.ms_per_step}};
+  std::ofstream(run_ / "report.json") << report.dump(1) << '\n';
+  return rep;
+}
+
+}  // namespace
+
+StatusOr<TrainReport> Train(const TrainOptions& options, std::ostream& log) {
+  try {
+    TrainerImpl t(options, log);
+    return t.Run();
+  } catch (const std::exception& e) {
+    std::string msg = e.what();
+    if (msg.size() > 400) msg.resize(400);
+    return InternalError(std::string("training failed: ") + msg);
+  }
+}
+
+}  // namespace behact::actor

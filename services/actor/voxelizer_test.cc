@@ -1,0 +1,190 @@
+#include "services/actor/voxelizer.h"
+
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "services/actor/augmentation.h"
+#include "services/actor/dataset.h"
+#include "services/actor/synthetic_scene.h"
+#include "services/common/config.h"
+
+namespace behact::actor {
+namespace {
+
+SceneBounds UnitBounds() {
+  SceneBounds b;
+  b.min_m = Eigen::Vector3d(0, 0, 0);
+  b.max_m = Eigen::Vector3d(1, 1, 1);
+  return b;
+}
+
+// A 2x1 camera at the origin looking down +z of the base frame.
+RgbdFrame TinyFrame(std::vector<float> depth) {
+  RgbdFrame f;
+  f.camera_name = "t";
+  f.intrinsics = {int(depth.size()), 1, 1.0, 1.0, 0.0, 0.0};
+  f.depth_m = std::move(depth);
+  f.rgb.assign(f.depth_m.size() * 3, 255);
+  return f;
+}
+
+TEST(VoxelizerTest, FeaturesAtTheGridEdges) {
+  const VoxelGrid grid(UnitBounds(), 4);
+  Voxelizer v(grid);
+  PointCloud c;
+  // On the min corner, exactly on the max corner (closed box: last voxel), and two points sharing
+  // one voxel (means), plus one outside and one NaN that must be dropped.
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  c.xyz = {0, 0, 0, 1, 1, 1, 0.30f, 0.30f, 0.30f, 0.40f, 0.40f, 0.40f, 1.01f, 0.5f, 0.5f, nan, 0.5f, 0.5f};
+  c.rgb = {0, 0, 0, 255, 255, 255, 255, 0, 0, 255, 0, 255, 9, 9, 9, 9, 9, 9};
+  SparseVoxels s;
+  EXPECT_EQ(v.Voxelize(ViewOf(c), &s), 4u);
+  ASSERT_EQ(s.size(), 3u);
+  std::vector<float> dense(size_t(grid.num_voxels()) * kVoxelFeatures);
+  v.ToDense(s, dense.data());
+  auto at = [&](int i, int j, int k) { return &dense[size_t(grid.FlatIndex({i, j, k})) * kVoxelFeatures]; };
+  const float* lo = at(0, 0, 0);
+  EXPECT_FLOAT_EQ(lo[0], 0.f);
+  EXPECT_FLOAT_EQ(lo[3], -1.f);  // rgb 0 -> -1
+  EXPECT_FLOAT_EQ(lo[9], 1.f);
+  const float* hi = at(3, 3, 3);
+  EXPECT_FLOAT_EQ(hi[0], 1.f);
+  EXPECT_FLOAT_EQ(hi[5], 1.f);   // rgb 255 -> +1
+  EXPECT_FLOAT_EQ(hi[6], 0.75f); // index / size
+  EXPECT_FLOAT_EQ(hi[9], 1.f);
+  const float* mid = at(1, 1, 1);
+  EXPECT_NEAR(mid[0], 0.35f, 1e-6);
+  EXPECT_NEAR(mid[3], 1.f, 1e-6);   // red in both
+  EXPECT_NEAR(mid[4], -1.f, 1e-6);
+  EXPECT_NEAR(mid[5], 0.f, 1e-6);   // blue 0 and 255 -> mean 127.5 -> 0
+  // An empty voxel: zeros except its index features.
+  const float* empty = at(2, 1, 3);
+  EXPECT_FLOAT_EQ(empty[0], 0.f);
+  EXPECT_FLOAT_EQ(empty[9], 0.f);
+  EXPECT_FLOAT_EQ(empty[6], 0.5f);
+  EXPECT_FLOAT_EQ(empty[7], 0.25f);
+  EXPECT_FLOAT_EQ(empty[8], 0.75f);
+  // A second call on the same voxelizer starts clean.
+  c.xyz = {0.9f, 0.1f, 0.1f};
+  c.rgb = {1, 2, 3};
+  v.Voxelize(ViewOf(c), &s);
+  ASSERT_EQ(s.size(), 1u);
+  EXPECT_EQ(s.flat_index[0], grid.FlatIndex({3, 0, 0}));
+}
+
+TEST(VoxelizerTest, InvalidDepthIsDropped) {
+  const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+  RgbdFrame f = TinyFrame({0.5f, 0.f, nan, inf, -1.f});
+  PointCloud c;
+  auto n = BackProject(f, nullptr, &c);
+  ASSERT_TRUE(n.ok());
+  EXPECT_EQ(*n, 1u);
+  EXPECT_FLOAT_EQ(c.xyz[2], 0.5f);
+
+  SceneBounds b = UnitBounds();
+  b.min_m = Eigen::Vector3d(-1, -1, 0);
+  Voxelizer v(VoxelGrid(b, 4));
+  std::vector<float> dense(64 * kVoxelFeatures);
+  EXPECT_TRUE(v.VoxelizeFrames({f}, dense.data()).ok());
+  Status all_invalid = v.VoxelizeFrames({TinyFrame({0.f, nan, inf})}, dense.data());
+  EXPECT_EQ(all_invalid.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(all_invalid.message().find("invalid depth"), std::string::npos) << all_invalid.message();
+  EXPECT_EQ(v.VoxelizeFrames({}, dense.data()).code(), StatusCode::kInvalidArgument);
+}
+
+TEST(VoxelizerTest, MalformedFramesAreInvalidArgument) {
+  RgbdFrame f = TinyFrame({0.5f, 0.5f});
+  f.rgb.resize(5);
+  EXPECT_EQ(ValidateFrame(f).code(), StatusCode::kInvalidArgument);
+  f = TinyFrame({0.5f, 0.5f});
+  f.intrinsics.fx = 0;
+  EXPECT_EQ(ValidateFrame(f).code(), StatusCode::kInvalidArgument);
+  f = TinyFrame({0.5f, 0.5f});
+  f.intrinsics.width = 3;
+  EXPECT_EQ(ValidateFrame(f).code(), StatusCode::kInvalidArgument);
+}
+
+class SceneTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto c = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+    ASSERT_TRUE(c.ok()) << c.status().ToString();
+    cell_ = *c;
+  }
+  CellConfig cell_;
+};
+
+// The augmentation moves cloud and target together: after it, the target's voxel (on a 40^3
+// actor grid) is still on the box it was on, with the box's colour.
+TEST_F(SceneTest, AugmentationKeepsTheTargetOnItsObject) {
+  SyntheticOptions so;
+  const VoxelGrid grid(cell_.bounds, 40);
+  Voxelizer v(grid);
+  std::mt19937_64 rng(7);
+  AugmentationOptions ao;
+  int moved = 0;
+  for (int trial = 0; trial < 20; ++trial) {
+    std::vector<Eigen::Vector3d> tops;
+    const Observation obs = RenderSyntheticScene(cell_, so, 100 + trial, &tops);
+    PointCloud cloud;
+    SceneBounds crop = cell_.bounds;
+    crop.min_m -= 0.35 * cell_.bounds.extent_m();
+    crop.max_m += 0.35 * cell_.bounds.extent_m();
+    ASSERT_TRUE(BackProject(obs.frames[0], &crop, &cloud).ok());
+    const Eigen::Vector3d target = tops[0] - Eigen::Vector3d(0, 0, 0.002);  // just inside the red box's top
+    const Eigen::Isometry3d T = SampleAugmentation(cell_.bounds, target, ao, rng);
+    moved += !T.isApprox(Eigen::Isometry3d::Identity());
+    const double yaw_deg = std::atan2(T.linear()(1, 0), T.linear()(0, 0)) * 180 / M_PI;
+    EXPECT_NEAR(yaw_deg / 5.0, std::round(yaw_deg / 5.0), 1e-6);
+    EXPECT_LE(std::abs(yaw_deg), 45.0 + 1e-9);
+    TransformCloud(T, &cloud);
+    const Eigen::Vector3d t2 = T * target;
+    ASSERT_TRUE(cell_.bounds.Contains(t2));
+    SparseVoxels s;
+    v.Voxelize(ViewOf(cloud), &s);
+    std::vector<float> dense(size_t(grid.num_voxels()) * kVoxelFeatures);
+    v.ToDense(s, dense.data());
+    Eigen::Vector3i idx;
+    ASSERT_TRUE(grid.TryPointToIndex(t2, &idx));
+    // The target voxel or one of its neighbours holds red points.
+    bool red = false;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const Eigen::Vector3i n = idx + Eigen::Vector3i(dx, dy, dz);
+          if (!grid.IsValidIndex(n)) continue;
+          const float* f = &dense[size_t(grid.FlatIndex(n)) * kVoxelFeatures];
+          if (f[9] > 0 && f[3] > 0.5f && f[4] < 0 && f[5] < 0) red = true;
+        }
+    EXPECT_TRUE(red) << "trial " << trial;
+  }
+  EXPECT_GT(moved, 15);
+}
+
+TEST_F(SceneTest, DatasetRoundTrip) {
+  const std::string dir = ::testing::TempDir() + "/behact_actor_dataset_rt";
+  SyntheticOptions so;
+  so.episodes = 2;
+  ASSERT_TRUE(WriteSyntheticDataset(dir, cell_, so).ok());
+  auto eps = LoadDataset(dir);
+  ASSERT_TRUE(eps.ok()) << eps.status().ToString();
+  ASSERT_EQ(eps->size(), 2u);
+  const Keyframe& k = (*eps)[0].keyframes[1];
+  EXPECT_EQ(k.behavior, "get green box");
+  ASSERT_EQ(k.observation.frames.size(), 1u);
+  std::vector<Eigen::Vector3d> tops;
+  const Observation obs = RenderSyntheticScene(cell_, so, so.seed * 7919 + 0, &tops);
+  const auto& a = k.observation.frames[0].depth_m;
+  const auto& b = obs.frames[0].depth_m;
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 0.0006);
+  EXPECT_NEAR((k.target.T_base_tool.translation() - tops[1]).norm(), 0, 1e-9);
+  EXPECT_TRUE(k.target.suction_on);
+  EXPECT_EQ(LoadDataset(dir + "/missing").status().code(), StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace behact::actor

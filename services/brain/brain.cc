@@ -1,0 +1,224 @@
+#include "services/brain/brain.h"
+
+#include <algorithm>
+#include <atomic>
+
+#include <nlohmann/json.hpp>
+
+#include "services/brain/analyzer.h"
+#include "services/brain/embedded_planner.h"
+#include "services/brain/text.h"
+#include "services/common/config.h"
+#include "services/common/log.h"
+
+namespace behact::brain {
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+StatusOr<BrainConfig> BrainConfig::FromJson(const json& j, const std::string& source) {
+  BrainConfig c;
+  if (!j.is_object()) return InvalidArgumentError(source + ": expected a JSON object");
+  ConfigReader r(j, source);
+  Status err;
+  c.planner = r.GetStringOr("planner", c.planner, &err);
+  c.fallback_to_embedded = r.GetBoolOr("fallback_to_embedded", c.fallback_to_embedded, &err);
+  c.top_k = r.GetIntOr("top_k", c.top_k, &err);
+  c.embedder = r.GetStringOr("retrieval.embedder", c.embedder, &err);
+  c.dim = r.GetIntOr("retrieval.dim", c.dim, &err);
+  c.retrieval.exact_max = r.GetIntOr("retrieval.exact_max", c.retrieval.exact_max, &err);
+  c.retrieval.rrf_k = r.GetIntOr("retrieval.rrf_k", c.retrieval.rrf_k, &err);
+  c.retrieval.candidates = r.GetIntOr("retrieval.candidates", c.retrieval.candidates, &err);
+  c.retrieval.hnsw.m = r.GetIntOr("retrieval.hnsw.m", c.retrieval.hnsw.m, &err);
+  c.retrieval.hnsw.ef_construction = r.GetIntOr("retrieval.hnsw.ef_construction", c.retrieval.hnsw.ef_construction, &err);
+  c.retrieval.hnsw.ef_search = r.GetIntOr("retrieval.hnsw.ef_search", c.retrieval.hnsw.ef_search, &err);
+  BEHACT_RETURN_IF_ERROR(err);
+  if (c.planner != "embedded" && c.planner != "llm") return r.Error("planner", "expected \"embedded\" or \"llm\"");
+  if (c.top_k < 0 || c.top_k > 50) return r.Error("top_k", "expected 0..50");
+  if (c.embedder != "hashed" && c.embedder != "openai") return r.Error("retrieval.embedder", "expected \"hashed\" or \"openai\"");
+  if (c.dim < 16 || c.dim > 4096) return r.Error("retrieval.dim", "expected 16..4096");
+  if (const json* l = r.Find("llm")) {
+    BEHACT_ASSIGN_OR_RETURN(EndpointConfig e, EndpointFromJson(*l, source + ": llm"));
+    LlmPlannerOptions o;
+    o.endpoint = e;
+    ConfigReader lr(*l, source + ": llm");
+    o.repair_retries = lr.GetIntOr("repair_retries", o.repair_retries, &err);
+    o.temperature = lr.GetDoubleOr("temperature", o.temperature, &err);
+    o.max_tokens = lr.GetIntOr("max_tokens", o.max_tokens, &err);
+    BEHACT_RETURN_IF_ERROR(err);
+    if (o.repair_retries < 0 || o.repair_retries > 5) return r.Error("llm.repair_retries", "expected 0..5");
+    if (!e.base_url.empty()) c.llm = o;
+  }
+  if (const json* e = r.Find("embeddings")) {
+    BEHACT_ASSIGN_OR_RETURN(EndpointConfig ep, EndpointFromJson(*e, source + ": embeddings"));
+    ConfigReader er(*e, source + ": embeddings");
+    c.embeddings_dim = er.GetIntOr("dim", 0, &err);
+    BEHACT_RETURN_IF_ERROR(err);
+    if (!ep.base_url.empty()) c.embeddings = ep;
+  }
+  if (c.planner == "llm" && !c.llm) return r.Error("llm", "planner \"llm\" needs llm.base_url");
+  if (c.embedder == "openai" && !c.embeddings) return r.Error("embeddings", "embedder \"openai\" needs embeddings.base_url");
+  return c;
+}
+
+StatusOr<BrainConfig> BrainConfig::LoadFile(const std::string& path) {
+  BEHACT_ASSIGN_OR_RETURN(json j, LoadJsonFile(path));
+  return FromJson(j, path);
+}
+
+// One immutable snapshot of everything derived from the documents. Member order matters:
+// the retriever's featurizer points at the analyzer, the planners at the kb.
+struct Brain::State {
+  KnowledgeBase kb;
+  std::unique_ptr<Analyzer> analyzer;
+  std::vector<const Document*> indexed;  // retriever index -> document
+  std::unique_ptr<Retriever> retriever;
+  std::unique_ptr<EmbeddedPlanner> embedded;
+  std::unique_ptr<LlmPlanner> llm;
+};
+
+Brain::~Brain() = default;
+
+Status ValidateCommand(const std::string& command) {
+  if (command.size() > kMaxCommandBytes) {
+    return InvalidArgumentError("command is " + std::to_string(command.size()) + " bytes; at most " +
+                                std::to_string(kMaxCommandBytes) + " are accepted");
+  }
+  if (!IsValidUtf8(command)) return InvalidArgumentError("command is not valid UTF-8");
+  bool blank = true;
+  for (unsigned char c : command) {
+    if (c < 0x20 && c != '\t' && c != '\n' && c != '\r') return InvalidArgumentError("command contains control characters");
+    if (c == 0x7F) return InvalidArgumentError("command contains control characters");
+    if (!std::isspace(c)) blank = false;
+  }
+  if (blank) return InvalidArgumentError("command is empty");
+  return Status::Ok();
+}
+
+StatusOr<std::unique_ptr<Brain>> Brain::Create(const BrainOptions& options) {
+  std::unique_ptr<Brain> brain(new Brain());
+  brain->config_ = options.config;
+  BEHACT_ASSIGN_OR_RETURN(KnowledgeBase kb, KnowledgeBase::LoadFile(ResolveProjectPath(options.kb_path)));
+  brain->lexicon_ = kb.lexicon();
+  BEHACT_ASSIGN_OR_RETURN(brain->store_, DocumentStore::Open(options.db_path.empty() ? ":memory:" : options.db_path));
+  BEHACT_RETURN_IF_ERROR(brain->store_->Seed(kb.documents()));
+  BEHACT_RETURN_IF_ERROR(brain->Rebuild());
+  return brain;
+}
+
+Status Brain::Rebuild() {
+  BEHACT_ASSIGN_OR_RETURN(std::vector<Document> docs, store_->LoadAll());
+  auto state = std::make_shared<State>();
+  state->kb = KnowledgeBase(std::move(docs), lexicon_);
+  state->analyzer = std::make_unique<Analyzer>(state->kb);
+  const Analyzer* analyzer = state->analyzer.get();
+  Featurizer features = [analyzer](std::string_view t) { return analyzer->ExpandForRetrieval(t); };
+  std::shared_ptr<const Embedder> embedder;
+  if (config_.embedder == "openai" && config_.embeddings) {
+    embedder = std::make_shared<OpenAiEmbedder>(*config_.embeddings, config_.embeddings_dim);
+  } else {
+    embedder = std::make_shared<HashedEmbedder>(config_.dim, features);
+  }
+  std::vector<std::string> texts;
+  for (const Document& d : state->kb.documents()) {
+    state->indexed.push_back(&d);
+    texts.push_back(d.RetrievalText());
+  }
+  BEHACT_ASSIGN_OR_RETURN(state->retriever, Retriever::Build(texts, embedder, features, config_.retrieval));
+  state->embedded = std::make_unique<EmbeddedPlanner>(state->kb);
+  if (config_.llm) state->llm = std::make_unique<LlmPlanner>(state->kb, *config_.llm);
+  std::lock_guard<std::mutex> lock(state_mu_);
+  state_ = std::move(state);
+  return Status::Ok();
+}
+
+std::shared_ptr<const Brain::State> Brain::Snapshot() const {
+  std::lock_guard<std::mutex> lock(state_mu_);
+  return state_;
+}
+
+StatusOr<PlanResult> Brain::Plan(const PlanRequestIn& request) const {
+  const auto start = Clock::now();
+  BEHACT_RETURN_IF_ERROR(ValidateCommand(request.command));
+  if (request.top_k < 0 || request.top_k > 50) return InvalidArgumentError("top_k must be 0..50");
+  const std::string which = request.planner.empty() ? config_.planner : request.planner;
+  if (which != "embedded" && which != "llm") return InvalidArgumentError("planner must be \"embedded\" or \"llm\"");
+  const std::shared_ptr<const State> s = Snapshot();
+  if (which == "llm" && !s->llm) return InvalidArgumentError("no LLM planner is configured (configs/brain.json: llm)");
+
+  PlanResult result;
+  const int k = request.top_k > 0 ? request.top_k : config_.top_k;
+  PlanInput input;
+  input.command = request.command;
+  input.deadline = request.deadline;
+  if (k > 0) {
+    auto hits = s->retriever->Retrieve(request.command, k);
+    if (!hits.ok()) return hits.status().WithContext("retrieval");
+    for (const Hit& h : *hits) {
+      const Document* d = s->indexed[h.index];
+      input.context.push_back({d->id, d->kind, d->RetrievalText(), h.score});
+    }
+  }
+  const Planner* planner = which == "llm" ? static_cast<const Planner*>(s->llm.get()) : s->embedded.get();
+  StatusOr<PlanOutput> out = planner->Plan(input);
+  result.planner = planner->name();
+  if (!out.ok() && which == "llm" && config_.fallback_to_embedded &&
+      out.status().code() != StatusCode::kFailedPrecondition) {
+    log::Warn("brain.llm_failed", {{"error", out.status().ToString()}});
+    result.fallback_reason = out.status().ToString();
+    out = s->embedded->Plan(input);
+    result.planner = s->embedded->name();
+  }
+  if (!out.ok()) return out.status();
+  // Whatever planner answered, nothing outside the library leaves the brain.
+  BEHACT_RETURN_IF_ERROR(ValidatePlan(s->kb, out->behaviors).WithContext("planner " + result.planner));
+  result.behaviors = std::move(out->behaviors);
+  result.rationale = std::move(out->rationale);
+  result.context = std::move(input.context);
+  result.latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+  return result;
+}
+
+std::vector<Document> Brain::ListBehaviors() const {
+  const auto s = Snapshot();
+  std::vector<Document> out;
+  for (const Document* d : s->kb.Library()) out.push_back(*d);
+  return out;
+}
+
+StatusOr<std::string> Brain::AddDocument(Document d) {
+  std::lock_guard<std::mutex> lock(admin_mu_);
+  const auto s = Snapshot();
+  if (d.kind == "behavior" && d.index < 0) d.index = static_cast<int>(s->kb.Library().size());
+  if (d.id.empty()) {
+    static std::atomic<uint64_t> counter{0};
+    std::string base = d.kind + "/admin-" + std::to_string(Hash64(d.name + d.command + d.text) % 1000000);
+    d.id = base;
+    while (s->kb.Find(d.id)) d.id = base + "-" + std::to_string(++counter);
+  }
+  if (d.id.size() > 200 || !IsValidUtf8(d.id) || !IsValidUtf8(d.text) || !IsValidUtf8(d.command) || !IsValidUtf8(d.name)) {
+    return InvalidArgumentError("document fields must be valid UTF-8 and the id at most 200 bytes");
+  }
+  if (d.kind == "behavior" && s->kb.HasBehavior(d.name)) {
+    return Status(StatusCode::kAlreadyExists, "behavior '" + d.name + "' is already in the library");
+  }
+  BEHACT_RETURN_IF_ERROR(s->kb.Validate(d));
+  BEHACT_RETURN_IF_ERROR(store_->Add(d));
+  BEHACT_RETURN_IF_ERROR(Rebuild());
+  return d.id;
+}
+
+std::vector<Document> Brain::ListDocuments(const std::string& kind) const {
+  const auto s = Snapshot();
+  std::vector<Document> out;
+  for (const Document* d : s->kb.OfKind(kind)) out.push_back(*d);
+  return out;
+}
+
+Status Brain::RemoveDocument(const std::string& id) {
+  std::lock_guard<std::mutex> lock(admin_mu_);
+  BEHACT_RETURN_IF_ERROR(store_->Remove(id));
+  return Rebuild();
+}
+
+}  // namespace behact::brain

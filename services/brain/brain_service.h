@@ -1,0 +1,48 @@
+#pragma once
+/// The gRPC Brain service (proto/behact/v1/brain.proto) over a Brain.
+/// Deadlines: a call's deadline bounds planning (the LLM planner's HTTP calls included).
+/// Errors: INVALID_ARGUMENT for bad input, FAILED_PRECONDITION "infeasible: ..." when the
+/// library cannot express a command. Thread-safe (the Brain is).
+
+#include <memory>
+#include <string>
+
+#include "behact/v1/brain.grpc.pb.h"
+#include "services/brain/brain.h"
+
+namespace grpc {
+class Server;
+}
+
+namespace behact::brain {
+
+class BrainService final : public v1::Brain::Service {
+ public:
+  /// `brain` must outlive the service.
+  explicit BrainService(Brain* brain) : brain_(brain) {}
+
+  grpc::Status Plan(grpc::ServerContext* ctx, const v1::PlanRequest* req, v1::PlanResponse* resp) override;
+  grpc::Status ListBehaviors(grpc::ServerContext* ctx, const v1::ListBehaviorsRequest* req,
+                             v1::ListBehaviorsResponse* resp) override;
+  grpc::Status AddDocument(grpc::ServerContext* ctx, const v1::AddDocumentRequest* req,
+                           v1::AddDocumentResponse* resp) override;
+  grpc::Status ListDocuments(grpc::ServerContext* ctx, const v1::ListDocumentsRequest* req,
+                             v1::ListDocumentsResponse* resp) override;
+  grpc::Status RemoveDocument(grpc::ServerContext* ctx, const v1::RemoveDocumentRequest* req,
+                              v1::RemoveDocumentResponse* resp) override;
+
+ private:
+  Brain* brain_;
+};
+
+/// Starts a server on `listen` ("HOST:PORT", port 0 = ephemeral) with health checking on;
+/// `*port` receives the bound port. UNAVAILABLE when it cannot bind.
+StatusOr<std::unique_ptr<grpc::Server>> StartBrainServer(BrainService* service, const std::string& listen, int* port);
+
+/// Proto <-> Document: for "behavior" the command field carries the name and the text the
+/// effect ("Restrictions: ..." after it, when present); for "object" command is the name and
+/// behaviors the aliases; for "example" command and behaviors as they are.
+Document FromProto(const v1::Document& d);
+v1::Document ToProto(const Document& d);
+
+}  // namespace behact::brain

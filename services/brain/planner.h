@@ -1,0 +1,55 @@
+#pragma once
+/// The planner interface: a command plus retrieved context in, 1..10 library behaviors out.
+///
+/// Failure modes, as Status codes: FAILED_PRECONDITION with a message starting "infeasible: "
+/// when the library cannot express the command; INVALID_ARGUMENT for bad input;
+/// DEADLINE_EXCEEDED, UNAVAILABLE, RESOURCE_EXHAUSTED, INTERNAL for a planner that failed
+/// (the LLM planner's server); the Brain may then fall back to the embedded planner.
+
+#include <chrono>
+#include <string>
+#include <vector>
+
+#include "services/brain/knowledge_base.h"
+#include "services/common/status.h"
+
+namespace behact::brain {
+
+/// One retrieved knowledge-base document with its fused score.
+struct ContextItem {
+  std::string id;
+  std::string kind;
+  std::string text;
+  double score = 0;
+};
+
+struct PlanInput {
+  std::string command;
+  std::vector<ContextItem> context;
+  /// The whole planning call must end by then.
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
+};
+
+struct PlanOutput {
+  std::vector<std::string> behaviors;
+  /// Free-form explanation (which example was aligned, which words were corrected).
+  std::string rationale;
+};
+
+class Planner {
+ public:
+  virtual ~Planner() = default;
+  /// "embedded" or "llm:<model>".
+  virtual std::string name() const = 0;
+  /// Thread-safe: called concurrently by service handlers.
+  virtual StatusOr<PlanOutput> Plan(const PlanInput& input) const = 0;
+};
+
+/// "infeasible: <reason>" as FAILED_PRECONDITION.
+inline Status InfeasibleError(const std::string& reason) { return FailedPreconditionError("infeasible: " + reason); }
+
+/// Checks a plan against the library: 1..10 items, every one a library name. INVALID_ARGUMENT
+/// with a message that can be fed back to a model.
+Status ValidatePlan(const KnowledgeBase& kb, const std::vector<std::string>& behaviors);
+
+}  // namespace behact::brain

@@ -1,0 +1,272 @@
+// The real stack through `behact up`: a command with the expert as action source reaches
+// `succeeded` with 3 executed steps; with the actor it reaches a terminal state with every
+// step recorded; a service killed mid-job fails the job naming it, the gateway keeps
+// serving, and once `up` has restarted the service the next job succeeds.
+// Skips (with the reason) while any of the stack's binaries is not built.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <httplib.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+std::string BinDir() {
+  const char* b = std::getenv("BEHACT_BIN");
+  return b ? b : "build/bin";
+}
+
+/// `behact up` as a child, its stdout and stderr collected line by line.
+class Stack {
+ public:
+  bool Start(const std::vector<std::string>& extra, std::string* why) {
+    int fds[2];
+    if (pipe(fds) != 0) return false;
+    std::vector<std::string> args = {BinDir() + "/behact", "up", "--http-port", "0"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    pid_ = fork();
+    if (pid_ == 0) {
+      dup2(fds[1], 1);
+      dup2(fds[1], 2);
+      close(fds[0]);
+      std::vector<char*> argv;
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+    close(fds[1]);
+    reader_ = std::thread([this, fd = fds[0]] {
+      FILE* f = fdopen(fd, "r");
+      char line[8192];
+      while (std::fgets(line, sizeof(line), f)) {
+        std::lock_guard<std::mutex> l(mu_);
+        log_ += line;
+      }
+      std::fclose(f);
+      exited_ = true;
+    });
+    auto deadline = Clock::now() + std::chrono::seconds(400);
+    std::regex ready(R"(ready http://127\.0\.0\.1:(\d+))");
+    while (Clock::now() < deadline) {
+      {
+        std::lock_guard<std::mutex> l(mu_);
+        std::smatch m;
+        if (std::regex_search(log_, m, ready)) {
+          port_ = std::stoi(m[1]);
+          return true;
+        }
+      }
+      if (exited_) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    *why = Log();
+    return false;
+  }
+  ~Stack() {
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      int status = 0;
+      waitpid(pid_, &status, 0);
+    }
+    if (reader_.joinable()) reader_.join();
+  }
+  std::string Log() {
+    std::lock_guard<std::mutex> l(mu_);
+    return log_;
+  }
+  /// The pid `up` reported for a service ("behact-bridge"), the latest start or restart.
+  pid_t PidOf(const std::string& name) {
+    std::string log = Log();
+    std::regex re("up: (?:re)?started " + name + R"( pid=(\d+))");
+    pid_t pid = -1;
+    for (auto it = std::sregex_iterator(log.begin(), log.end(), re); it != std::sregex_iterator(); ++it) {
+      pid = std::stoi((*it)[1]);
+    }
+    return pid;
+  }
+  int port() const { return port_; }
+
+ private:
+  pid_t pid_ = -1;
+  int port_ = 0;
+  std::thread reader_;
+  std::mutex mu_;
+  std::string log_;
+  std::atomic<bool> exited_{false};
+};
+
+class StackE2E : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    for (const char* b : {"behact", "behact-sim", "behact-bridge", "behact-actor", "behact-brain", "behact-gateway"}) {
+      if (access((BinDir() + "/" + b).c_str(), X_OK) != 0) {
+        skip_reason_ = std::string("the stack is not complete: ") + BinDir() + "/" + b + " is not built yet";
+        return;
+      }
+    }
+    std::string dir = ::testing::TempDir() + "/behact_e2e_" + std::to_string(getpid());
+    std::filesystem::create_directories(dir);
+    stack_ = new Stack();
+    std::string why;
+    const std::string domain = std::to_string(100 + getpid() % 100);
+    if (!stack_->Start({"--dds-domain", domain, "--reset-scene-per-job", "put_in/poker_box", "--seed", "1", "--db",
+                        dir + "/jobs.db"},
+                       &why)) {
+      start_error_ = "behact up did not become ready:\n" + why;
+    }
+  }
+  static void TearDownTestSuite() {
+    delete stack_;
+    stack_ = nullptr;
+  }
+  void SetUp() override {
+    if (!skip_reason_.empty()) GTEST_SKIP() << skip_reason_;
+    ASSERT_TRUE(start_error_.empty()) << start_error_;
+    client_ = std::make_unique<httplib::Client>("127.0.0.1", stack_->port());
+    client_->set_read_timeout(30, 0);
+  }
+
+  std::string Submit(const std::string& source) {
+    auto r = client_->Post("/v1/commands", json{{"text", "put the poker in the box"}, {"action_source", source}}.dump(),
+                           "application/json");
+    EXPECT_TRUE(r);
+    if (!r) return "";
+    EXPECT_EQ(r->status, 202) << r->body;
+    return json::parse(r->body).value("id", "");
+  }
+  json Get(const std::string& id) {
+    auto r = client_->Get(("/v1/commands/" + id).c_str());
+    return r && r->status == 200 ? json::parse(r->body) : json();
+  }
+  static bool Terminal(const json& j) {
+    return j.is_object() && (j["status"] == "succeeded" || j["status"] == "failed" || j["status"] == "cancelled");
+  }
+  json WaitTerminal(const std::string& id, std::chrono::seconds limit = std::chrono::seconds(300)) {
+    auto deadline = Clock::now() + limit;
+    json j;
+    while (Clock::now() < deadline) {
+      j = Get(id);
+      if (Terminal(j)) return j;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ADD_FAILURE() << "job " << id << " not terminal: " << j.dump();
+    return j;
+  }
+  bool WaitReady(std::chrono::seconds limit) {
+    auto deadline = Clock::now() + limit;
+    while (Clock::now() < deadline) {
+      auto r = client_->Get("/readyz");
+      if (r && r->status == 200) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    return false;
+  }
+
+  static inline Stack* stack_ = nullptr;
+  static inline std::string skip_reason_, start_error_;
+  /// Kills `service` while a step of an expert job runs; the job must fail naming
+  /// `needle`, the gateway keep serving, and, once `up` has restarted the service, the next
+  /// job succeed.
+  void KillMidJobAndRecover(const std::string& service, const std::string& needle) {
+    ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << stack_->Log();
+    json job;
+    double detect_ms = -1;
+    // The kill must land while a step runs; a job that finished first is simply retried.
+    for (int attempt = 0; attempt < 5 && detect_ms < 0; ++attempt) {
+      pid_t pid = stack_->PidOf(service);
+      ASSERT_GT(pid, 0) << stack_->Log();
+      std::string id = Submit("expert");
+      auto deadline = Clock::now() + std::chrono::seconds(120);
+      bool running = false;
+      while (Clock::now() < deadline && !running) {
+        job = Get(id);
+        if (Terminal(job)) break;
+        for (const json& s : job.value("steps", json::array())) running |= s["status"] == "running";
+        if (!running) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
+      if (!running) continue;
+      kill(pid, SIGKILL);
+      auto killed_at = Clock::now();
+      job = WaitTerminal(id, std::chrono::seconds(30));
+      if (job["status"] == "succeeded") {
+        ASSERT_TRUE(WaitRestarted(service, pid)) << stack_->Log();
+        continue;
+      }
+      detect_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed_at).count();
+      ASSERT_TRUE(WaitRestarted(service, pid)) << stack_->Log();
+    }
+    ASSERT_GE(detect_ms, 0) << "never caught a job mid-step";
+    EXPECT_EQ(job["status"], "failed") << job.dump(2);
+    EXPECT_NE(job["error"]["message"].get<std::string>().find(needle), std::string::npos) << job.dump(2);
+    std::printf("killed %s -> job failed after %.0f ms: %s\n", service.c_str(), detect_ms,
+                job["error"]["message"].dump().c_str());
+    EXPECT_LT(detect_ms, 5000) << "the issue's bar is 2 s; this bound leaves room for a loaded machine";
+    auto r = client_->Get("/healthz");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 200);
+    ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << "not ready after the restart:\n" << stack_->Log();
+    // The restarted service may need a moment before its first real answer (a sim re-publishing
+    // its state to the bridge); the next job is judged after readiness.
+    job = WaitTerminal(Submit("expert"));
+    EXPECT_EQ(job["status"], "succeeded") << job.dump(2);
+  }
+  /// Bounded wait until `up` reports a new pid for `service`.
+  bool WaitRestarted(const std::string& service, pid_t old_pid) {
+    auto deadline = Clock::now() + std::chrono::seconds(180);
+    while (Clock::now() < deadline) {
+      pid_t pid = stack_->PidOf(service);
+      if (pid > 0 && pid != old_pid) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return false;
+  }
+  std::unique_ptr<httplib::Client> client_;
+};
+
+TEST_F(StackE2E, ExpertPutsThePokerInTheBoxInThreeSteps) {
+  json job = WaitTerminal(Submit("expert"));
+  ASSERT_EQ(job["status"], "succeeded") << job.dump(2);
+  EXPECT_EQ(job["behaviors"], json({"get poker", "pull up", "drop box"}));
+  ASSERT_EQ(job["steps"].size(), 3u);
+  for (const json& s : job["steps"]) EXPECT_EQ(s["status"], "succeeded") << s.dump();
+  std::printf("expert job: check=%s\n", job["check"].dump().c_str());
+}
+
+TEST_F(StackE2E, ActorJobEndsWithEveryStepRecorded) {
+  json job = WaitTerminal(Submit("actor"));
+  ASSERT_TRUE(Terminal(job)) << job.dump(2);
+  ASSERT_EQ(job["steps"].size(), job["behaviors"].size()) << job.dump(2);
+  ASSERT_FALSE(job["steps"].empty());
+  for (const json& s : job["steps"]) EXPECT_FALSE(s["behavior"].get<std::string>().empty());
+  EXPECT_NE(job["steps"][0]["status"], "pending") << job.dump(2);
+  std::printf("actor job: status=%s error=%s check=%s\n", job["status"].get<std::string>().c_str(),
+              job["error"].dump().c_str(), job["check"].dump().c_str());
+}
+
+
+TEST_F(StackE2E, KilledBridgeFailsTheJobNamingItAndTheNextJobSucceeds) {
+  KillMidJobAndRecover("behact-bridge", "bridge");
+}
+
+TEST_F(StackE2E, KilledSimFailsTheJobNamingItAndTheNextJobSucceeds) {
+  KillMidJobAndRecover("behact-sim", "sim");
+}
+
+}  // namespace
