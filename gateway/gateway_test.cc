@@ -29,9 +29,9 @@ std::string TempDb(const std::string& name) {
 struct HarnessOptions {
   ActionSource source = ActionSource::kExpert;
   int queue_capacity = 16;
-  std::string token;
-  std::string reset_variation;
-  std::string corrections_dir;
+  std::string token = {};
+  std::string reset_variation = {};
+  std::string corrections_dir = {};
   bool with_sim = true;
 };
 

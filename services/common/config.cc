@@ -37,7 +37,8 @@ StatusOr<json> LoadJsonFile(const std::string& path) {
   if (doc.is_discarded()) {
     // Parse again with exceptions only to recover the position for the message.
     try {
-      (void)json::parse(buffer.str(), nullptr, true, true);
+      const json reparsed = json::parse(buffer.str(), nullptr, true, true);
+      (void)reparsed;
     } catch (const json::parse_error& e) {
       return InvalidArgumentError(path + ": malformed JSON at byte " + std::to_string(e.byte) + ": " +
                                   e.what());
