@@ -1,8 +1,13 @@
 #include "services/actor/voxelizer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <string>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace behact::actor {
 
@@ -87,19 +92,66 @@ void TransformCloud(const Eigen::Isometry3d& T, PointCloud* cloud) {
 
 Voxelizer::Voxelizer(const VoxelGrid& grid) : grid_(grid) {
   const int64_t n = grid_.num_voxels();
-  index_features_.resize(size_t(n) * 3);
   slot_.assign(size_t(n), 0);
-  occupied_.assign(size_t(n + 63) / 64, 0);
-  const Eigen::Vector3i d = grid_.dims();
-  size_t o = 0;
-  for (int i = 0; i < d.x(); ++i)
-    for (int j = 0; j < d.y(); ++j)
-      for (int k = 0; k < d.z(); ++k) {
-        index_features_[o++] = float(i) / d.x();
-        index_features_[o++] = float(j) / d.y();
-        index_features_[o++] = float(k) / d.z();
-      }
 }
+
+namespace {
+
+struct BinState {
+  uint64_t* slot;
+  int32_t* flat_out;
+  float* feat;  // the output rows, which hold the sums until the final pass
+  uint64_t gen;  // this call's generation, shifted into the upper 32 bits
+  int32_t m;
+};
+
+// Bins one in-bounds point, with no branch on whether its voxel is new: a new voxel's slot is
+// m, and its sums start from zero through a mask.
+[[gnu::always_inline]] inline void Bin(BinState& st, int32_t flat, float x, float y, float z, float r, float g,
+                                      float b, float fi, float fj, float fk) {
+  const uint64_t e = st.slot[flat];
+  const bool fresh = (e & ~uint64_t(0xffffffff)) != st.gen;
+  const int32_t s = fresh ? st.m : int32_t(uint32_t(e));
+  st.slot[flat] = st.gen | uint32_t(s);
+  st.flat_out[s] = flat;
+  st.m += fresh;
+  float* f = st.feat + size_t(s) * kVoxelFeatures;  // sums: x y z r g b, then i j k, count
+  if (fresh) {
+    f[0] = x, f[1] = y, f[2] = z, f[3] = r, f[4] = g, f[5] = b, f[9] = 1.f;
+  } else {
+    f[0] += x, f[1] += y, f[2] += z, f[3] += r, f[4] += g, f[5] += b, f[9] += 1.f;
+  }
+  f[6] = fi, f[7] = fj, f[8] = fk;
+}
+
+#if defined(__SSE2__)
+// The same as Bin with the point already in vectors: xyz1 = (x, y, z, 1), rgb0 = (r, g, b, 0),
+// ijk1 = (i/dx, j/dy, k/dz, 1).
+[[gnu::always_inline]] inline void BinVec(BinState& st, int32_t flat, __m128 xyz1, __m128 rgb0, __m128 ijk1) {
+  const uint64_t e = st.slot[flat];
+  const bool fresh = (e & ~uint64_t(0xffffffff)) != st.gen;
+  const int32_t s = fresh ? st.m : int32_t(uint32_t(e));
+  st.slot[flat] = st.gen | uint32_t(s);
+  st.flat_out[s] = flat;
+  st.m += fresh;
+  // Sums accumulate in the output row itself (10 floats: x y z r | g b i j | k n), so that the
+  // working set is the output plus the slot table.
+  float* f = st.feat + size_t(s) * kVoxelFeatures;
+  const __m128 keep = _mm_castsi128_ps(_mm_set1_epi32(fresh ? 0 : -1));
+  // (x, y, z, r)
+  const __m128 zzrr = _mm_shuffle_ps(xyz1, rgb0, _MM_SHUFFLE(0, 0, 2, 2));
+  const __m128 xyzr = _mm_shuffle_ps(xyz1, zzrr, _MM_SHUFFLE(2, 0, 1, 0));
+  _mm_storeu_ps(f, _mm_add_ps(_mm_and_ps(_mm_loadu_ps(f), keep), xyzr));
+  // (g, b, i, j): the index lanes are replaced, not summed.
+  const __m128 keep_gb = _mm_and_ps(keep, _mm_castsi128_ps(_mm_set_epi32(0, 0, -1, -1)));
+  const __m128 gbij = _mm_shuffle_ps(rgb0, ijk1, _MM_SHUFFLE(1, 0, 2, 1));
+  _mm_storeu_ps(f + 4, _mm_add_ps(_mm_and_ps(_mm_loadu_ps(f + 4), keep_gb), gbij));
+  f[8] = _mm_cvtss_f32(_mm_shuffle_ps(ijk1, ijk1, _MM_SHUFFLE(2, 2, 2, 2)));
+  f[9] = (fresh ? 0.f : f[9]) + 1.f;
+}
+#endif
+
+}  // namespace
 
 size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
   const Eigen::Vector3i d = grid_.dims();
@@ -109,22 +161,61 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
   const float inv0 = float(d.x() / (mx.x() - mn.x())), inv1 = float(d.y() / (mx.y() - mn.y())),
               inv2 = float(d.z() / (mx.z() - mn.z()));
   const int dx = d.x(), dy = d.y(), dz = d.z();
+  const float fx = 1.f / float(dx), fy = 1.f / float(dy), fz = 1.f / float(dz);
   const bool soa = pts.stride_bytes == 0;
   const size_t fs = soa ? 12 : pts.stride_bytes, cs = soa ? 3 : pts.stride_bytes;
-  // Grow-only scratch: no allocation and no clearing once warmed up.
-  if (out->flat_index.size() < pts.count) out->flat_index.resize(pts.count);
-  if (out->features.size() < pts.count * kVoxelFeatures) out->features.resize(pts.count * kVoxelFeatures);
-  float* feat = out->features.data();
-  const float fx = 1.f / float(dx), fy = 1.f / float(dy), fz = 1.f / float(dz);
-  int32_t* flat_out = out->flat_index.data();
-  int32_t* slot = slot_.data();
-  uint64_t* occ = occupied_.data();
+  // Grow-only scratch: no allocation and no clearing once warmed up. At most one slot per point
+  // and per voxel.
+  const size_t max_slots = std::min(pts.count, size_t(grid_.num_voxels()));
+  if (out->flat_index.size() < max_slots) out->flat_index.resize(max_slots);
+  if (out->features.size() < max_slots * kVoxelFeatures) out->features.resize(max_slots * kVoxelFeatures);
+  if (++generation_ == 0) {  // wrapped: entries from 2^32 calls ago would look current
+    std::fill(slot_.begin(), slot_.end(), 0);
+    generation_ = 1;
+  }
+  BinState st{slot_.data(), out->flat_index.data(), out->features.data(), uint64_t(generation_) << 32, 0};
   const char* px = reinterpret_cast<const char*>(pts.x);
   const char* py = reinterpret_cast<const char*>(pts.y);
   const char* pz = reinterpret_cast<const char*>(pts.z);
-  int32_t m = 0;
+  const uint8_t* pr = pts.r;
+  const uint8_t* pg = pts.g;
+  const uint8_t* pb = pts.b;
   size_t landed = 0;
-  for (size_t i = 0; i < pts.count; ++i) {
+
+  size_t i = 0;
+#if defined(__SSE2__)
+  // x, y, z adjacent in memory (PointCloud, pcl::PointXYZ*): one 16-byte load per point. The
+  // load reads one float past z, so the last point of a 12-byte-stride cloud goes the scalar way.
+  const bool adjacent = py == px + 4 && pz == px + 8;
+  if (adjacent) {
+    const size_t vec_end = fs >= 16 ? pts.count : (pts.count > 0 ? pts.count - 1 : 0);
+    const __m128 vmin = _mm_set_ps(0.f, min2, min1, min0), vmax = _mm_set_ps(0.f, max2, max1, max0);
+    const __m128 vinv = _mm_set_ps(0.f, inv2, inv1, inv0);
+    const __m128 vlast = _mm_set_ps(0.f, float(dz - 1), float(dy - 1), float(dx - 1));
+    const __m128 vf = _mm_set_ps(0.f, fz, fy, fx);  // lane 3: (0 * 0) | 1 = 1
+    const __m128 xyz_mask = _mm_castsi128_ps(_mm_set_epi32(0, -1, -1, -1));
+    const __m128 w_one = _mm_set_ps(1.f, 0.f, 0.f, 0.f);
+    const int32_t sdx = dy * dz;
+    for (; i < vec_end; ++i) {
+      const __m128 p = _mm_loadu_ps(reinterpret_cast<const float*>(px + i * fs));
+      // NaN fails every comparison, so it is rejected here too.
+      const int in = _mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(p, vmin), _mm_cmple_ps(p, vmax)));
+      if ((in & 7) != 7) continue;
+      // min(., dims - 1) in float before truncating = clamping the truncated index (q >= 0 here).
+      const __m128i q = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(_mm_sub_ps(p, vmin), vinv), vlast));
+      const int32_t flat = _mm_cvtsi128_si32(q) * sdx + _mm_cvtsi128_si32(_mm_shuffle_epi32(q, 0x55)) * dz +
+                           _mm_cvtsi128_si32(_mm_shuffle_epi32(q, 0xAA));
+      const __m128 xyz1 = _mm_or_ps(_mm_and_ps(p, xyz_mask), w_one);
+      const __m128 ijk1 = _mm_or_ps(_mm_mul_ps(_mm_cvtepi32_ps(q), vf), w_one);
+      const __m128i c8 = _mm_cvtsi32_si128(int(pr[i * cs]) | int(pg[i * cs]) << 8 | int(pb[i * cs]) << 16);
+      const __m128i zero = _mm_setzero_si128();
+      const __m128 rgb0 = _mm_cvtepi32_ps(_mm_unpacklo_epi16(_mm_unpacklo_epi8(c8, zero), zero));
+      BinVec(st, flat, xyz1, rgb0, ijk1);
+      ++landed;
+    }
+  }
+#endif
+  for (; i < pts.count; ++i) {
     const float x = *reinterpret_cast<const float*>(px + i * fs);
     const float y = *reinterpret_cast<const float*>(py + i * fs);
     const float z = *reinterpret_cast<const float*>(pz + i * fs);
@@ -134,33 +225,19 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
     ix = ix >= dx ? dx - 1 : ix;
     iy = iy >= dy ? dy - 1 : iy;
     iz = iz >= dz ? dz - 1 : iz;
-    const int32_t flat = (ix * dy + iy) * dz + iz;
-    const float r = pts.r[i * cs], g = pts.g[i * cs], b = pts.b[i * cs];
-    uint64_t& word = occ[flat >> 6];
-    const uint64_t bit = uint64_t(1) << (flat & 63);
-    if (!(word & bit)) {
-      word |= bit;
-      const int32_t s = m++;
-      slot[flat] = s;
-      flat_out[s] = flat;
-      // Sums accumulate in the output row itself (f[9] counts points until the final pass); the
-      // index features are written now, while ix/iy/iz are at hand.
-      float* f = feat + size_t(s) * kVoxelFeatures;
-      f[0] = x, f[1] = y, f[2] = z, f[3] = r, f[4] = g, f[5] = b;
-      f[6] = float(ix) * fx, f[7] = float(iy) * fy, f[8] = float(iz) * fz, f[9] = 1.f;
-    } else {
-      float* f = feat + size_t(slot[flat]) * kVoxelFeatures;
-      f[0] += x, f[1] += y, f[2] += z, f[3] += r, f[4] += g, f[5] += b, f[9] += 1.f;
-    }
+    Bin(st, (ix * dy + iy) * dz + iz, x, y, z, pr[i * cs], pg[i * cs], pb[i * cs], float(ix) * fx, float(iy) * fy,
+        float(iz) * fz);
     ++landed;
   }
+  const int32_t m = st.m;
   out->count = size_t(m);
+
+  // Means, rgb to [-1, 1]; index features as stored; occupancy.
   constexpr float kRgb = 2.f / 255.f;
+  float* feat = out->features.data();
   for (int32_t s = 0; s < m; ++s) {
-    const int32_t flat = flat_out[s];
-    occ[flat >> 6] &= ~(uint64_t(1) << (flat & 63));
     float* f = feat + size_t(s) * kVoxelFeatures;
-    const float inv = 1.f / f[9];
+    const float inv = 1.f / f[9];  // f[9]: the point count
     f[0] *= inv, f[1] *= inv, f[2] *= inv;
     f[3] = f[3] * inv * kRgb - 1.f, f[4] = f[4] * inv * kRgb - 1.f, f[5] = f[5] * inv * kRgb - 1.f;
     f[9] = 1.f;
@@ -169,12 +246,21 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
 }
 
 void Voxelizer::ToDense(const SparseVoxels& sparse, float* dense) const {
-  const size_t n = size_t(grid_.num_voxels());
-  std::memset(dense, 0, n * kVoxelFeatures * sizeof(float));
-  const float* idx = index_features_.data();
-  for (size_t v = 0; v < n; ++v) {
-    float* f = dense + v * kVoxelFeatures;
-    f[6] = idx[3 * v], f[7] = idx[3 * v + 1], f[8] = idx[3 * v + 2];
+  // One streaming write pass for the empty grid (zeros plus the index features), then the
+  // occupied rows on top.
+  const Eigen::Vector3i d = grid_.dims();
+  std::vector<float> vk(size_t(d.z()));
+  for (int k = 0; k < d.z(); ++k) vk[size_t(k)] = float(k) / d.z();
+  float* f = dense;
+  for (int i = 0; i < d.x(); ++i) {
+    const float vi = float(i) / d.x();
+    for (int j = 0; j < d.y(); ++j) {
+      const float vj = float(j) / d.y();
+      for (int k = 0; k < d.z(); ++k, f += kVoxelFeatures) {
+        f[0] = 0.f, f[1] = 0.f, f[2] = 0.f, f[3] = 0.f, f[4] = 0.f, f[5] = 0.f;
+        f[6] = vi, f[7] = vj, f[8] = vk[size_t(k)], f[9] = 0.f;
+      }
+    }
   }
   for (size_t s = 0; s < sparse.size(); ++s) {
     std::memcpy(dense + size_t(sparse.flat_index[s]) * kVoxelFeatures, &sparse.features[s * kVoxelFeatures],

@@ -85,12 +85,11 @@ class Voxelizer {
 
  private:
   VoxelGrid grid_;
-  // Flat index -> accumulator slot. `slot_` (4 bytes per voxel) is only read where the occupancy
-  // bitmap `occupied_` (1 bit per voxel, small enough to stay in cache) says the voxel was touched
-  // in this call, so it never needs clearing; the bits are cleared voxel by voxel at the end.
-  std::vector<int32_t> slot_;
-  std::vector<uint64_t> occupied_;
-  std::vector<float> index_features_;  // 3 per voxel, precomputed
+  // Flat index -> (call generation << 32 | accumulator slot), 8 bytes per voxel: an entry whose
+  // generation is not this call's is an empty voxel, so the table never needs clearing (except
+  // once when the 32-bit generation wraps), and one load per point answers "occupied? slot?".
+  std::vector<uint64_t> slot_;
+  uint32_t generation_ = 0;
   PointCloud scratch_cloud_;
   SparseVoxels scratch_sparse_;
 };

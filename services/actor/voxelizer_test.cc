@@ -75,6 +75,72 @@ TEST(VoxelizerTest, FeaturesAtTheGridEdges) {
   EXPECT_EQ(s.flat_index[0], grid.FlatIndex({3, 0, 0}));
 }
 
+// A reused voxelizer (slot table and output buffers kept across calls) gives exactly what a
+// fresh one gives, call after call: no stale voxels, sums or counts from the previous cloud.
+TEST(VoxelizerTest, ConsecutiveCallsMatchFreshCalls) {
+  const VoxelGrid grid(UnitBounds(), 8);
+  Voxelizer reused(grid);
+  SparseVoxels reused_sparse;  // reused as well
+  std::vector<float> reused_dense(size_t(grid.num_voxels()) * kVoxelFeatures, 7.f);
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<float> u(-0.1f, 1.1f);  // some points outside the bounds
+  for (int call = 0; call < 6; ++call) {
+    PointCloud c;
+    const int n = call % 2 == 0 ? 400 : 25;  // a big cloud, then a small one in other voxels
+    for (int p = 0; p < n; ++p) {
+      const float off = call % 2 == 0 ? 0.f : 0.5f;
+      c.xyz.insert(c.xyz.end(), {u(rng), u(rng), off + 0.5f * std::abs(u(rng))});
+      c.rgb.insert(c.rgb.end(), {uint8_t(rng()), uint8_t(rng()), uint8_t(rng())});
+    }
+    // The pcl::PointXYZRGB-like layout (strided, adjacent xyz) must agree with the SoA layout.
+    struct P { float x, y, z, w; uint8_t b, g, r, a; float pad[3]; };
+    std::vector<P> strided(c.size());
+    for (size_t i = 0; i < c.size(); ++i) {
+      strided[i] = {c.xyz[3 * i], c.xyz[3 * i + 1], c.xyz[3 * i + 2], 1.f, c.rgb[3 * i + 2], c.rgb[3 * i + 1],
+                    c.rgb[3 * i], 255, {}};
+    }
+    PointView sv;
+    sv.x = &strided[0].x, sv.y = &strided[0].y, sv.z = &strided[0].z;
+    sv.r = &strided[0].r, sv.g = &strided[0].g, sv.b = &strided[0].b;
+    sv.stride_bytes = sizeof(P), sv.count = strided.size();
+
+    Voxelizer fresh(grid);
+    SparseVoxels fresh_sparse;
+    const size_t fresh_landed = fresh.Voxelize(ViewOf(c), &fresh_sparse);
+    std::vector<float> fresh_dense(size_t(grid.num_voxels()) * kVoxelFeatures);
+    fresh.ToDense(fresh_sparse, fresh_dense.data());
+
+    const PointView views[2] = {ViewOf(c), sv};
+    for (const PointView& view : views) {
+      EXPECT_EQ(reused.Voxelize(view, &reused_sparse), fresh_landed) << "call " << call;
+      ASSERT_EQ(reused_sparse.size(), fresh_sparse.size()) << "call " << call;
+      for (size_t s = 0; s < fresh_sparse.size(); ++s) {
+        ASSERT_EQ(reused_sparse.flat_index[s], fresh_sparse.flat_index[s]) << "call " << call;
+        for (int k = 0; k < kVoxelFeatures; ++k) {
+          ASSERT_EQ(reused_sparse.features[s * kVoxelFeatures + k], fresh_sparse.features[s * kVoxelFeatures + k])
+              << "call " << call << " slot " << s << " feature " << k;
+        }
+      }
+      reused.ToDense(reused_sparse, reused_dense.data());
+      ASSERT_EQ(reused_dense, fresh_dense) << "call " << call;
+    }
+  }
+  // The frames path as well: a full frame, then a frame with one point, on the same voxelizer.
+  SceneBounds b = UnitBounds();
+  b.min_m = Eigen::Vector3d(-1, -1, 0);
+  const VoxelGrid g2(b, 4);
+  Voxelizer v(g2);
+  std::vector<float> dense(size_t(g2.num_voxels()) * kVoxelFeatures), fresh(dense.size());
+  ASSERT_TRUE(v.VoxelizeFrames({TinyFrame({0.5f, 0.6f, 0.7f, 0.8f})}, dense.data()).ok());
+  ASSERT_TRUE(v.VoxelizeFrames({TinyFrame({0.f, 0.f, 0.3f})}, dense.data()).ok());
+  Voxelizer v2(g2);
+  ASSERT_TRUE(v2.VoxelizeFrames({TinyFrame({0.f, 0.f, 0.3f})}, fresh.data()).ok());
+  EXPECT_EQ(dense, fresh);
+  int occupied = 0;
+  for (size_t i = 0; i < dense.size(); i += kVoxelFeatures) occupied += dense[i + 9] > 0;
+  EXPECT_EQ(occupied, 1);
+}
+
 TEST(VoxelizerTest, InvalidDepthIsDropped) {
   const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
   RgbdFrame f = TinyFrame({0.5f, 0.f, nan, inf, -1.f});
