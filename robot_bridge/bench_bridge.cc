@@ -91,7 +91,10 @@ double DdsperfMedianUs(uint32_t domain, int seconds) {
 }
 
 struct RoundTrip {
-  std::vector<double> blocking_us, spinning_us, trajectory_us, ddsperf_us, listener_us, write_us;
+  // default_us: the client as the bridge configures it (DdsArmClientOptions defaults);
+  // sleeping_us: wait_spin_us = 0 (always sleeps on the condition variable);
+  // yield_us: the default spin with sched_yield between polls.
+  std::vector<double> default_us, sleeping_us, yield_us, trajectory_us, ddsperf_us, listener_us, write_us;
 };
 
 // One command -> state round trip: a suction toggle answered by the echo arm.
@@ -166,25 +169,29 @@ StatusOr<RoundTrip> RoundTrips(uint32_t domain, int n, int rounds, int ddsperf_s
       if (!SuctionRoundTrip(arm, on = !on, &us).ok() && i > 200) return UnavailableError("no suction state echo");
     }
     const int per_round = std::max(1, n / rounds);
+    const DdsArmClientOptions defaults;
     for (int r = 0; r < rounds; ++r) {
       rt.ddsperf_us.push_back(DdsperfMedianUs(domain + 1, ddsperf_s));
-      for (int spin = 0; spin < 2; ++spin) {
-        arm.set_wait_spin_us(spin ? 500 : 0);
+      for (int mode = 0; mode < 3; ++mode) {
+        std::vector<double>* out = &rt.default_us;
+        if (mode == 0) arm.set_wait_spin_us(defaults.wait_spin_us, defaults.wait_spin_yields);
+        if (mode == 1) arm.set_wait_spin_us(0), out = &rt.sleeping_us;
+        if (mode == 2) arm.set_wait_spin_us(defaults.wait_spin_us, true), out = &rt.yield_us;
         for (int i = 0; i < per_round; ++i) {
           double in_listener = 0, in_write = 0;
           BEHACT_RETURN_IF_ERROR(SuctionRoundTrip(arm, on = !on, &us, &in_listener, &in_write));
-          (spin ? rt.spinning_us : rt.blocking_us).push_back(us);
-          if (!spin) {
+          out->push_back(us);
+          if (mode == 0) {
             rt.listener_us.push_back(in_listener);
             rt.write_us.push_back(in_write);
-          }
-          if (!spin && i % 10 == 0) {
-            BEHACT_RETURN_IF_ERROR(TrajectoryRoundTrip(arm, 0.001 * (i + 1), &us));
-            rt.trajectory_us.push_back(us);
+            if (i % 10 == 0) {
+              BEHACT_RETURN_IF_ERROR(TrajectoryRoundTrip(arm, 0.001 * (i + 1), &us));
+              rt.trajectory_us.push_back(us);
+            }
           }
         }
       }
-      arm.set_wait_spin_us(0);
+      arm.set_wait_spin_us(defaults.wait_spin_us, defaults.wait_spin_yields);
     }
   }
   close(to_child[1]);
@@ -302,18 +309,22 @@ int main(int argc, char** argv) {
     return 1;
   }
   const double ddsperf_us = Median(rt->ddsperf_us);
-  const double bridge_us = Median(rt->blocking_us);
-  const double spin_us = Median(rt->spinning_us);
+  const double bridge_us = Median(rt->default_us);
+  const double sleeping_us = Median(rt->sleeping_us);
+  const double yield_us = Median(rt->yield_us);
   auto planning = PlanningBench(plans);
   if (!planning.ok()) {
     std::fprintf(stderr, "bench_bridge: planning: %s\n", planning.status().ToString().c_str());
     return 1;
   }
+  const DdsArmClientOptions defaults;
   std::printf("round trip over DDS, loopback, 3 interleaved rounds: suction command -> suction state through "
-              "DdsArmClient, %zu samples: median %.1f us (p99 %.1f us); with a 500 us spin before sleeping: median "
-              "%.1f us (p99 %.1f us); trajectory -> joint state median %.1f us\n",
-              rt->blocking_us.size(), bridge_us, Percentile(rt->blocking_us, 0.99), spin_us,
-              Percentile(rt->spinning_us, 0.99), Median(rt->trajectory_us));
+              "DdsArmClient as the bridge configures it (wait_spin_us=%d%s), %zu samples: median %.1f us "
+              "(p99 %.1f us); always sleeping (wait_spin_us=0): median %.1f us (p99 %.1f us); spin yielding "
+              "between polls: median %.1f us (p99 %.1f us); trajectory -> joint state median %.1f us\n",
+              defaults.wait_spin_us, defaults.wait_spin_yields ? ", yielding" : ", busy poll", rt->default_us.size(),
+              bridge_us, Percentile(rt->default_us, 0.99), sleeping_us, Percentile(rt->sleeping_us, 0.99), yield_us,
+              Percentile(rt->yield_us, 0.99), Median(rt->trajectory_us));
   std::printf("of which the command's write call: median %.1f us\n", Median(rt->write_us));
   std::printf("of which command -> state arrival in the client's DDS listener: median %.1f us\n",
               Median(rt->listener_us));
@@ -330,10 +341,12 @@ int main(int argc, char** argv) {
               planning->wall_failures);
   std::printf("ddsperf_ping_median_us=%.1f\n", ddsperf_us);
   std::printf("bridge_round_trip_median_us=%.1f\n", bridge_us);
-  std::printf("bridge_round_trip_spinning_median_us=%.1f\n", spin_us);
+  std::printf("bridge_round_trip_sleeping_median_us=%.1f\n", sleeping_us);
+  std::printf("bridge_round_trip_yielding_median_us=%.1f\n", yield_us);
   if (ddsperf_us > 0) {
     std::printf("round_trip_ratio=%.2f (bar <= 2)\n", bridge_us / ddsperf_us);
-    std::printf("round_trip_ratio_spinning=%.2f\n", spin_us / ddsperf_us);
+    std::printf("round_trip_ratio_sleeping=%.2f\n", sleeping_us / ddsperf_us);
+    std::printf("round_trip_ratio_yielding=%.2f\n", yield_us / ddsperf_us);
   }
   else std::printf("round_trip_ratio=n/a (ddsperf not available)\n");
   std::printf("planning_median_ms=%.2f (bar <= 50)\n", Median(planning->all_ms));

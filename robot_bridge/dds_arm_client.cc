@@ -69,6 +69,7 @@ struct DdsArmClient::Impl {
   std::vector<Camera> cameras;
   std::atomic<uint64_t> version{0};  // mirrors snapshot.version for lock-free polling
   std::atomic<int> wait_spin_us{0};
+  std::atomic<bool> wait_spin_yields{false};
 
   void OnData(dds_entity_t reader, const ReaderContext& ctx);
   void OnJointState(const sensor_msgs_msg_dds__JointState_& m);
@@ -260,6 +261,7 @@ StatusOr<std::unique_ptr<DdsArmClient>> DdsArmClient::Create(const DdsArmClientO
   auto impl = std::make_unique<Impl>();
   impl->options = options;
   impl->wait_spin_us = options.wait_spin_us;
+  impl->wait_spin_yields = options.wait_spin_yields;
   for (const CameraConfig& c : options.cameras) {
     Camera cam;
     cam.config = c;
@@ -416,10 +418,12 @@ ArmSnapshot DdsArmClient::Snapshot() const {
 uint64_t DdsArmClient::WaitForUpdate(uint64_t seen_version, std::chrono::steady_clock::time_point until) {
   const int spin_us = impl_->wait_spin_us.load(std::memory_order_relaxed);
   if (spin_us > 0) {
+    const bool yields = impl_->wait_spin_yields.load(std::memory_order_relaxed);
     const auto spin_until = std::min(until, std::chrono::steady_clock::now() + std::chrono::microseconds(spin_us));
     do {
       const uint64_t v = impl_->version.load(std::memory_order_acquire);
       if (v > seen_version) return v;
+      if (yields) std::this_thread::yield();
     } while (std::chrono::steady_clock::now() < spin_until);
   }
   std::unique_lock<std::mutex> lock(impl_->mu);
@@ -427,7 +431,10 @@ uint64_t DdsArmClient::WaitForUpdate(uint64_t seen_version, std::chrono::steady_
   return impl_->snapshot.version;
 }
 
-void DdsArmClient::set_wait_spin_us(int us) { impl_->wait_spin_us.store(us, std::memory_order_relaxed); }
+void DdsArmClient::set_wait_spin_us(int us, bool yields) {
+  impl_->wait_spin_yields.store(yields, std::memory_order_relaxed);
+  impl_->wait_spin_us.store(us, std::memory_order_relaxed);
+}
 
 void DdsArmClient::WakeWaiters() {
   {

@@ -32,8 +32,16 @@ struct DdsArmClientOptions {
   /// Colour and depth images are paired when their stamps differ by at most this, ns.
   int64_t pairing_tolerance_ns = 20'000'000;
   /// WaitForUpdate first polls for up to this long before sleeping on the condition
-  /// variable (a latency/CPU trade: 0 always sleeps, which the bridge uses), microseconds.
-  int wait_spin_us = 0;
+  /// variable, microseconds (0: always sleeps). Polling saves the listener -> waiter
+  /// wake-up (a futex wake and a context switch per state) on the command -> state path
+  /// (bench_bridge on the shared 2-core VM: 38-52 us instead of 53-88 us); it costs at
+  /// most this much CPU per wait (at 100 Hz joint states and 200 us, about 2% of a core
+  /// while a motion is awaited).
+  int wait_spin_us = 200;
+  /// While polling, yield the CPU between polls (sched_yield). Measured worse than a plain
+  /// busy poll on the loaded 2-core VM (a yield can hand the core to a build for a whole
+  /// time slice: p99 1.5-2.7 ms), so off by default.
+  bool wait_spin_yields = false;
 };
 
 class DdsArmClient final : public ArmClient {
@@ -51,8 +59,8 @@ class DdsArmClient final : public ArmClient {
   std::vector<RgbdFrame> LatestFrames(int64_t min_stamp_ns) const override;
   std::vector<std::string> camera_names() const override;
 
-  /// Changes DdsArmClientOptions::wait_spin_us (thread-safe).
-  void set_wait_spin_us(int us);
+  /// Changes DdsArmClientOptions::wait_spin_us and wait_spin_yields (thread-safe).
+  void set_wait_spin_us(int us, bool yields = false);
 
   /// Waits (bounded) until the command writers have matched a subscriber; false on timeout.
   bool WaitForCommandSubscribers(std::chrono::milliseconds timeout) const;
