@@ -90,17 +90,7 @@ grpc::Status RobotBridgeService::GetCellInfo(grpc::ServerContext*, const v1::Get
 
 StatusOr<std::unique_ptr<grpc::Server>> StartBridgeServer(RobotBridgeService* service, const std::string& listen,
                                                           int* bound_port) {
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::ServerBuilder builder;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), bound_port);
-  builder.RegisterService(service);
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (!server || *bound_port == 0) return UnavailableError("cannot listen on " + listen);
-  if (auto* health = server->GetHealthCheckService()) {
-    health->SetServingStatus(true);
-    health->SetServingStatus(v1::RobotBridge::service_full_name(), true);
-  }
-  return server;
+  return wire::StartGrpcServer(service, listen, bound_port, v1::RobotBridge::service_full_name());
 }
 
 }  // namespace behact::bridge

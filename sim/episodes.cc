@@ -270,7 +270,7 @@ Status WriteEpisode(const TaskVariation& v, uint64_t seed, const EpisodeResult& 
   nlohmann::json kfs = nlohmann::json::array();
   for (size_t k = 0; k < r.keyframes.size(); ++k) {
     const Keyframe& kf = r.keyframes[k];
-    char stem[16];
+    char stem[32];
     std::snprintf(stem, sizeof(stem), "kf%02zu", k);
     nlohmann::json frames = nlohmann::json::array();
     for (const auto& f : kf.observation.frames) {

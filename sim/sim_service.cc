@@ -77,13 +77,7 @@ grpc::Status SimControlService::ExpertAction(grpc::ServerContext*, const v1::Exp
 
 StatusOr<std::unique_ptr<grpc::Server>> StartSimServer(SimControlService* service, const std::string& listen,
                                                        int* port) {
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::ServerBuilder builder;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), port);
-  builder.RegisterService(service);
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (!server || *port == 0) return UnavailableError("cannot listen on " + listen);
-  return server;
+  return wire::StartGrpcServer(service, listen, port, v1::SimControl::service_full_name());
 }
 
 }  // namespace behact::sim

@@ -128,13 +128,7 @@ grpc::Status BrainService::RemoveDocument(grpc::ServerContext*, const v1::Remove
 }
 
 StatusOr<std::unique_ptr<grpc::Server>> StartBrainServer(BrainService* service, const std::string& listen, int* port) {
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::ServerBuilder builder;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), port);
-  builder.RegisterService(service);
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (!server || *port == 0) return UnavailableError("cannot listen on " + listen);
-  return server;
+  return wire::StartGrpcServer(service, listen, port, v1::Brain::service_full_name());
 }
 
 }  // namespace behact::brain

@@ -3,6 +3,9 @@
 #include <cmath>
 #include <cstring>
 
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
 namespace behact::wire {
 
 v1::Vector3 ToProto(const Eigen::Vector3d& v) {
@@ -163,6 +166,21 @@ v1::Error ToProtoError(const Status& s) {
   e.set_code(std::string(StatusCodeName(s.code())));
   e.set_message(s.message());
   return e;
+}
+
+StatusOr<std::unique_ptr<grpc::Server>> StartGrpcServer(grpc::Service* service, const std::string& listen,
+                                                        int* port, std::string_view service_name) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), port);
+  builder.RegisterService(service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || *port == 0) return UnavailableError("cannot listen on " + listen);
+  if (grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService()) {
+    health->SetServingStatus(true);
+    if (!service_name.empty()) health->SetServingStatus(std::string(service_name), true);
+  }
+  return server;
 }
 
 }  // namespace behact::wire

@@ -3,12 +3,21 @@
 /// Status and grpc::Status. Every service speaks through these, so a frame or an action
 /// means the same on both sides of a call.
 
+#include <memory>
+#include <string>
+#include <string_view>
+
 #include <grpcpp/support/status.h>
 
 #include "behact/v1/types.pb.h"
 #include "services/common/cell_config.h"
 #include "services/common/status.h"
 #include "services/common/types.h"
+
+namespace grpc {
+class Server;
+class Service;
+}  // namespace grpc
 
 namespace behact::wire {
 
@@ -34,5 +43,12 @@ grpc::Status ToGrpc(const Status& s);
 Status FromGrpc(const grpc::Status& s);
 
 v1::Error ToProtoError(const Status& s);
+
+/// Starts an insecure gRPC server for `service` on `listen` ("HOST:PORT", port 0 = ephemeral)
+/// with grpc.health.v1 health checking, reporting SERVING overall and for `service_name` when
+/// given. Writes the bound port to `*port`; UNAVAILABLE when it cannot listen. `service` must
+/// outlive the server.
+StatusOr<std::unique_ptr<grpc::Server>> StartGrpcServer(grpc::Service* service, const std::string& listen,
+                                                        int* port, std::string_view service_name = {});
 
 }  // namespace behact::wire
