@@ -79,6 +79,21 @@ bool MotionPlanner::IsKnownPlanner(const std::string& name) {
   return false;
 }
 
+namespace {
+
+// The straight joint-space motion, used when it is collision-free.
+PlanResult DirectPath(const JointVector& start, const JointVector& goal,
+                      std::chrono::steady_clock::time_point t0) {
+  PlanResult r;
+  r.waypoints = {start, goal};
+  r.direct = true;
+  r.planner = "direct";
+  r.planning_ms = MsSince(t0);
+  return r;
+}
+
+}  // namespace
+
 StatusOr<PlanResult> MotionPlanner::Plan(const JointVector& start, const JointVector& goal,
                                          const std::string& planner, double time_limit_s,
                                          std::function<bool()> cancelled) const {
@@ -93,22 +108,12 @@ StatusOr<PlanResult> MotionPlanner::Plan(const JointVector& start, const JointVe
     const double span = (goal - start).cwiseAbs().maxCoeff();
     const double step = std::min(1.0, options_.check_resolution_rad / std::max(span, 1e-9));
     if (step < 1.0 && checker_->IsSegmentValid(start + step * (goal - start), goal, options_.check_resolution_rad)) {
-      PlanResult r;
-      r.waypoints = {start, goal};
-      r.direct = true;
-      r.planner = "direct";
-      r.planning_ms = MsSince(t0);
-      return r;
+      return DirectPath(start, goal, t0);
     }
     return FailedPreconditionError("start state is in collision: " + reason);
   }
   if (options_.direct_first && checker_->IsSegmentValid(start, goal, options_.check_resolution_rad)) {
-    PlanResult r;
-    r.waypoints = {start, goal};
-    r.direct = true;
-    r.planner = "direct";
-    r.planning_ms = MsSince(t0);
-    return r;
+    return DirectPath(start, goal, t0);
   }
   return PlanWithOmpl(start, goal, name, time_limit_s, std::move(cancelled));
 }
