@@ -176,6 +176,66 @@ TEST(Gateway, ActorJobPredictsWithEachBehaviorAsInstruction) {
   EXPECT_EQ(job["steps"][2]["action"]["source"], "expert");
 }
 
+TEST(Gateway, CommandConditionedJobPredictsWithTheCommandAndNeverPlans) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("direct"), {.source = ActionSource::kActor});
+  const std::string text = "put the poker in the box";
+  auto r = h.client->Post("/v1/commands", json{{"text", text}, {"conditioning", "command"}, {"steps", 4}}.dump(),
+                          "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 202) << r->body;
+  const std::string id = json::parse(r->body)["id"];
+  json job = h.WaitTerminal(id);
+  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  EXPECT_EQ(job["conditioning"], "command");
+  EXPECT_EQ(job["requested_steps"], 4);
+  EXPECT_EQ(job["planner"], "none");
+  EXPECT_EQ(fakes.brain.plans.load(), 0) << "the brain must be bypassed";
+  EXPECT_EQ(fakes.actor.Instructions(), std::vector<std::string>(4, text));
+  EXPECT_EQ(fakes.bridge.executes.load(), 4);
+  ASSERT_EQ(job["steps"].size(), 4u);
+  for (const json& s : job["steps"]) {
+    EXPECT_EQ(s["behavior"], text);
+    EXPECT_EQ(s["status"], "succeeded");
+    EXPECT_EQ(s["action"]["source"], "actor");
+    EXPECT_TRUE(s["timings_ms"].contains("predict"));
+  }
+  EXPECT_EQ(job["check"]["success"], true);
+  auto stored = h.store->Load(id);
+  ASSERT_TRUE(stored.ok());
+  EXPECT_EQ(stored->conditioning, "command");
+  EXPECT_EQ(stored->requested_steps, 4);
+
+  // The default stays behavior conditioning through the brain.
+  job = h.WaitTerminal(h.Submit(text));
+  EXPECT_EQ(job["conditioning"], "behavior");
+  EXPECT_EQ(fakes.brain.plans.load(), 1);
+
+  struct Case {
+    json body;
+    std::string needle;
+  };
+  std::vector<Case> cases = {
+      {{{"text", text}, {"conditioning", "command"}}, "missing field 'steps'"},
+      {{{"text", text}, {"conditioning", "command"}, {"steps", 0}}, "'steps' must be an integer in [1, 32]"},
+      {{{"text", text}, {"conditioning", "command"}, {"steps", 33}}, "'steps' must be an integer in [1, 32]"},
+      {{{"text", text}, {"conditioning", "command"}, {"steps", "3"}}, "'steps' must be an integer"},
+      {{{"text", text}, {"conditioning", "command"}, {"steps", 2.5}}, "'steps' must be an integer"},
+      {{{"text", text}, {"steps", 3}}, "'steps' is only allowed with"},
+      {{{"text", text}, {"conditioning", "brain"}}, "'conditioning' must be"},
+      {{{"text", text}, {"conditioning", "command"}, {"steps", 3}, {"action_source", "expert"}}, "needs the actor"},
+  };
+  for (const Case& c : cases) {
+    r = h.client->Post("/v1/commands", c.body.dump(), "application/json");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400) << c.body.dump() << " -> " << r->body;
+    EXPECT_NE(r->body.find(c.needle), std::string::npos) << r->body;
+  }
+  auto list = h.store->List(10);
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->size(), 2u) << "a rejected request must not write";
+}
+
 TEST(Gateway, ActorJobRunsWithoutASim) {
   FakeStack fakes;
   Harness h(&fakes, TempDb("nosim"), {.source = ActionSource::kActor, .corrections_dir = "unused", .with_sim = false});

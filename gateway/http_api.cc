@@ -224,7 +224,32 @@ void HttpApi::Routes() {
         return;
       }
     }
-    auto id = orch_->Submit(text, dry_run, source);
+    Conditioning conditioning;
+    if (auto it = body.find("conditioning"); it != body.end()) {
+      if (*it == "command") {
+        conditioning.command = true;
+      } else if (*it != "behavior") {
+        SendError(res, 400, "invalid_argument", "'conditioning' must be \"behavior\" or \"command\"");
+        return;
+      }
+    }
+    const std::string steps_range = "an integer in [1, " + std::to_string(kMaxCommandSteps) + "]";
+    if (auto it = body.find("steps"); it != body.end()) {
+      if (!conditioning.command) {
+        SendError(res, 400, "invalid_argument", "'steps' is only allowed with \"conditioning\": \"command\"");
+        return;
+      }
+      if (!it->is_number_integer() || it->get<int64_t>() < 1 || it->get<int64_t>() > kMaxCommandSteps) {
+        SendError(res, 400, "invalid_argument", "'steps' must be " + steps_range);
+        return;
+      }
+      conditioning.steps = it->get<int>();
+    } else if (conditioning.command) {
+      SendError(res, 400, "invalid_argument",
+                "missing field 'steps' (" + steps_range + "), required with \"conditioning\": \"command\"");
+      return;
+    }
+    auto id = orch_->Submit(text, dry_run, source, conditioning);
     if (!id.ok()) {
       SendStatus(res, id.status());
       return;

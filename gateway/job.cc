@@ -43,6 +43,8 @@ nlohmann::json JobToJson(const JobRecord& job) {
           {"text", job.text},
           {"dry_run", job.dry_run},
           {"action_source", job.action_source},
+          {"conditioning", job.conditioning},
+          {"requested_steps", job.requested_steps},
           {"status", JobStatusName(job.status)},
           {"planner", job.planner},
           {"behaviors", job.behaviors},

@@ -48,6 +48,12 @@ struct JobRecord {
   std::string text;
   bool dry_run = false;
   std::string action_source;  ///< "actor" or "expert"
+  /// "behavior" (the brain decomposes the text; one step per behavior) or "command" (no brain:
+  /// `requested_steps` steps, each with the text itself as the actor's instruction, as the
+  /// PerAct-style and C2FARM-style baselines are run).
+  std::string conditioning = "behavior";
+  /// Steps asked for by a "command"-conditioned job (1..32); 0 otherwise.
+  int requested_steps = 0;
   JobStatus status = JobStatus::kQueued;
   std::string planner;
   std::vector<std::string> behaviors;

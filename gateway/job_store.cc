@@ -77,6 +77,7 @@ StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::string& path) {
   BEHACT_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous=NORMAL;"));
   BEHACT_RETURN_IF_ERROR(store->Exec("PRAGMA foreign_keys=ON;"));
   BEHACT_RETURN_IF_ERROR(store->Exec(kSchema));
+  BEHACT_RETURN_IF_ERROR(store->AddMissingColumns());
   return store;
 }
 
@@ -92,6 +93,20 @@ Status JobStore::Exec(const char* sql) {
   return Status::Ok();
 }
 
+Status JobStore::AddMissingColumns() {
+  // Columns added after the first schema; databases written before them still open.
+  bool has_conditioning = false;
+  {
+    Stmt s(db_, "PRAGMA table_info(jobs)");
+    if (!s.ok()) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
+    while (s.Step() == SQLITE_ROW) has_conditioning |= s.ColText(1) == "conditioning";
+  }
+  if (has_conditioning) return Status::Ok();
+  return Exec(
+      "ALTER TABLE jobs ADD COLUMN conditioning TEXT NOT NULL DEFAULT 'behavior';"
+      "ALTER TABLE jobs ADD COLUMN requested_steps INTEGER NOT NULL DEFAULT 0;");
+}
+
 Status JobStore::Save(const JobRecord& job) {
   std::lock_guard<std::mutex> lock(mu_);
   BEHACT_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE;"));
@@ -103,7 +118,8 @@ Status JobStore::Save(const JobRecord& job) {
   {
     Stmt s(db_,
            "INSERT OR REPLACE INTO jobs (id, text, dry_run, action_source, status, planner, behaviors, error_code, "
-           "error_message, check_json, created_ms, updated_ms) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)");
+           "error_message, check_json, created_ms, updated_ms, conditioning, requested_steps) "
+           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
     if (!s.ok()) return fail("prepare job");
     s.Text(1, job.id);
     s.Text(2, job.text);
@@ -117,6 +133,8 @@ Status JobStore::Save(const JobRecord& job) {
     s.Text(10, job.check.is_null() ? std::string() : job.check.dump());
     s.Int(11, job.created_ms);
     s.Int(12, job.updated_ms);
+    s.Text(13, job.conditioning);
+    s.Int(14, job.requested_steps);
     if (s.Step() != SQLITE_DONE) return fail("write job");
   }
   {
@@ -150,7 +168,7 @@ Status JobStore::Save(const JobRecord& job) {
 StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   Stmt s(db_,
          "SELECT id, text, dry_run, action_source, status, planner, behaviors, error_code, error_message, check_json, "
-         "created_ms, updated_ms FROM jobs WHERE id = ?");
+         "created_ms, updated_ms, conditioning, requested_steps FROM jobs WHERE id = ?");
   if (!s.ok()) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
   s.Text(1, id);
   int rc = s.Step();
@@ -173,6 +191,9 @@ StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   job.check = ParseOrNull(s.ColText(9));
   job.created_ms = s.ColInt(10);
   job.updated_ms = s.ColInt(11);
+  job.conditioning = s.ColText(12);
+  if (job.conditioning.empty()) job.conditioning = "behavior";
+  job.requested_steps = static_cast<int>(s.ColInt(13));
 
   Stmt st(db_,
           "SELECT behavior, status, action, timings, result, error_code, error_message FROM steps WHERE job_id = ? "

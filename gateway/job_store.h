@@ -37,6 +37,7 @@ class JobStore {
  private:
   JobStore(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
   Status Exec(const char* sql);
+  Status AddMissingColumns();
   StatusOr<JobRecord> LoadLocked(const std::string& id);
 
   std::mutex mu_;

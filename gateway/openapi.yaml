@@ -31,6 +31,21 @@ paths:
                   type: string
                   enum: [actor, expert]
                   description: overrides the gateway's --action-source for this job
+                conditioning:
+                  type: string
+                  enum: [behavior, command]
+                  default: behavior
+                  description: |
+                    `behavior`: the brain decomposes the text into library behaviors, one step each.
+                    `command`: the brain is bypassed (no decomposition, as the PerAct-style and
+                    C2FARM-style baselines are run): the job runs `steps` steps, each Observe ->
+                    actor Predict with the text itself as the instruction -> Execute; every step's
+                    `behavior` is the text. Needs the actor action source.
+                steps:
+                  type: integer
+                  minimum: 1
+                  maximum: 32
+                  description: 'required with `"conditioning": "command"` (and only allowed with it)'
       responses:
         '202':
           description: Queued
@@ -256,9 +271,14 @@ components:
         text: {type: string}
         dry_run: {type: boolean}
         action_source: {type: string, enum: [actor, expert]}
+        conditioning: {type: string, enum: [behavior, command]}
+        requested_steps: {type: integer, description: 'the `steps` of a command-conditioned job; 0 otherwise'}
         status: {type: string, enum: [queued, planning, executing, succeeded, failed, cancelled]}
-        planner: {type: string}
-        behaviors: {type: array, items: {type: string}}
+        planner: {type: string, description: 'the brain''s planner; "none" for command conditioning'}
+        behaviors:
+          type: array
+          items: {type: string}
+          description: the plan (command conditioning repeats the text `requested_steps` times)
         steps: {type: array, items: {$ref: '#/components/schemas/Step'}}
         error: {$ref: '#/components/schemas/StepError'}
         check:

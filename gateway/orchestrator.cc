@@ -161,7 +161,7 @@ void Orchestrator::Stop(std::chrono::milliseconds drain) {
 }
 
 StatusOr<std::string> Orchestrator::Submit(const std::string& text, bool dry_run,
-                                           std::optional<ActionSource> source) {
+                                           std::optional<ActionSource> source, Conditioning conditioning) {
   if (text.find_first_not_of(" \t\r\n") == std::string::npos) {
     return InvalidArgumentError("'text' must not be empty");
   }
@@ -175,6 +175,18 @@ StatusOr<std::string> Orchestrator::Submit(const std::string& text, bool dry_run
     return InvalidArgumentError("the expert action source needs a sim (start the gateway with --sim)");
   }
   job.action_source = src == ActionSource::kExpert ? "expert" : "actor";
+  if (conditioning.command) {
+    if (conditioning.steps < 1 || conditioning.steps > kMaxCommandSteps) {
+      return InvalidArgumentError("'steps' must be an integer in [1, " + std::to_string(kMaxCommandSteps) +
+                                  "] for \"conditioning\": \"command\"");
+    }
+    if (src == ActionSource::kExpert) {
+      return InvalidArgumentError(
+          "\"conditioning\": \"command\" needs the actor action source (the expert acts per behavior)");
+    }
+    job.conditioning = "command";
+    job.requested_steps = conditioning.steps;
+  }
   job.status = JobStatus::kQueued;
   job.created_ms = job.updated_ms = NowMs();
   job.version = 1;
@@ -391,6 +403,7 @@ void Orchestrator::RunJob(const std::string& id) {
   std::string text;
   bool dry_run = false;
   bool expert = false;
+  int command_steps = 0;  // > 0: command conditioning, no brain
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = live_.find(id);
@@ -399,6 +412,7 @@ void Orchestrator::RunJob(const std::string& id) {
     text = it->second.job.text;
     dry_run = it->second.job.dry_run;
     expert = it->second.job.action_source == "expert";
+    if (it->second.job.conditioning == "command") command_steps = it->second.job.requested_steps;
   }
   Update(id, [](JobRecord& j) { j.status = JobStatus::kPlanning; });
 
@@ -446,24 +460,35 @@ void Orchestrator::RunJob(const std::string& id) {
     }
   }
 
-  v1::PlanRequest plan_req;
-  plan_req.set_command(text);
-  v1::PlanResponse plan;
-  auto t_plan = Clock::now();
-  Status st = call("brain", "Plan", options_.plan_deadline_ms,
-                   [&](grpc::ClientContext* c) { return clients_->brain->Plan(c, plan_req, &plan); });
-  metrics_->plan_seconds().Observe(MsSince(t_plan) / 1000.0);
-  if (!st.ok()) {
-    if (!stop_if_cancelled()) Fail(id, st, -1);
-    return;
-  }
-  if (plan.behaviors_size() == 0) {
-    Fail(id, InternalError("brain: Plan returned no behaviors"), -1);
-    return;
+  std::vector<std::string> behaviors;  // one actor instruction (or expert behavior) per step
+  std::string planner;
+  Status st;
+  if (command_steps > 0) {
+    // Command conditioning: the brain is bypassed; every step's instruction is the command.
+    behaviors.assign(command_steps, text);
+    planner = "none";
+  } else {
+    v1::PlanRequest plan_req;
+    plan_req.set_command(text);
+    v1::PlanResponse plan;
+    auto t_plan = Clock::now();
+    st = call("brain", "Plan", options_.plan_deadline_ms,
+              [&](grpc::ClientContext* c) { return clients_->brain->Plan(c, plan_req, &plan); });
+    metrics_->plan_seconds().Observe(MsSince(t_plan) / 1000.0);
+    if (!st.ok()) {
+      if (!stop_if_cancelled()) Fail(id, st, -1);
+      return;
+    }
+    if (plan.behaviors_size() == 0) {
+      Fail(id, InternalError("brain: Plan returned no behaviors"), -1);
+      return;
+    }
+    behaviors.assign(plan.behaviors().begin(), plan.behaviors().end());
+    planner = plan.planner();
   }
   Update(id, [&](JobRecord& j) {
-    j.planner = plan.planner();
-    j.behaviors.assign(plan.behaviors().begin(), plan.behaviors().end());
+    j.planner = planner;
+    j.behaviors = behaviors;
     j.steps.clear();
     for (const std::string& b : j.behaviors) {
       StepRecord s;
@@ -488,12 +513,12 @@ void Orchestrator::RunJob(const std::string& id) {
     Status w = WriteCorrectionEpisode(options_.corrections_dir, corrections);
     if (!w.ok()) log::Error("corrections_write_failed", {{"id", id}, {"error", w.message()}});
   };
-  for (int i = 0; i < plan.behaviors_size(); ++i) {
+  for (int i = 0; i < static_cast<int>(behaviors.size()); ++i) {
     if (stop_if_cancelled()) {
       write_corrections(false);
       return;
     }
-    const std::string& behavior = plan.behaviors(i);
+    const std::string& behavior = behaviors[i];
     Update(id, [&](JobRecord& j) { j.steps[i].status = "running"; });
     auto t_step = Clock::now();
     nlohmann::json timings = nlohmann::json::object();

@@ -75,6 +75,17 @@ struct CameraImage {
   int64_t stamp_ns = 0;
 };
 
+/// How a job's text becomes actor instructions.
+struct Conditioning {
+  /// false: the brain decomposes the text into behaviors, one step each (the default).
+  /// true ("command" conditioning): the brain is bypassed and `steps` steps each predict
+  /// with the text itself as the instruction (the PerAct-style and C2FARM-style baselines).
+  bool command = false;
+  /// Steps of a command-conditioned job, 1..kMaxCommandSteps.
+  int steps = 0;
+};
+inline constexpr int kMaxCommandSteps = 32;
+
 struct Clients;  // gRPC stubs, kept out of this header.
 
 class Orchestrator {
@@ -91,10 +102,12 @@ class Orchestrator {
   void Stop(std::chrono::milliseconds drain = std::chrono::milliseconds(10000));
 
   /// Queues a job. `source` overrides the configured action source for this job.
-  /// INVALID_ARGUMENT for empty text (or the expert without a sim); RESOURCE_EXHAUSTED
-  /// when the queue is full; UNAVAILABLE while stopping. Returns the job id.
+  /// INVALID_ARGUMENT for empty text (or the expert without a sim, or command conditioning
+  /// with steps outside [1, kMaxCommandSteps] or with the expert, which acts per behavior);
+  /// RESOURCE_EXHAUSTED when the queue is full; UNAVAILABLE while stopping. Returns the job id.
   StatusOr<std::string> Submit(const std::string& text, bool dry_run,
-                               std::optional<ActionSource> source = std::nullopt);
+                               std::optional<ActionSource> source = std::nullopt,
+                               Conditioning conditioning = {});
   /// NOT_FOUND for an unknown id.
   StatusOr<JobRecord> Get(const std::string& id);
   StatusOr<std::vector<JobRecord>> List(int limit);

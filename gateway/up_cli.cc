@@ -157,17 +157,6 @@ bool HttpHealthy(const std::string& address) {
   return r && r->status == 200;
 }
 
-/// Sleeps up to `ms`, or returns true at once when SIGINT/SIGTERM (blocked) is pending.
-bool InterruptedWithin(int ms) {
-  sigset_t stop;
-  sigemptyset(&stop);
-  sigaddset(&stop, SIGINT);
-  sigaddset(&stop, SIGTERM);
-  timespec t{0, ms * 1000L * 1000L};
-  int sig = sigtimedwait(&stop, nullptr, &t);
-  return sig == SIGINT || sig == SIGTERM;
-}
-
 /// Waits for the LISTENING line and for health. Returns "" or the reason it failed.
 std::string AwaitReady(Child* c, std::chrono::seconds timeout) {
   auto deadline = Clock::now() + timeout;
@@ -183,7 +172,7 @@ std::string AwaitReady(Child* c, std::chrono::seconds timeout) {
       return c->name + " exited before listening (" + DescribeExit(status) + ")";
     }
     if (Clock::now() > deadline) return c->name + " printed no LISTENING line in time";
-    if (InterruptedWithin(20)) return "interrupted while waiting for " + c->name;
+    if (StopSignalWithin(20)) return "interrupted while waiting for " + c->name;
   }
   while (!(c->grpc ? GrpcHealthy(c->address) : HttpHealthy(c->address))) {
     if (Exited(c->pid, &status)) {
@@ -191,7 +180,7 @@ std::string AwaitReady(Child* c, std::chrono::seconds timeout) {
       return c->name + " exited before it was healthy (" + DescribeExit(status) + ")";
     }
     if (Clock::now() > deadline) return c->name + " at " + c->address + " never became healthy";
-    if (InterruptedWithin(50)) return "interrupted while waiting for " + c->name;
+    if (StopSignalWithin(50)) return "interrupted while waiting for " + c->name;
   }
   return "";
 }
@@ -215,6 +204,8 @@ void StopAll(std::vector<Child*>& order) {
       kill(c->pid, SIGKILL);
       waitpid(c->pid, &status, 0);
     }
+    const double took = std::chrono::duration<double>(Clock::now() - (deadline - std::chrono::seconds(15))).count();
+    if (took > 2.0) std::fprintf(stderr, "up: %s took %.1f s to stop\n", c->name.c_str(), took);
     c->pid = -1;
   }
   for (Child* c : order) {
@@ -222,12 +213,140 @@ void StopAll(std::vector<Child*>& order) {
   }
 }
 
+
 }  // namespace
+
+bool StopSignalWithin(int ms) {
+  sigset_t stop;
+  sigemptyset(&stop);
+  sigaddset(&stop, SIGINT);
+  sigaddset(&stop, SIGTERM);
+  timespec t{ms / 1000, (ms % 1000) * 1000L * 1000L};
+  int sig = sigtimedwait(&stop, nullptr, &t);
+  return sig == SIGINT || sig == SIGTERM;
+}
+
+void BlockStopSignals() {
+  // A shell starts background jobs with SIGINT ignored; an ignored signal never becomes
+  // pending, so restore the default before blocking it for sigwait.
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGCHLD);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+}
+
+struct Stack::Impl {
+  StackOptions options;
+  Child sim, bridge, actor, brain, gateway;
+  StackAddresses addresses;
+  std::vector<Child*> stop_order() { return {&gateway, &brain, &actor, &bridge, &sim}; }
+  std::vector<Child*> all() { return {&sim, &bridge, &actor, &brain, &gateway}; }
+};
+
+Stack::Stack(StackOptions options) : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  m.options = std::move(options);
+  const StackOptions& o = m.options;
+  const std::string bin_dir = o.bin_dir.empty() ? SelfDir() : o.bin_dir;
+  const std::string domain = std::to_string(o.dds_domain);
+  m.sim.name = "behact-sim";
+  m.sim.args = {"--dds-domain", domain};
+  m.sim.args.insert(m.sim.args.end(), o.sim_args.begin(), o.sim_args.end());
+  m.bridge.name = "behact-bridge";
+  m.bridge.args = {"--dds-domain", domain};
+  m.bridge.args.insert(m.bridge.args.end(), o.bridge_args.begin(), o.bridge_args.end());
+  m.actor.name = "behact-actor";
+  m.actor.args = o.actor_args;
+  m.brain.name = "behact-brain";
+  m.brain.args = o.brain_args;
+  m.gateway.name = "behact-gateway";
+  m.gateway.grpc = false;
+  m.gateway.listen = "127.0.0.1:" + std::to_string(o.http_port);
+  for (Child* c : {&m.sim, &m.bridge, &m.actor, &m.brain}) {
+    c->args.insert(c->args.end(), o.common_args.begin(), o.common_args.end());
+  }
+  for (Child* c : m.all()) c->path = bin_dir + "/" + c->name;
+}
+
+Stack::~Stack() { Stop(); }
+
+const StackAddresses& Stack::addresses() const { return impl_->addresses; }
+
+Status Stack::Start() {
+  Impl& m = *impl_;
+  std::string missing;
+  for (Child* c : m.all()) {
+    if (access(c->path.c_str(), X_OK) != 0) {
+      missing += (missing.empty() ? "" : ", ") + c->path;
+    }
+  }
+  if (!missing.empty()) return NotFoundError("missing service binary " + missing + " (build it with scripts/build)");
+  auto fail = [&](const std::string& why) {
+    Stop();
+    if (why.rfind("interrupted", 0) == 0) return CancelledError(why);
+    return UnavailableError(why);
+  };
+  std::vector<Child*> services = {&m.sim, &m.bridge, &m.actor, &m.brain};
+  for (Child* c : services) {
+    if (!Spawn(c)) return fail("cannot start " + c->name);
+  }
+  const auto timeout = std::chrono::seconds(m.options.startup_timeout_s);
+  for (Child* c : services) {
+    std::string err = AwaitReady(c, timeout);
+    if (!err.empty()) return fail(err);
+    c->listen = c->address;  // a restart comes back on the same port
+    std::fprintf(stderr, "up: started %s pid=%d address=%s\n", c->name.c_str(), c->pid, c->address.c_str());
+  }
+  m.gateway.args = {"--brain", m.brain.address, "--actor", m.actor.address, "--bridge", m.bridge.address,
+                    "--sim", m.sim.address};
+  m.gateway.args.insert(m.gateway.args.end(), m.options.gateway_args.begin(), m.options.gateway_args.end());
+  if (!Spawn(&m.gateway)) return fail("cannot start behact-gateway");
+  if (std::string err = AwaitReady(&m.gateway, timeout); !err.empty()) return fail(err);
+  m.gateway.listen = m.gateway.address;
+  std::fprintf(stderr, "up: started %s pid=%d address=%s\n", m.gateway.name.c_str(), m.gateway.pid,
+               m.gateway.address.c_str());
+  m.addresses = {m.sim.address, m.bridge.address, m.actor.address, m.brain.address, m.gateway.address};
+  return Status::Ok();
+}
+
+bool Stack::Supervise(bool restart) {
+  Impl& m = *impl_;
+  for (Child* c : m.all()) {
+    int status = 0;
+    if (c->pid <= 0 || !Exited(c->pid, &status)) continue;
+    c->pid = -1;
+    std::fprintf(stderr, "up: %s exited (%s)\n", c->name.c_str(), DescribeExit(status).c_str());
+    if (!restart || c->restarts >= 20) continue;
+    ++c->restarts;
+    c->address.clear();
+    if (!Spawn(c)) continue;
+    std::string err = AwaitReady(c, std::chrono::seconds(m.options.startup_timeout_s));
+    if (err.rfind("interrupted", 0) == 0) {
+      std::fprintf(stderr, "up: %s\n", err.c_str());
+      return false;
+    }
+    if (!err.empty()) {
+      std::fprintf(stderr, "up: restart failed: %s\n", err.c_str());
+      continue;
+    }
+    std::fprintf(stderr, "up: restarted %s pid=%d address=%s\n", c->name.c_str(), c->pid, c->address.c_str());
+  }
+  return true;
+}
+
+void Stack::Stop() {
+  auto order = impl_->stop_order();
+  StopAll(order);
+}
 
 int UpMain(int argc, char** argv) {
   int http_port = 8080, dds_domain = 0, startup_timeout_s = 180;
   std::string action_source = "actor", model = "models/behact_cpu.pt", variation, seed, reset_variation;
-  std::string token, db, corrections, cell, log_level, bin_dir = SelfDir();
+  std::string token, db, corrections, cell, log_level, bin_dir;
   bool restart = true;
   if (const char* t = std::getenv("BEHACT_API_TOKEN")) token = t;
   for (int i = 1; i < argc; ++i) {
@@ -285,119 +404,53 @@ int UpMain(int argc, char** argv) {
     }
   }
 
-  std::vector<std::string> common;
-  if (!cell.empty()) common.insert(common.end(), {"--cell", cell});
-  if (!log_level.empty()) common.insert(common.end(), {"--log-level", log_level});
-  const std::string domain = std::to_string(dds_domain);
-
-  Child sim, bridge, actor, brain, gateway;
-  sim.name = "behact-sim";
-  sim.args = {"--dds-domain", domain};
-  if (!variation.empty()) sim.args.insert(sim.args.end(), {"--variation", variation});
-  if (!seed.empty()) sim.args.insert(sim.args.end(), {"--seed", seed});
-  bridge.name = "behact-bridge";
-  bridge.args = {"--dds-domain", domain};
-  actor.name = "behact-actor";
+  StackOptions o;
+  o.bin_dir = bin_dir;
+  o.http_port = http_port;
+  o.dds_domain = dds_domain;
+  o.startup_timeout_s = startup_timeout_s;
+  if (!cell.empty()) o.common_args.insert(o.common_args.end(), {"--cell", cell});
+  if (!log_level.empty()) o.common_args.insert(o.common_args.end(), {"--log-level", log_level});
+  if (!variation.empty()) o.sim_args.insert(o.sim_args.end(), {"--variation", variation});
+  if (!seed.empty()) o.sim_args.insert(o.sim_args.end(), {"--seed", seed});
   const std::string model_path = ResolveProjectPath(model);
   if (std::filesystem::exists(model_path)) {
-    actor.args = {"--model", model_path};
+    o.actor_args = {"--model", model_path};
   } else {
     // No trained model yet: serve an untrained one so the stack still runs end to end.
     std::fprintf(stderr,
                  "up: warning: actor model %s not found (train one with `behact train`); the actor serves random "
                  "weights\n",
                  model_path.c_str());
-    actor.args = {"--random-weights"};
+    o.actor_args = {"--random-weights"};
   }
-  brain.name = "behact-brain";
-  gateway.name = "behact-gateway";
-  gateway.grpc = false;
-  gateway.listen = "127.0.0.1:" + std::to_string(http_port);
-  std::vector<Child*> services = {&sim, &bridge, &actor, &brain};
-  for (Child* c : services) c->args.insert(c->args.end(), common.begin(), common.end());
+  o.gateway_args = {"--action-source", action_source};
+  if (!reset_variation.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--reset-scene-per-job", reset_variation});
+  if (!seed.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--seed", seed});
+  if (!token.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--token", token});
+  if (!db.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--db", db});
+  if (!corrections.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--corrections-dir", corrections});
+  if (!log_level.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--log-level", log_level});
 
-  std::vector<std::string> missing;
-  for (Child* c : {&sim, &bridge, &actor, &brain, &gateway}) {
-    c->path = bin_dir + "/" + c->name;
-    if (access(c->path.c_str(), X_OK) != 0) missing.push_back(c->path);
-  }
-  if (!missing.empty()) {
-    for (const auto& m : missing) std::fprintf(stderr, "up: missing service binary %s (build it with scripts/build)\n", m.c_str());
+  BlockStopSignals();
+  Stack stack(o);
+  if (Status s = stack.Start(); !s.ok()) {
+    if (s.code() == StatusCode::kNotFound) {
+      std::fprintf(stderr, "up: %s\n", s.message().c_str());
+    } else {
+      std::fprintf(stderr, "up: %s; stopping\n", s.message().c_str());
+    }
     return 1;
   }
-
-  // A shell starts background jobs with SIGINT ignored; an ignored signal never becomes
-  // pending, so restore the default before blocking it for sigwait.
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGCHLD);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-
-  std::vector<Child*> stop_order = {&gateway, &brain, &actor, &bridge, &sim};
-  auto fail = [&](const std::string& why) {
-    std::fprintf(stderr, "up: %s; stopping\n", why.c_str());
-    StopAll(stop_order);
-    return 1;
-  };
-  for (Child* c : services) {
-    if (!Spawn(c)) return fail("cannot start " + c->name);
-  }
-  for (Child* c : services) {
-    std::string err = AwaitReady(c, std::chrono::seconds(startup_timeout_s));
-    if (!err.empty()) return fail(err);
-    c->listen = c->address;  // a restart comes back on the same port
-    std::fprintf(stderr, "up: started %s pid=%d address=%s\n", c->name.c_str(), c->pid, c->address.c_str());
-  }
-  gateway.args = {"--brain", brain.address, "--actor", actor.address, "--bridge", bridge.address,
-                  "--sim", sim.address, "--action-source", action_source};
-  if (!reset_variation.empty()) gateway.args.insert(gateway.args.end(), {"--reset-scene-per-job", reset_variation});
-  if (!seed.empty()) gateway.args.insert(gateway.args.end(), {"--seed", seed});
-  if (!token.empty()) gateway.args.insert(gateway.args.end(), {"--token", token});
-  if (!db.empty()) gateway.args.insert(gateway.args.end(), {"--db", db});
-  if (!corrections.empty()) gateway.args.insert(gateway.args.end(), {"--corrections-dir", corrections});
-  if (!log_level.empty()) gateway.args.insert(gateway.args.end(), {"--log-level", log_level});
-  if (!Spawn(&gateway)) return fail("cannot start behact-gateway");
-  if (std::string err = AwaitReady(&gateway, std::chrono::seconds(startup_timeout_s)); !err.empty()) return fail(err);
-  gateway.listen = gateway.address;
-  std::fprintf(stderr, "up: started %s pid=%d address=%s\n", gateway.name.c_str(), gateway.pid, gateway.address.c_str());
-  std::printf("ready http://%s\n", gateway.address.c_str());
+  std::printf("ready http://%s\n", stack.addresses().gateway.c_str());
   std::fflush(stdout);
 
-  std::vector<Child*> all = {&sim, &bridge, &actor, &brain, &gateway};
   for (;;) {
-    timespec tick{0, 100 * 1000 * 1000};
-    int sig = sigtimedwait(&signals, nullptr, &tick);
-    if (sig == SIGINT || sig == SIGTERM) {
-      std::fprintf(stderr, "up: signal %d; stopping the stack\n", sig);
-      StopAll(stop_order);
+    if (StopSignalWithin(100) || !stack.Supervise(restart)) {
+      std::fprintf(stderr, "up: stopping the stack\n");
+      stack.Stop();
       std::fprintf(stderr, "up: stopped\n");
       return 0;
-    }
-    for (Child* c : all) {
-      int status = 0;
-      if (c->pid <= 0 || !Exited(c->pid, &status)) continue;
-      c->pid = -1;
-      std::fprintf(stderr, "up: %s exited (%s)\n", c->name.c_str(), DescribeExit(status).c_str());
-      if (!restart || c->restarts >= 20) continue;
-      ++c->restarts;
-      c->address.clear();
-      if (!Spawn(c)) continue;
-      std::string err = AwaitReady(c, std::chrono::seconds(startup_timeout_s));
-      if (err.rfind("interrupted", 0) == 0) {
-        std::fprintf(stderr, "up: %s; stopping the stack\n", err.c_str());
-        StopAll(stop_order);
-        std::fprintf(stderr, "up: stopped\n");
-        return 0;
-      }
-      if (!err.empty()) {
-        std::fprintf(stderr, "up: restart failed: %s\n", err.c_str());
-        continue;
-      }
-      std::fprintf(stderr, "up: restarted %s pid=%d address=%s\n", c->name.c_str(), c->pid, c->address.c_str());
     }
   }
 }

@@ -6,6 +6,13 @@ namespace behact::actor {
 
 Status ActorConfig::Validate() const {
   auto bad = [&](const std::string& m) { return InvalidArgumentError("actor preset '" + name + "': " + m); };
+  if (architecture != "perceiver" && architecture != "c2farm") return bad("architecture must be perceiver or c2farm");
+  if (c2farm()) {
+    // Two stride-2 stages: the grid must divide by 4.
+    if (c2f_grid < 8 || c2f_grid % 4 != 0) return bad("c2f_grid must be a multiple of 4, >= 8");
+    if (!(c2f_crop_fraction > 0) || c2f_crop_fraction > 1) return bad("c2f_crop_fraction must be in (0, 1]");
+    if (c2f_channels < 1 || head_hidden < 1) return bad("network sizes must be positive");
+  }
   if (grid_dims < 2 || patch < 1 || grid_dims % patch != 0) return bad("patch must divide grid_dims");
   if (stem_channels < 1 || patch_dim < 1 || proprio_dim < 1 || num_latents < 1 || latent_dim < 1 || depth < 0 ||
       heads < 1 || up_channels < 1 || head_hidden < 1) {
@@ -16,12 +23,21 @@ Status ActorConfig::Validate() const {
   if (text.type == "torchscript" && text.path.empty()) return bad("text_encoder.path is required for torchscript");
   if (text.tokens < 1 || text.dim < 1) return bad("text_encoder tokens/dim must be positive");
   if (text.unknown_words != "error" && text.unknown_words != "unk") return bad("text_encoder.unknown_words: error|unk");
+  if (refine_channels < 0) return bad("refine_channels must be >= 0");
+  if (training.lr_schedule != "cosine" && training.lr_schedule != "constant") {
+    return bad("training.lr_schedule must be cosine or constant");
+  }
+  if (training.warmup_steps < 0 || training.snapshot_every < 0) return bad("bad training values");
   if (training.batch_size < 1 || training.steps < 0 || !(training.learning_rate > 0)) return bad("bad training values");
   return Status::Ok();
 }
 
 nlohmann::json ActorConfig::ToJson() const {
   return {{"name", name},
+          {"architecture", architecture},
+          {"c2f_grid", c2f_grid},
+          {"c2f_crop_fraction", c2f_crop_fraction},
+          {"c2f_channels", c2f_channels},
           {"grid_dims", grid_dims},
           {"patch", patch},
           {"stem_channels", stem_channels},
@@ -33,6 +49,8 @@ nlohmann::json ActorConfig::ToJson() const {
           {"heads", heads},
           {"up_channels", up_channels},
           {"head_hidden", head_hidden},
+          {"refine_channels", refine_channels},
+          {"film", film},
           {"use_language", use_language},
           {"text_encoder",
            {{"type", text.type}, {"path", text.path}, {"tokens", text.tokens}, {"dim", text.dim},
@@ -47,7 +65,10 @@ nlohmann::json ActorConfig::ToJson() const {
             {"augment", training.augment},
             {"augment_translation_fraction", training.augment_translation_fraction},
             {"augment_yaw_deg", training.augment_yaw_deg},
-            {"val_fraction", training.val_fraction}}}};
+            {"val_fraction", training.val_fraction},
+            {"lr_schedule", training.lr_schedule},
+            {"warmup_steps", training.warmup_steps},
+            {"snapshot_every", training.snapshot_every}}}};
 }
 
 StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::string& source) {
@@ -55,6 +76,10 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   ActorConfig c;
   Status e;
   c.name = r.GetStringOr("name", c.name, &e);
+  c.architecture = r.GetStringOr("architecture", "perceiver", &e);  // absent in early checkpoints
+  c.c2f_grid = r.GetIntOr("c2f_grid", c.c2f_grid, &e);
+  c.c2f_crop_fraction = r.GetDoubleOr("c2f_crop_fraction", c.c2f_crop_fraction, &e);
+  c.c2f_channels = r.GetIntOr("c2f_channels", c.c2f_channels, &e);
   c.grid_dims = r.GetIntOr("grid_dims", c.grid_dims, &e);
   c.patch = r.GetIntOr("patch", c.patch, &e);
   c.stem_channels = r.GetIntOr("stem_channels", c.stem_channels, &e);
@@ -66,6 +91,8 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   c.heads = r.GetIntOr("heads", c.heads, &e);
   c.up_channels = r.GetIntOr("up_channels", c.up_channels, &e);
   c.head_hidden = r.GetIntOr("head_hidden", c.head_hidden, &e);
+  c.refine_channels = r.GetIntOr("refine_channels", 0, &e);  // absent in early checkpoints
+  c.film = r.GetBoolOr("film", false, &e);
   c.use_language = r.GetBoolOr("use_language", c.use_language, &e);
   c.text.type = r.GetStringOr("text_encoder.type", c.text.type, &e);
   c.text.path = r.GetStringOr("text_encoder.path", c.text.path, &e);
@@ -83,6 +110,9 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   t.augment_translation_fraction = r.GetDoubleOr("training.augment_translation_fraction", t.augment_translation_fraction, &e);
   t.augment_yaw_deg = r.GetDoubleOr("training.augment_yaw_deg", t.augment_yaw_deg, &e);
   t.val_fraction = r.GetDoubleOr("training.val_fraction", t.val_fraction, &e);
+  t.lr_schedule = r.GetStringOr("training.lr_schedule", "constant", &e);
+  t.warmup_steps = r.GetIntOr("training.warmup_steps", 0, &e);
+  t.snapshot_every = r.GetIntOr("training.snapshot_every", t.snapshot_every, &e);
   if (!e.ok()) return e;
   BEHACT_RETURN_IF_ERROR(c.Validate());
   return c;

@@ -35,10 +35,21 @@ struct TrainingConfig {
   double augment_translation_fraction = 0.125;  ///< of the bounds' extent, per axis
   double augment_yaw_deg = 45.0;
   double val_fraction = 0.1;  ///< of episodes held out (at least one when > 0)
+  /// "cosine": linear warm-up over `warmup_steps`, then cosine decay to 5% of the rate at
+  /// `steps`; "constant": the rate throughout.
+  std::string lr_schedule = "cosine";
+  int warmup_steps = 200;
+  /// Copies of the checkpoint kept as RUN/snapshots/model_<step>.pt every this many steps
+  /// (0 = none); for success-versus-iterations curves.
+  int snapshot_every = 0;
 };
 
 struct ActorConfig {
   std::string name = "cpu";
+  /// "perceiver" (PerAct-style PerceiverIO, the default and what checkpoints without the key
+  /// hold) or "c2farm" (C2FARM-BC-style two-level coarse-to-fine 3-D conv Q-attention; the
+  /// perceiver sizes below are then unused and the c2f_* ones apply).
+  std::string architecture = "perceiver";
   int grid_dims = 40;       ///< voxels per axis of the actor's own grid over the cell bounds
   int patch = 5;            ///< patchify kernel = stride; must divide grid_dims
   int stem_channels = 32;   ///< 1x1x1 conv stem width
@@ -50,10 +61,29 @@ struct ActorConfig {
   int heads = 4;
   int up_channels = 32;     ///< transposed-conv upsampling width
   int head_hidden = 128;    ///< rotation / suction MLP width
+  /// Width of the translation head's local refinement: a per-voxel mix of the upsampled
+  /// decoder features and the (language-modulated) stem features, then two 3x3x3
+  /// convolutions at full resolution. 0 = the plain per-voxel head (linear, as in early runs).
+  int refine_channels = 8;
+  /// Language FiLM (scale and shift) on the per-voxel stem features, so that the full-
+  /// resolution path can tell the instructed object from the others.
+  bool film = true;
+  /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box
+  /// centred on the chosen level-1 voxel).
+  int c2f_grid = 32;
+  /// c2farm: the level-2 box's edge as a fraction of the cell bounds' extent per axis (0.25:
+  /// the final voxel is 4x finer than a level-1 voxel).
+  double c2f_crop_fraction = 0.25;
+  /// c2farm: base width of each level's encoder-decoder (C at full resolution, 2C at 1/2,
+  /// 4C at 1/4 resolution).
+  int c2f_channels = 16;
   TextEncoderConfig text;
   TrainingConfig training;
   bool use_language = true; ///< false: the language tokens are zeroed (ablation)
 
+  bool c2farm() const { return architecture == "c2farm"; }
+  /// Voxels per axis of the grid over the cell bounds that the first Q map covers.
+  int actor_grid_dims() const { return c2farm() ? c2f_grid : grid_dims; }
   int tokens_per_axis() const { return grid_dims / patch; }
   int token_dim() const { return patch_dim + proprio_dim; }
 

@@ -100,21 +100,29 @@ struct NetOutput {
   torch::Tensor suction;      ///< [B, 2]
 };
 
-/// PerAct-style network: 1x1x1 conv stem, patchify (kernel = stride = patch, as a matmul over
-/// patches), suction through a dense layer tiled over tokens, language tokens projected and
-/// prepended, learned positional embeddings, PerceiverIO, transposed-conv upsampling (again as a
-/// matmul: kernel = stride) with a skip from the stem -> translation Q; pooled features -> an MLP
-/// for rotation and suction Q.
+/// PerAct-style network: 1x1x1 conv stem (optionally FiLM-modulated by the instruction),
+/// patchify (kernel = stride = patch, as a matmul over patches), suction through a dense layer
+/// tiled over tokens, language tokens projected and prepended, learned positional embeddings,
+/// PerceiverIO, transposed-conv upsampling (again as a matmul: kernel = stride) with a skip from
+/// the stem, then (refine_channels > 0) two 3x3x3 convolutions at full resolution, as PerAct's
+/// final layers -> translation Q. Rotation and suction Q come from an MLP over pooled features
+/// and the features at the chosen voxel (its decoder token and its refined features).
 struct ActorNetImpl : torch::nn::Module {
   ActorNetImpl(const ActorConfig& c, int text_tokens, int text_dim, int vocab_size, int rotation_bins);
   /// voxels [B, N, 10] channels last; suction [B, 1]; text int64 [B, L] or float [B, L, D].
-  NetOutput forward(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text);
+  /// `at_voxel` (int64 [B], flat actor-grid index; training passes the labelled voxel) is where
+  /// the rotation and suction heads read local features; undefined = the argmax of the
+  /// translation Q (inference).
+  NetOutput forward(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text,
+                    const torch::Tensor& at_voxel = {});
   double FlopsPerSample() const;
 
   ActorConfig c;
   int text_tokens, text_dim, rotation_bins;
   torch::nn::Linear stem{nullptr}, patch{nullptr}, proprio{nullptr}, lang_proj{nullptr}, lang_tile{nullptr}, up{nullptr};
   torch::nn::Linear trans_up{nullptr}, trans_skip{nullptr}, head1{nullptr}, head2{nullptr};
+  torch::nn::Linear film{nullptr}, mix{nullptr};            // refine_channels > 0 / film
+  torch::nn::Conv3d refine1{nullptr}, refine2{nullptr};
   torch::nn::Embedding lang_embed{nullptr};
   torch::Tensor lang_pos, pos, latents;
   Attention enc_cross{nullptr}, dec_cross{nullptr};
@@ -122,6 +130,60 @@ struct ActorNetImpl : torch::nn::Module {
   torch::nn::ModuleList self_attn, self_ff;
 };
 TORCH_MODULE(ActorNet);
+
+/// One level of the C2FARM-style Q-attention: a 3-D conv encoder-decoder over a D^3 grid.
+/// 1x1x1 stem (10 -> C) at D^3, 3x3x3 stride-2 convs to (D/2)^3 x 2C and (D/4)^3 x 4C, a 3x3x3
+/// bottleneck conv; a conditioning vector (language, suction, for level 2 the level-1 choice)
+/// FiLMs (per-channel scale and shift) every encoder stage and the bottleneck. Decoder: 2x2x2
+/// stride-2 transposed convs with skips (a 3x3x3 conv at (D/2)^3, a 1x1x1 mix at D^3), then a
+/// 3x3x3 conv -> Q over the D^3 voxels.
+struct C2FLevelImpl : torch::nn::Module {
+  C2FLevelImpl(int grid, int channels, int cond_dim);
+  struct Out {
+    torch::Tensor q;       ///< [B, N] logits, flat order (x slowest)
+    torch::Tensor feats;   ///< [B, C, N] full-resolution decoder features
+    torch::Tensor pooled;  ///< [B, 4C] global max-pool of the bottleneck
+  };
+  /// voxels [B, N, 10] channels last (as the Voxelizer writes them); cond [B, cond_dim].
+  Out forward(const torch::Tensor& voxels, const torch::Tensor& cond);
+  double Macs() const;
+  int grid, C, cond_dim;
+  torch::nn::Conv3d stem{nullptr}, down1{nullptr}, down2{nullptr}, bottleneck{nullptr};
+  torch::nn::ConvTranspose3d up1{nullptr}, up0{nullptr};
+  torch::nn::Conv3d dec1{nullptr}, mix0{nullptr}, q{nullptr};
+  torch::nn::Linear film{nullptr};
+};
+TORCH_MODULE(C2FLevel);
+
+/// C2FARM-BC-style network: two C2FLevel networks with their own weights; the instruction is the
+/// mean of its (non-padding) token embeddings. Level 2 sees a box centred on the level-1 voxel
+/// (voxelized outside the network, see PolicyImpl::C2FBoxVoxelize) and is conditioned on the
+/// level-1 choice (its normalised index and the level-1 features there); rotation and suction Q
+/// come from an MLP over level 2's pooled bottleneck, its features at the chosen level-2 voxel
+/// and the conditioning vector.
+struct C2FNetImpl : torch::nn::Module {
+  C2FNetImpl(const ActorConfig& c, int text_tokens, int text_dim, int vocab_size, int rotation_bins);
+  struct Level1Out {
+    torch::Tensor q;      ///< [B, N1]
+    torch::Tensor voxel;  ///< [B] int64 chosen level-1 voxel (label in training, else argmax)
+    torch::Tensor cond2;  ///< [B, cond2] level 2's conditioning vector
+    torch::Tensor lang_suction;  ///< [B, text_dim + 1]
+  };
+  /// `at_voxel` (int64 [B]): teacher forcing (training passes the label); undefined = argmax.
+  Level1Out Level1(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text,
+                   const torch::Tensor& at_voxel = {});
+  /// voxels2 [B, N2, 10] over each item's box; `at_voxel` as in Level1 for the level-2 grid.
+  /// Returns translation = level-2 Q, rotation, suction.
+  NetOutput Level2(const torch::Tensor& voxels2, const Level1Out& l1, const torch::Tensor& at_voxel = {});
+  double FlopsPerSample() const;
+
+  ActorConfig c;
+  int text_tokens, text_dim, rotation_bins;
+  torch::nn::Embedding lang_embed{nullptr};
+  C2FLevel level1{nullptr}, level2{nullptr};
+  torch::nn::Linear head1{nullptr}, head2{nullptr};
+};
+TORCH_MODULE(C2FNet);
 
 struct PolicyImpl {
   ActorConfig config;
@@ -131,7 +193,14 @@ struct PolicyImpl {
   RotationBinner binner;
   Voxelizer voxelizer;
   std::unique_ptr<TextEncoder> text;
-  ActorNet net{nullptr};
+  ActorNet net{nullptr};  // architecture "perceiver"
+  C2FNet c2f{nullptr};    // architecture "c2farm"
+  /// c2farm: the level-2 grid in box-local coordinates (centred on the origin, metres) and its
+  /// voxelizer; a box at centre c covers c + box_grid's bounds.
+  std::unique_ptr<VoxelGrid> box_grid;
+  std::unique_ptr<Voxelizer> box_voxelizer;
+  PointCloud box_scratch;
+  SparseVoxels box_sparse;
   int64_t training_steps = 0;
   /// Trainer state carried in checkpoints (step, RNG seed, optimizer bytes).
   nlohmann::json trainer_state = nlohmann::json::object();
@@ -140,10 +209,27 @@ struct PolicyImpl {
   Policy::ForwardStats stats;  // guarded by mu
 
   PolicyImpl(const ActorConfig& c, const CellConfig& cell);
+  /// Builds the network of config.architecture (seeded by the caller).
+  void BuildNet(int text_tokens, int text_dim, int vocab_size);
+  /// The network, whichever architecture.
+  torch::nn::Module& module() const;
+  /// c2farm: the level-2 box centre for a level-1 flat index (the voxel's centre).
+  Eigen::Vector3d C2FBoxCentre(int64_t level1_flat) const;
+  /// c2farm: voxelizes `cloud` (base frame) over the box centred at `centre` into `dense`
+  /// (N2 * 10 floats). The xyz features are relative to the box centre.
+  void C2FBoxVoxelize(const PointCloud& cloud, const Eigen::Vector3d& centre, float* dense);
+  /// c2farm: level 1 on `voxels`, then each item's box from `clouds` at the level-1 argmax,
+  /// then level 2. `centres` receives each item's box centre.
+  NetOutput C2FInfer(const torch::Tensor& voxels, const std::vector<const PointCloud*>& clouds,
+                     const torch::Tensor& suction, const torch::Tensor& text, std::vector<Eigen::Vector3d>* centres,
+                     torch::Tensor* level1_q);
   /// [B, L] int64 or [B, L, D] float; INVALID_ARGUMENT naming the failing instruction.
   StatusOr<torch::Tensor> EncodeTexts(const std::vector<std::string>& texts);
   nlohmann::json Meta() const;
   Prediction Decode(const NetOutput& out, int64_t row) const;
+  /// c2farm: `out.translation` is the level-2 Q of the box at `centre`; `level1_q` [B, N1].
+  Prediction DecodeC2F(const NetOutput& out, const torch::Tensor& level1_q, const Eigen::Vector3d& centre,
+                       int64_t row) const;
 };
 
 /// Builds the text encoder described by `c.text` (vocabulary from `instructions` or `vocab`).

@@ -217,27 +217,33 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
   }
   dec_cross = register_module("dec_cross", Attention(E, c.latent_dim, c.latent_dim, 1, false));
   up = register_module("up", torch::nn::Linear(E, p3 * c.up_channels));
-  trans_up = register_module("trans_up", torch::nn::Linear(c.up_channels, 1));
-  trans_skip = register_module("trans_skip", torch::nn::Linear(torch::nn::LinearOptions(c.stem_channels, 1).bias(false)));
-  head1 = register_module("head1", torch::nn::Linear(E + c.latent_dim, c.head_hidden));
+  if (c.film) film = register_module("film", torch::nn::Linear(E, 2 * c.stem_channels));
+  const int R = c.refine_channels;
+  int head_in = E + c.latent_dim;
+  if (R > 0) {
+    mix = register_module("mix", torch::nn::Linear(c.up_channels + c.stem_channels, R));
+    refine1 = register_module("refine1", torch::nn::Conv3d(torch::nn::Conv3dOptions(R, R, 3).padding(1)));
+    refine2 = register_module("refine2", torch::nn::Conv3d(torch::nn::Conv3dOptions(R, 1, 3).padding(1)));
+    head_in += E + R;
+  } else {
+    trans_up = register_module("trans_up", torch::nn::Linear(c.up_channels, 1));
+    trans_skip = register_module("trans_skip", torch::nn::Linear(torch::nn::LinearOptions(c.stem_channels, 1).bias(false)));
+  }
+  head1 = register_module("head1", torch::nn::Linear(head_in, c.head_hidden));
   head2 = register_module("head2", torch::nn::Linear(c.head_hidden, 3 * bins + 2));
 }
 
-NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text) {
+NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text,
+                                const torch::Tensor& at_voxel) {
   const int64_t B = voxels.size(0), D = c.grid_dims, p = c.patch, t = c.tokens_per_axis(), T = t * t * t;
-  const int64_t N = D * D * D;
+  const int64_t N = D * D * D, p3 = p * p * p;
   // Everything per voxel runs in patch order ([B, T, p^3, C]), so that patchify is a plain reshape
   // and the transposed-conv upsampling needs no copy back; only the 10 input channels and the
-  // one-channel translation map are permuted. Per-voxel tensors are the memory-bound part of this
+  // narrow refinement features are permuted. Per-voxel tensors are the memory-bound part of this
   // network on a CPU, so each is touched as few times as possible.
   auto x = voxels.view({B, t, p, t, p, t, p, kVoxelFeatures})
                .permute({0, 1, 3, 5, 2, 4, 6, 7})
-               .reshape({B, T, p * p * p, kVoxelFeatures});
-  auto s0 = torch::relu(stem(x));  // [B, T, p^3, Cs]
-  auto patches = s0.view({B, T, p * p * p * c.stem_channels});
-  auto vox_tokens = torch::relu(patch(patches));                                   // [B, T, Pd]
-  auto prop = torch::relu(proprio(suction)).unsqueeze(1).expand({B, T, c.proprio_dim});  // tiled
-  auto tokens = torch::cat({vox_tokens, prop}, -1);                                 // [B, T, E]
+               .reshape({B, T, p3, kVoxelFeatures});
   torch::Tensor lang;
   if (text.scalar_type() == torch::kInt64) {
     lang = lang_embed(text) + lang_pos;
@@ -246,10 +252,23 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   }
   lang = lang_proj(lang);
   if (!c.use_language) lang = torch::zeros_like(lang);
+  const auto lang_pooled = lang.mean(1);  // [B, E]
+  auto s0 = stem(x);                      // [B, T, p^3, Cs]
+  if (film) {
+    // FiLM: the instruction scales and shifts every voxel's stem features, so that the
+    // full-resolution path sees "is this the instructed object" directly.
+    auto gb = film(lang_pooled).view({B, 1, 1, 2 * c.stem_channels}).chunk(2, -1);
+    s0 = s0 * (1 + gb[0]) + gb[1];
+  }
+  s0 = torch::relu(s0);
+  auto patches = s0.view({B, T, p3 * c.stem_channels});
+  auto vox_tokens = torch::relu(patch(patches));                                   // [B, T, Pd]
+  auto prop = torch::relu(proprio(suction)).unsqueeze(1).expand({B, T, c.proprio_dim});  // tiled
+  auto tokens = torch::cat({vox_tokens, prop}, -1);                                 // [B, T, E]
   // Besides the prepended tokens, the pooled instruction is tiled over the voxel tokens like the
   // suction state: with a few dozen demonstrations, attention alone takes thousands of steps to
   // route the one word that tells "get red box" from "get blue box".
-  tokens = tokens + lang_tile(lang.mean(1)).unsqueeze(1);
+  tokens = tokens + lang_tile(lang_pooled).unsqueeze(1);
   auto seq = torch::cat({lang, tokens}, 1) + pos;  // [B, L + T, E]
   auto lat = latents.unsqueeze(0).expand({B, c.num_latents, c.latent_dim});
   lat = enc_ff(enc_cross(lat, seq));
@@ -258,16 +277,36 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     lat = self_ff[i]->as<FeedForward>()->forward(lat);
   }
   auto dec = dec_cross(seq.narrow(1, text_tokens, T), lat);  // [B, T, E]
-  auto u = torch::relu(up(dec)).view({B, T, p * p * p, c.up_channels});
-  auto q = (trans_up(u) + trans_skip(s0)).view({B, t, t, t, p, p, p});  // [B, T, p^3] in patch order
+  auto u = torch::relu(up(dec)).view({B, T, p3, c.up_channels});
   NetOutput out;
-  out.translation = q.permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
+  torch::Tensor local;  // [B, R] refined features at the chosen voxel
+  torch::Tensor voxel;  // [B] flat index (x slowest) of the chosen voxel
+  if (c.refine_channels > 0) {
+    const int64_t R = c.refine_channels;
+    auto h = torch::relu(mix(torch::cat({u, s0}, -1)));  // [B, T, p^3, R], patch order
+    // Patch order -> [B, R, X, Y, Z] for the 3x3x3 convolutions.
+    h = h.view({B, t, t, t, p, p, p, R}).permute({0, 7, 1, 4, 2, 5, 3, 6}).reshape({B, R, D, D, D});
+    h = torch::relu(refine1(h));
+    out.translation = refine2(h).view({B, N});
+    voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
+    local = h.view({B, R, N}).gather(2, voxel.view({B, 1, 1}).expand({B, R, 1})).squeeze(2);
+  } else {
+    auto q = (trans_up(u) + trans_skip(s0)).view({B, t, t, t, p, p, p});  // [B, T, p^3] in patch order
+    out.translation = q.permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
+  }
   // Pooled over tokens, not voxels: a max over every voxel costs more in backward than the whole
   // transformer on this CPU.
-  auto pooled = torch::cat({dec.amax(1), lat.mean(1)}, -1);
-  auto h = head2(torch::relu(head1(pooled)));
-  out.rotation = h.narrow(1, 0, 3 * rotation_bins).view({B, 3, rotation_bins});
-  out.suction = h.narrow(1, 3 * rotation_bins, 2);
+  std::vector<torch::Tensor> feats = {dec.amax(1), lat.mean(1)};
+  if (local.defined()) {
+    // The decoder token that holds the chosen voxel: x, y, z voxel -> token (x/p, y/p, z/p).
+    auto vx = voxel.div(D * D, "floor"), vy = voxel.div(D, "floor").remainder(D), vz = voxel.remainder(D);
+    auto tok = (vx.div(p, "floor") * t + vy.div(p, "floor")) * t + vz.div(p, "floor");
+    feats.push_back(dec.gather(1, tok.view({B, 1, 1}).expand({B, 1, dec.size(2)})).squeeze(1));
+    feats.push_back(local);
+  }
+  auto hd = head2(torch::relu(head1(torch::cat(feats, -1))));
+  out.rotation = hd.narrow(1, 0, 3 * rotation_bins).view({B, 3, rotation_bins});
+  out.suction = hd.narrow(1, 3 * rotation_bins, 2);
   return out;
 }
 
@@ -285,8 +324,16 @@ double ActorNetImpl::FlopsPerSample() const {
   mac += c.depth * (4 * M * Dl * Dl + 2 * M * M * Dl + ff);        // self-attention stack
   mac += T * E * Dl + 2 * M * Dl * Dl + 2 * T * M * Dl + T * Dl * E;  // decoder cross-attention
   mac += T * E * p3 * c.up_channels;                               // transposed-conv upsampling
-  mac += N * (c.up_channels + c.stem_channels);                    // translation head
-  mac += (E + Dl) * c.head_hidden + c.head_hidden * (3.0 * rotation_bins + 2);
+  const double R = c.refine_channels;
+  if (c.film) mac += E * 2.0 * c.stem_channels + N * c.stem_channels;  // FiLM
+  if (R > 0) {
+    mac += N * (c.up_channels + c.stem_channels) * R;               // per-voxel mix
+    mac += N * 27 * R * R + N * 27 * R;                              // two 3x3x3 convolutions
+  } else {
+    mac += N * (c.up_channels + c.stem_channels);                    // translation head
+  }
+  const double head_in = E + Dl + (R > 0 ? E + R : 0);
+  mac += head_in * c.head_hidden + c.head_hidden * (3.0 * rotation_bins + 2);
   return 2 * mac;
 }
 

@@ -26,6 +26,7 @@ const char kUsage[] =
     "  --append-corrections P    HG-DAgger: add corrected keyframes (dataset or episode dir), continue\n"
     "  --extra-steps N           steps to add with --append-corrections (default preset steps / 4)\n"
     "  --batch N                 batch size (default: the preset's)\n"
+    "  --snapshot-every N        keep RUN_DIR/snapshots/model_<step>.pt every N steps (default: the preset's)\n"
     "  --threads N               LibTorch intra-op threads (default 2)\n"
     "  --validate-on-train       report accuracy on the training keyframes instead of held-out episodes\n"
     "  --stop-at-accuracy X      stop once validation translation accuracy >= X (checked every <= 25 steps)\n"
@@ -91,6 +92,9 @@ int TrainMain(int argc, char** argv) {
     } else if (a == "--batch") {
       if (!int_value("--batch", 1, &n)) return 2;
       o.batch_size = int(n);
+    } else if (a == "--snapshot-every") {
+      if (!int_value("--snapshot-every", 0, &n)) return 2;
+      o.snapshot_every = int(n);
     } else if (a == "--threads") {
       if (!int_value("--threads", 1, &n)) return 2;
       o.threads = int(n);

@@ -116,6 +116,15 @@ void WritePlot(const fs::path& png, const std::vector<std::array<double, 3>>& lo
   }
 }
 
+/// The preset's learning rate at `step` of a schedule `total` steps long.
+double LearningRate(const TrainingConfig& t, int64_t step, int64_t total) {
+  if (t.lr_schedule != "cosine") return t.learning_rate;
+  if (step < t.warmup_steps) return t.learning_rate * double(step + 1) / double(t.warmup_steps + 1);
+  const double span = double(std::max<int64_t>(1, total - t.warmup_steps));
+  const double f = std::min(1.0, double(step - t.warmup_steps) / span);
+  return t.learning_rate * (0.05 + 0.95 * 0.5 * (1.0 + std::cos(M_PI * f)));
+}
+
 class TrainerImpl {
  public:
   TrainerImpl(const TrainOptions& o, std::ostream& log) : o_(o), log_(log) {}
@@ -304,6 +313,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     if (!o_.augment) cfg_.training.augment = false;
     if (o_.batch_size > 0) cfg_.training.batch_size = o_.batch_size;
   }
+  if (o_.snapshot_every >= 0) cfg_.training.snapshot_every = o_.snapshot_every;
   if (target_steps < 0) target_steps = cfg_.training.steps;
   Policy::SetThreads(o_.threads);
   run_json_["data"] = dirs;
@@ -368,6 +378,8 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   const int plain_every = int(std::max<int64_t>(1, total / 20));
   std::array<double, 3> acc = {0, 0, 0};
   bool have_acc = false;
+  // Corrections restart the schedule (warm-up, decay) over their extra steps.
+  const int64_t schedule_start = o_.append_corrections.empty() ? 0 : start_step;
   for (int64_t step = start_step; step < target_steps; ++step) {
     std::mt19937_64 rng(o_.seed * 0x9E3779B97F4A7C15ull + uint64_t(step) * 0xBF58476D1CE4E5B9ull);
     std::uniform_int_distribution<size_t> pick(0, train_idx_.size() - 1);
@@ -375,7 +387,9 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     for (int b = 0; b < cfg_.training.batch_size; ++b) idx.push_back(train_idx_[pick(rng)]);
     Batch b;
     BuildBatch(idx, cfg_.training.augment, rng, &b);
-    auto out = m_->net->forward(b.voxels, b.suction, b.text);
+    const double lr_now = LearningRate(cfg_.training, step - schedule_start, target_steps - schedule_start);
+    for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr_now);
+    auto out = m_->net->forward(b.voxels, b.suction, b.text, b.trans);
     auto lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
     auto lr = torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;
     auto ls = torch::nn::functional::cross_entropy(out.suction, b.suc);
@@ -414,6 +428,14 @@ StatusOr<TrainReport> TrainerImpl::Run() {
       csv.flush();
       BEHACT_RETURN_IF_ERROR(Checkpoint(opt, done));
       WritePlot(run_ / "curve.png", loss_pts, acc_pts);
+      const int snap = cfg_.training.snapshot_every;
+      if (snap > 0 && done % snap == 0) {
+        std::error_code sec;
+        fs::create_directories(run_ / "snapshots", sec);
+        fs::copy_file(model_path, run_ / "snapshots" / ("model_" + std::to_string(done) + ".pt"),
+                      fs::copy_options::overwrite_existing, sec);
+        if (sec) log::Warn("actor_snapshot_failed", {{"step", done}, {"error", sec.message()}});
+      }
     }
     rep.final_loss = l;
     rep.steps = done;

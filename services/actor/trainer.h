@@ -2,7 +2,9 @@
 /// Behavior-cloning training of the actor (torch-free interface; see trainer.cc).
 ///
 /// Loss: cross-entropy over the flattened translation Q (actor grid), each rotation axis and the
-/// suction state. SE(3) augmentation per sample: translation up to +-fraction of the bounds'
+/// suction state (the rotation and suction heads read the labelled voxel's features, as at
+/// inference they read the predicted one's). AdamW with the preset's schedule (cosine decay after
+/// a linear warm-up, or constant). SE(3) augmentation per sample: translation up to +-fraction of the bounds'
 /// extent per axis and yaw up to +-augment_yaw_deg in rotation-resolution steps about the bounds'
 /// centre, applied to the point cloud and the target together and resampled (up to 20 times, then
 /// no augmentation) when the target leaves the bounds. Runs are repeatable for a given seed,
@@ -24,6 +26,7 @@ struct TrainOptions {
   std::string out_dir;
   int steps = -1;            ///< total steps to reach; -1: the preset's
   int batch_size = -1;       ///< -1: the preset's
+  int snapshot_every = -1;   ///< -1: the preset's (training.snapshot_every)
   uint64_t seed = 1;
   bool resume = false;
   std::string condition = "behavior";  ///< or "command" (PerAct-style baseline)

@@ -1,7 +1,7 @@
 # The `behact` tool links whichever subcommand libraries exist.
 add_executable(behact main.cc probe.cc)
 target_link_libraries(behact PRIVATE behact_common behact_health_proto behact_httplib gRPC::grpc++)
-foreach(part brain actor gateway eval)
+foreach(part brain actor gateway eval report)
   if(TARGET behact_${part}_cli)
     string(TOUPPER ${part} PART)
     target_link_libraries(behact PRIVATE behact_${part}_cli)

@@ -18,6 +18,9 @@
 #ifdef BEHACT_HAVE_EVAL_CLI
 #include "gateway/eval_cli.h"
 #endif
+#ifdef BEHACT_HAVE_REPORT_CLI
+#include "gateway/report_cli.h"
+#endif
 
 namespace {
 
@@ -39,6 +42,9 @@ const Subcommand kSubcommands[] = {
 #endif
 #ifdef BEHACT_HAVE_EVAL_CLI
     {"eval", "evaluate a policy on every seen and unseen variation", behact::gateway::EvalMain},
+#endif
+#ifdef BEHACT_HAVE_REPORT_CLI
+    {"report", "Table I (markdown, CSV, PNG) and the Fig. 3 curve from `behact eval` results", behact::gateway::ReportMain},
 #endif
     {"probe", "health probe: grpc://HOST:PORT or http://HOST:PORT/PATH (exit 0 = healthy)",
      behact::cli::ProbeMain},

@@ -1,0 +1,571 @@
+#include "gateway/eval_cli.h"
+
+// Before httplib.h: glibc's <resolv.h> (pulled in by httplib) defines `_res`, which Eigen uses.
+#include "services/common/config.h"
+
+#include <unistd.h>
+
+#include <grpcpp/grpcpp.h>
+#include <httplib.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "behact/v1/robot_bridge.grpc.pb.h"
+#include "behact/v1/sim.grpc.pb.h"
+#include "gateway/eval_report.h"
+#include "gateway/up_cli.h"
+
+namespace behact::gateway {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using nlohmann::json;
+
+constexpr const char* kUsage = R"(usage: behact eval [options]
+
+Evaluates a policy through the whole stack (sim, bridge, actor, brain, gateway on loopback,
+started and stopped by this command) on the variations of configs/tasks.json, and prints a
+Table I-shaped table (task families x seen / unseen success), a failure summary and, last,
+`seen_success=<fraction> unseen_success=<fraction> episodes=<count>`. Progress goes to stderr.
+
+  --policy behact|peract|c2farm
+                        behact (default): the brain decomposes each command into behaviors;
+                        peract / c2farm: the baselines, the whole command is the actor's
+                        instruction at every step (no brain)
+  --model PATH          actor checkpoint (default models/behact_cpu.pt, models/peract_cpu.pt or
+                        models/c2farm_cpu.pt by policy, under the project root)
+  --episodes N          episodes per variation (default 10)
+  --variations SEL      seen | unseen | all (default) | ID1,ID2,...
+  --families LIST       only these task families, e.g. "Put in,Stack"
+  --seed-base N         episode seed = N + 1000 * variation index + episode (default 100000;
+                        demonstrations use seeds below 10000)
+  --out DIR             also write DIR/<policy>_episodes.csv, _table.md and _summary.json
+  --threads N           LibTorch threads of the actor (passed to behact-actor)
+  --episode-timeout-s S bound on one episode (default 120)
+  --no-failures         leave out the failure summary (printed by default; --failures)
+  --expert-actions      plumbing check of the harness, never a result: the sim's scripted
+                        expert acts instead of the actor (BehAct's brain still plans);
+                        reported as policy "expert_check"
+  --tasks PATH          task variations (default configs/tasks.json)
+  --kb PATH             the brain's knowledge base (default: the brain's default)
+  --cell PATH           cell config passed to every service
+  --dds-domain N        DDS domain of sim and bridge (default 200 + pid % 30)
+  --log-level LEVEL     the services' log level (default warn)
+  --bin-dir DIR         where the service binaries are (default: next to behact)
+  --startup-timeout-s N per service (default 180)
+  --help                this text
+
+Unseen variations the behavior library cannot express are reported in a separate
+"Not expressible" row and left out of unseen_success (BehAct's brain refuses them; the
+baselines run them with as many steps as the longest breakdown of their family).
+Exit 0 when the evaluation ran, 1 when it could not, 2 for bad flags.
+)";
+
+struct Flags {
+  std::string policy = "behact";
+  std::string model;
+  int episodes = 10;
+  std::string variations = "all";
+  std::string families;
+  uint64_t seed_base = 100000;
+  std::string out;
+  int threads = 0;
+  int episode_timeout_s = 120;
+  bool failures = true;
+  bool expert_actions = false;
+  std::string tasks = "configs/tasks.json";
+  std::string kb, cell, log_level = "warn", bin_dir;
+  int dds_domain = -1;
+  int startup_timeout_s = 180;
+};
+
+/// -1 to go on, else the exit code.
+int ParseFlags(int argc, char** argv, Flags* f) {
+  for (int i = 1; i < argc; ++i) {
+    std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::fputs(kUsage, stdout);
+      return 0;
+    }
+    if (a == "--failures" || a == "--no-failures") {
+      f->failures = a == "--failures";
+      continue;
+    }
+    if (a == "--expert-actions") {
+      f->expert_actions = true;
+      continue;
+    }
+    static const char* const kValued[] = {"--policy", "--model", "--episodes", "--variations", "--families",
+                                          "--seed-base", "--out", "--threads", "--episode-timeout-s", "--tasks",
+                                          "--kb", "--cell", "--dds-domain", "--log-level", "--bin-dir",
+                                          "--startup-timeout-s"};
+    std::string v;
+    size_t eq = a.find('=');
+    if (a.rfind("--", 0) == 0 && eq != std::string::npos) {
+      v = a.substr(eq + 1);
+      a = a.substr(0, eq);
+    }
+    if (std::find(std::begin(kValued), std::end(kValued), a) == std::end(kValued)) {
+      std::fprintf(stderr, "eval: unknown %s %s (see --help)\n", a.rfind("--", 0) == 0 ? "option" : "argument",
+                   a.c_str());
+      return 2;
+    }
+    if (eq == std::string::npos) {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "eval: missing value for %s (see --help)\n", a.c_str());
+        return 2;
+      }
+      v = argv[++i];
+    }
+    auto to_int = [&](int* out, long lo, long hi) {
+      char* end = nullptr;
+      long x = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end || x < lo || x > hi) return false;
+      *out = static_cast<int>(x);
+      return true;
+    };
+    bool ok = true;
+    if (a == "--policy") {
+      ok = v == "behact" || v == "peract" || v == "c2farm";
+      f->policy = v;
+    } else if (a == "--model") {
+      ok = !v.empty();
+      f->model = v;
+    } else if (a == "--episodes") {
+      ok = to_int(&f->episodes, 1, 100000);
+    } else if (a == "--variations") {
+      ok = !v.empty();
+      f->variations = v;
+    } else if (a == "--families") {
+      f->families = v;
+    } else if (a == "--seed-base") {
+      char* end = nullptr;
+      unsigned long long x = std::strtoull(v.c_str(), &end, 10);
+      ok = !v.empty() && !*end && v[0] != '-';
+      f->seed_base = x;
+    } else if (a == "--out") {
+      ok = !v.empty();
+      f->out = v;
+    } else if (a == "--threads") {
+      ok = to_int(&f->threads, 1, 256);
+    } else if (a == "--episode-timeout-s") {
+      ok = to_int(&f->episode_timeout_s, 1, 3600);
+    } else if (a == "--tasks") {
+      f->tasks = v;
+    } else if (a == "--kb") {
+      f->kb = v;
+    } else if (a == "--cell") {
+      f->cell = v;
+    } else if (a == "--dds-domain") {
+      ok = to_int(&f->dds_domain, 0, 232);
+    } else if (a == "--log-level") {
+      ok = v == "debug" || v == "info" || v == "warn" || v == "error";
+      f->log_level = v;
+    } else if (a == "--bin-dir") {
+      f->bin_dir = v;
+    } else if (a == "--startup-timeout-s") {
+      ok = to_int(&f->startup_timeout_s, 1, 3600);
+    } else {
+      std::fprintf(stderr, "eval: unknown option %s (see --help)\n", a.c_str());
+      return 2;
+    }
+    if (!ok) {
+      std::fprintf(stderr, "eval: bad value '%s' for %s (see --help)\n", v.c_str(), a.c_str());
+      return 2;
+    }
+  }
+  return -1;
+}
+
+std::string DefaultModel(const std::string& policy) {
+  if (policy == "peract") return "models/peract_cpu.pt";
+  if (policy == "c2farm") return "models/c2farm_cpu.pt";
+  return "models/behact_cpu.pt";
+}
+
+std::string UtcNow() {
+  std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+std::string Machine() {
+  std::string cpu;
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("model name", 0) == 0) {
+      size_t c = line.find(':');
+      if (c != std::string::npos) cpu = line.substr(c + 2);
+      break;
+    }
+  }
+  char host[256] = {0};
+  gethostname(host, sizeof(host) - 1);
+  long cores = sysconf(_SC_NPROCESSORS_ONLN);
+  std::string out = std::string(host) + ", " + std::to_string(cores) + " cores";
+  if (!cpu.empty()) out += ", " + cpu;
+  return out;
+}
+
+std::string GrpcFailure(const std::string& service, const char* rpc, const grpc::Status& s) {
+  return service + ": " + rpc + " failed (" +
+         std::string(StatusCodeName(static_cast<StatusCode>(static_cast<int>(s.error_code())))) +
+         "): " + s.error_message();
+}
+
+void SetDeadline(grpc::ClientContext* ctx, int ms) {
+  ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(ms));
+}
+
+/// Object name -> (position, held).
+struct ObjectPose {
+  double x = 0, y = 0, z = 0;
+  bool held = false;
+};
+std::map<std::string, ObjectPose> Objects(const v1::SceneState& s) {
+  std::map<std::string, ObjectPose> out;
+  for (const v1::ObjectState& o : s.objects()) {
+    out[o.name()] = {o.pose().position_m().x(), o.pose().position_m().y(), o.pose().position_m().z(), o.held()};
+  }
+  return out;
+}
+
+SceneChange Diff(const v1::SceneState& before, const v1::SceneState& after) {
+  SceneChange c;
+  c.known = true;
+  auto b = Objects(before);
+  for (const auto& [name, a] : Objects(after)) {
+    c.objects.push_back(name);
+    auto it = b.find(name);
+    if (it == b.end()) continue;
+    double d = std::sqrt((a.x - it->second.x) * (a.x - it->second.x) + (a.y - it->second.y) * (a.y - it->second.y) +
+                         (a.z - it->second.z) * (a.z - it->second.z));
+    if (d > 0.02 || a.held) c.moved.push_back(name);
+  }
+  return c;
+}
+
+struct Context {
+  std::unique_ptr<v1::SimControl::Stub> sim;
+  std::unique_ptr<v1::RobotBridge::Stub> bridge;
+  std::unique_ptr<httplib::Client> http;
+  const std::vector<EvalVariation>* all = nullptr;
+  bool command_conditioned = false;
+  int timeout_s = 120;
+};
+
+std::string HttpFailure(const char* what, const httplib::Result& r) {
+  if (!r) return std::string("gateway: ") + what + " failed: " + httplib::to_string(r.error());
+  json body = json::parse(r->body, nullptr, false);
+  std::string msg = body.is_object() && body.contains("error") && body["error"].is_object()
+                        ? body["error"].value("message", r->body)
+                        : r->body;
+  return std::string("gateway: ") + what + " answered HTTP " + std::to_string(r->status) + ": " + msg;
+}
+
+/// One episode; sets *interrupted when SIGINT/SIGTERM arrived (the episode is then dropped).
+EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bool* interrupted) {
+  const auto t0 = Clock::now();
+  EpisodeResult r;
+  r.variation = v.id;
+  r.task_family = v.task_family;
+  r.seen = v.seen;
+  r.expressible = v.expressible;
+  r.seed = seed;
+  auto done = [&](std::string reason, std::string category) {
+    r.success = false;
+    r.reason = std::move(reason);
+    r.category = std::move(category);
+    r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    return r;
+  };
+
+  v1::ResetSceneResponse reset;
+  {
+    grpc::ClientContext c;
+    SetDeadline(&c, 30000);
+    v1::ResetSceneRequest req;
+    req.set_variation_id(v.id);
+    req.set_seed(seed);
+    grpc::Status s = ctx.sim->ResetScene(&c, req, &reset);
+    if (!s.ok()) return done(GrpcFailure("sim", "ResetScene", s), "service error");
+  }
+  {
+    // The bridge must have seen the reset scene before the job's first Observe.
+    const int64_t since = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                              std::chrono::system_clock::now().time_since_epoch())
+                              .count();
+    grpc::ClientContext c;
+    SetDeadline(&c, 10000);
+    v1::ObserveRequest req;
+    req.set_min_stamp_ns(since);
+    v1::ObserveResponse resp;
+    grpc::Status s = ctx.bridge->Observe(&c, req, &resp);
+    if (!s.ok()) return done(GrpcFailure("bridge", "Observe (after the reset)", s), "service error");
+  }
+
+  json body = {{"text", v.command}};
+  if (ctx.command_conditioned) {
+    body["conditioning"] = "command";
+    body["steps"] = CommandSteps(v, *ctx.all);
+  }
+  auto posted = ctx.http->Post("/v1/commands", body.dump(), "application/json");
+  if (!posted || posted->status != 202) return done(HttpFailure("POST /v1/commands", posted), "service error");
+  json accepted = json::parse(posted->body, nullptr, false);
+  const std::string id = accepted.is_object() ? accepted.value("id", "") : "";
+  if (id.empty()) return done("gateway: POST /v1/commands answered without an id", "service error");
+
+  const std::string path = "/v1/commands/" + id;
+  const auto deadline = t0 + std::chrono::seconds(ctx.timeout_s);
+  json job;
+  std::string last_status = "queued";
+  for (;;) {
+    auto got = ctx.http->Get(path.c_str());
+    if (got && got->status == 200) {
+      job = json::parse(got->body, nullptr, false);
+      if (job.is_object()) {
+        last_status = job.value("status", "");
+        if (last_status == "succeeded" || last_status == "failed" || last_status == "cancelled") break;
+      }
+    }
+    const bool stop = StopSignalWithin(50);
+    if (stop || Clock::now() > deadline) {
+      ctx.http->Post((path + "/cancel").c_str(), "", "application/json");
+      // Bounded wait for the cancel to land, so the next episode finds the arm free.
+      for (int i = 0; i < 300; ++i) {
+        auto g = ctx.http->Get(path.c_str());
+        json j = g && g->status == 200 ? json::parse(g->body, nullptr, false) : json();
+        if (!j.is_object() || j.value("status", "") == "cancelled" || j.value("status", "") == "failed" ||
+            j.value("status", "") == "succeeded") {
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
+      if (stop) {
+        *interrupted = true;
+        return done("interrupted", "other");
+      }
+      return done("timeout: the job was still '" + last_status + "' after " + std::to_string(ctx.timeout_s) +
+                      " s (cancelled)",
+                  "service error");
+    }
+  }
+
+  for (const json& s : job.value("steps", json::array())) {
+    if (s.is_object() && s.value("status", "") == "succeeded") ++r.steps;
+  }
+  std::string reason;
+  const bool success = JobSuccess(job, &reason);
+  SceneChange change;
+  if (!success) {
+    grpc::ClientContext c;
+    SetDeadline(&c, 5000);
+    v1::GetSceneStateRequest req;
+    v1::SceneState after;
+    if (ctx.sim->GetSceneState(&c, req, &after).ok()) change = Diff(reset.state(), after);
+  }
+  r.success = success;
+  r.reason = reason;
+  r.category = success ? "" : FailureCategory(job, change, v, *ctx.all);
+  r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return r;
+}
+
+/// Every episode of the selection, appended to run->episodes. False when interrupted.
+bool RunEpisodes(Stack& stack, const std::vector<EvalVariation>& all, const std::vector<EvalVariation>& selected,
+                 const Flags& f, EvalRun* run) {
+  const StackAddresses& addr = stack.addresses();
+  Context ctx;
+  ctx.sim = v1::SimControl::NewStub(grpc::CreateChannel(addr.sim, grpc::InsecureChannelCredentials()));
+  ctx.bridge = v1::RobotBridge::NewStub(grpc::CreateChannel(addr.bridge, grpc::InsecureChannelCredentials()));
+  const size_t colon = addr.gateway.rfind(':');
+  ctx.http = std::make_unique<httplib::Client>(addr.gateway.substr(0, colon), std::atoi(addr.gateway.c_str() + colon + 1));
+  ctx.http->set_connection_timeout(5, 0);
+  ctx.http->set_read_timeout(30, 0);
+  ctx.all = &all;
+  ctx.command_conditioned = f.policy != "behact";
+  ctx.timeout_s = f.episode_timeout_s;
+
+  const size_t total = selected.size() * static_cast<size_t>(f.episodes);
+  size_t n = 0;
+  for (const EvalVariation& v : selected) {
+    for (int e = 0; e < f.episodes; ++e) {
+      if (!stack.Supervise(/*restart=*/true)) return false;
+      const uint64_t seed = EpisodeSeed(f.seed_base, v, e);
+      bool interrupted = false;
+      EpisodeResult r = RunEpisode(ctx, v, seed, &interrupted);
+      if (interrupted) return false;
+      ++n;
+      std::fprintf(stderr, "[%zu/%zu] %s seed=%llu %s steps=%d %.1f s%s%s\n", n, total, v.id.c_str(),
+                   static_cast<unsigned long long>(seed), r.success ? "success" : "FAILURE", r.steps, r.seconds,
+                   r.success ? "" : (" [" + r.category + "] ").c_str(), r.success ? "" : r.reason.c_str());
+      run->episodes.push_back(std::move(r));
+    }
+  }
+  return true;
+}
+
+bool WriteFile(const std::filesystem::path& p, const std::string& text) {
+  std::ofstream out(p, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.close();
+  if (!out) {
+    std::fprintf(stderr, "eval: cannot write %s\n", p.c_str());
+    return false;
+  }
+  std::fprintf(stderr, "eval: wrote %s\n", p.c_str());
+  return true;
+}
+
+}  // namespace
+
+int EvalMain(int argc, char** argv) {
+  Flags f;
+  if (int rc = ParseFlags(argc, argv, &f); rc >= 0) return rc;
+
+  // Variations.
+  auto tasks = LoadJsonFile(ResolveProjectPath(f.tasks));
+  if (!tasks.ok()) {
+    std::fprintf(stderr, "eval: %s\n", tasks.status().message().c_str());
+    return 1;
+  }
+  auto all = ParseEvalVariations(*tasks);
+  if (!all.ok()) {
+    std::fprintf(stderr, "eval: %s\n", all.status().message().c_str());
+    return 1;
+  }
+  auto selected = SelectEvalVariations(*all, f.variations, f.families);
+  if (!selected.ok()) {
+    std::fprintf(stderr, "eval: %s (see --help)\n", selected.status().message().c_str());
+    return 2;
+  }
+
+  // The model.
+  if (f.expert_actions && f.policy != "behact") {
+    std::fprintf(stderr, "eval: --expert-actions goes with --policy behact (the expert acts per behavior)\n");
+    return 2;
+  }
+  const std::string model = ResolveProjectPath(f.model.empty() ? DefaultModel(f.policy) : f.model);
+  const bool have_model = std::filesystem::exists(model);
+  if (!have_model && !f.expert_actions) {
+    std::fprintf(stderr, "eval: model %s not found (train it with `behact train`, or pass --model PATH)\n",
+                 model.c_str());
+    return 1;
+  }
+
+  // The stack.
+  const std::string db = (std::filesystem::temp_directory_path() /
+                          ("behact-eval-" + std::to_string(getpid()) + ".db"))
+                             .string();
+  StackOptions o;
+  o.bin_dir = f.bin_dir;
+  o.http_port = 0;
+  o.dds_domain = f.dds_domain >= 0 ? f.dds_domain : 200 + getpid() % 30;
+  o.startup_timeout_s = f.startup_timeout_s;
+  if (!f.cell.empty()) o.common_args.insert(o.common_args.end(), {"--cell", f.cell});
+  o.common_args.insert(o.common_args.end(), {"--log-level", f.log_level});
+  o.sim_args = {"--tasks", ResolveProjectPath(f.tasks)};
+  o.actor_args = have_model ? std::vector<std::string>{"--model", model} : std::vector<std::string>{"--random-weights"};
+  if (f.threads > 0) o.actor_args.insert(o.actor_args.end(), {"--threads", std::to_string(f.threads)});
+  if (!f.kb.empty()) o.brain_args = {"--kb", f.kb};
+  o.gateway_args = {"--action-source", f.expert_actions ? "expert" : "actor", "--db", db, "--log-level", f.log_level};
+
+  BlockStopSignals();
+  const auto t_start = Clock::now();
+  EvalRun run;
+  run.policy = f.expert_actions ? "expert_check" : f.policy;
+  run.model = f.expert_actions ? "none (the sim's scripted expert acted)" : model;
+  run.episodes_per_variation = f.episodes;
+  run.seed_base = f.seed_base;
+  run.started_utc = UtcNow();
+  run.machine = Machine();
+  for (const EvalVariation& v : *all) {
+    if (std::find(run.family_order.begin(), run.family_order.end(), v.task_family) == run.family_order.end()) {
+      run.family_order.push_back(v.task_family);
+    }
+  }
+  const size_t total = selected->size() * static_cast<size_t>(f.episodes);
+  std::fprintf(stderr, "eval: policy=%s model=%s variations=%zu episodes=%zu; starting the stack\n",
+               run.policy.c_str(), run.model.c_str(), selected->size(), total);
+
+  bool interrupted = false;
+  {
+    Stack stack(o);
+    Status started = stack.Start();
+    if (!started.ok()) {
+      std::fprintf(stderr, "eval: the stack did not start: %s\n", started.message().c_str());
+      for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(db + suffix);
+      return 1;
+    }
+    const StackAddresses& addr = stack.addresses();
+    std::fprintf(stderr, "eval: stack ready in %.1f s (gateway http://%s)\n",
+                 std::chrono::duration<double>(Clock::now() - t_start).count(), addr.gateway.c_str());
+    // The clients (inside RunEpisodes) close before the services stop: an open channel
+    // slows the sim's and the bridge's graceful shutdown.
+    interrupted = !RunEpisodes(stack, *all, *selected, f, &run);
+    std::fprintf(stderr, "eval: stopping the stack\n");
+    stack.Stop();
+  }
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(db + suffix);
+  if (interrupted) {
+    std::fprintf(stderr, "eval: interrupted after %zu episodes; no results written\n", run.episodes.size());
+    return 1;
+  }
+  run.total_seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
+
+  const std::string table = RenderTable(run);
+  const std::string failures = RenderFailures(run.episodes);
+  const std::string contract = ContractLine(run.episodes);
+  std::string cmdline = "build/bin/behact eval";
+  for (int i = 1; i < argc; ++i) cmdline += std::string(" ") + argv[i];
+
+  if (!f.out.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(f.out, ec);
+    if (ec) {
+      std::fprintf(stderr, "eval: cannot create %s: %s\n", f.out.c_str(), ec.message().c_str());
+      return 1;
+    }
+    const std::filesystem::path dir(f.out);
+    char timing[160];
+    std::snprintf(timing, sizeof(timing), "%.1f s in all, %.2f s per episode (stack start-up included)",
+                  run.total_seconds, run.episodes.empty() ? 0.0 : run.total_seconds / run.episodes.size());
+    std::string md = "# Table I in simulation: " + run.policy + "\n\n";
+    md += "- command: `" + cmdline + "`\n";
+    md += "- model: `" + run.model + "`\n";
+    md += "- episodes per variation: " + std::to_string(f.episodes) + "; seeds " + std::to_string(f.seed_base) +
+          " + 1000 x variation index + episode\n";
+    md += "- started " + run.started_utc + "; " + timing + "\n";
+    md += "- machine: " + run.machine + "\n\n";
+    md += table + "\n```\n" + failures + "```\n\n`" + contract + "`\n";
+    json summary = RenderSummary(run);
+    summary["command"] = cmdline;
+    bool ok = WriteFile(dir / (run.policy + "_episodes.csv"), RenderCsv(run)) &&
+              WriteFile(dir / (run.policy + "_table.md"), md) &&
+              WriteFile(dir / (run.policy + "_summary.json"), summary.dump(2) + "\n");
+    if (!ok) return 1;
+  }
+
+  std::printf("policy=%s model=%s episodes_per_variation=%d\n\n%s\n", run.policy.c_str(), run.model.c_str(), f.episodes,
+              table.c_str());
+  if (f.failures) std::printf("%s\n", failures.c_str());
+  std::printf("%s\n", contract.c_str());
+  std::fflush(stdout);
+  return 0;
+}
+
+}  // namespace behact::gateway
