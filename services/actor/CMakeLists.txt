@@ -3,6 +3,7 @@ add_library(behact_actor
   actor_config.cc
   augmentation.cc
   dataset.cc
+  c2farm.cc
   policy.cc
   synthetic_scene.cc
   trainer.cc

@@ -438,10 +438,32 @@ StatusOr<CheckpointContents> ReadCheckpointFile(const std::string& path) {
 PolicyImpl::PolicyImpl(const ActorConfig& c, const CellConfig& cl)
     : config(c),
       cell(cl),
-      actor_grid(cl.bounds, c.grid_dims),
+      actor_grid(cl.bounds, c.actor_grid_dims()),
       cell_grid(cl.grid()),
       binner(cl.rotation_resolution_deg),
-      voxelizer(actor_grid) {}
+      voxelizer(actor_grid) {
+  if (c.c2farm()) {
+    const Eigen::Vector3d half = 0.5 * c.c2f_crop_fraction * cl.bounds.extent_m();
+    SceneBounds box;
+    box.min_m = -half;
+    box.max_m = half;
+    box_grid = std::make_unique<VoxelGrid>(box, c.c2f_grid);
+    box_voxelizer = std::make_unique<Voxelizer>(*box_grid);
+  }
+}
+
+void PolicyImpl::BuildNet(int text_tokens, int text_dim, int vocab_size) {
+  if (config.c2farm()) {
+    c2f = C2FNet(config, text_tokens, text_dim, vocab_size, binner.bins_per_axis());
+  } else {
+    net = ActorNet(config, text_tokens, text_dim, vocab_size, binner.bins_per_axis());
+  }
+}
+
+torch::nn::Module& PolicyImpl::module() const {
+  if (c2f) return *c2f.ptr();
+  return *net.ptr();
+}
 
 StatusOr<torch::Tensor> PolicyImpl::EncodeTexts(const std::vector<std::string>& texts) {
   std::vector<torch::Tensor> rows;
@@ -455,6 +477,7 @@ StatusOr<torch::Tensor> PolicyImpl::EncodeTexts(const std::vector<std::string>& 
 
 nlohmann::json PolicyImpl::Meta() const {
   return {{"format", "behact-actor/1"},
+          {"architecture", config.architecture},
           {"config", config.ToJson()},
           {"text_encoder", text->ToJson()},
           {"training_steps", training_steps},
@@ -499,8 +522,7 @@ StatusOr<std::unique_ptr<Policy>> Policy::Create(const ActorConfig& config, cons
     auto impl = std::make_unique<PolicyImpl>(config, cell);
     BEHACT_ASSIGN_OR_RETURN(impl->text, MakeTextEncoder(config, TokenTextEncoder::BuildVocab(instructions)));
     torch::manual_seed(seed);
-    impl->net = ActorNet(config, impl->text->tokens(), impl->text->dim(), impl->text->vocab_size(),
-                         impl->binner.bins_per_axis());
+    impl->BuildNet(impl->text->tokens(), impl->text->dim(), impl->text->vocab_size());
     return std::unique_ptr<Policy>(new Policy(std::move(impl)));
   } catch (const std::exception& e) {
     return InternalError(std::string("cannot build the actor network: ") + e.what());
@@ -519,9 +541,8 @@ StatusOr<std::unique_ptr<Policy>> Policy::Load(const std::string& path_in, const
     std::vector<std::string> vocab;
     if (te.value("type", "token") == "token") vocab = te.at("vocab").get<std::vector<std::string>>();
     BEHACT_ASSIGN_OR_RETURN(impl->text, MakeTextEncoder(config, vocab));
-    impl->net = ActorNet(config, impl->text->tokens(), impl->text->dim(), impl->text->vocab_size(),
-                         impl->binner.bins_per_axis());
-    BEHACT_RETURN_IF_ERROR(LoadModuleBytes(*impl->net, ck.model_bytes, path));
+    impl->BuildNet(impl->text->tokens(), impl->text->dim(), impl->text->vocab_size());
+    BEHACT_RETURN_IF_ERROR(LoadModuleBytes(impl->module(), ck.model_bytes, path));
     impl->training_steps = ck.meta.value("training_steps", int64_t{0});
     impl->trainer_state = ck.meta.value("trainer", nlohmann::json::object());
     impl->optimizer_bytes = std::move(ck.optimizer_bytes);
@@ -543,13 +564,36 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
     std::vector<float> suction;
     std::vector<torch::Tensor> texts;
     std::vector<size_t> ok_items;
+    // c2farm: each item's point cloud (the level-2 box is voxelized from it after level 1),
+    // cropped to the bounds grown by half a box.
+    const bool c2farm = m.config.c2farm();
+    std::vector<PointCloud> clouds(c2farm ? inputs.size() : 0);
+    SceneBounds crop = m.cell.bounds;
+    if (c2farm) crop.min_m += m.box_grid->bounds().min_m, crop.max_m += m.box_grid->bounds().max_m;
+    SparseVoxels sparse;
     for (size_t i = 0; i < inputs.size(); ++i) {
       if (!inputs[i].observation) {
         results[i] = InvalidArgumentError("missing observation");
         continue;
       }
       const int64_t row = int64_t(ok_items.size());
-      Status s = m.voxelizer.VoxelizeFrames(inputs[i].observation->frames, voxels[row].data_ptr<float>());
+      Status s;
+      if (c2farm) {
+        PointCloud& cloud = clouds[size_t(row)];
+        cloud.clear();
+        if (inputs[i].observation->frames.empty()) s = InvalidArgumentError("observation has no camera frames");
+        for (const RgbdFrame& f : inputs[i].observation->frames) {
+          if (!s.ok()) break;
+          auto n = BackProject(f, &crop, &cloud);
+          if (!n.ok()) s = n.status();
+        }
+        if (s.ok() && m.voxelizer.Voxelize(ViewOf(cloud), &sparse) == 0) {
+          s = InvalidArgumentError("no valid depth inside the workspace bounds (empty or all-invalid depth)");
+        }
+        if (s.ok()) m.voxelizer.ToDense(sparse, voxels[row].data_ptr<float>());
+      } else {
+        s = m.voxelizer.VoxelizeFrames(inputs[i].observation->frames, voxels[row].data_ptr<float>());
+      }
       if (!s.ok()) {
         results[i] = s;
         continue;
@@ -567,7 +611,20 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
     if (ok_items.empty()) return results;
     const int64_t B = int64_t(ok_items.size());
     const auto t1 = Clock::now();
-    m.net->eval();
+    m.module().eval();
+    if (c2farm) {
+      std::vector<const PointCloud*> cl;
+      for (int64_t r = 0; r < B; ++r) cl.push_back(&clouds[size_t(r)]);
+      std::vector<Eigen::Vector3d> centres;
+      torch::Tensor q1;
+      auto out = m.C2FInfer(voxels.narrow(0, 0, B), cl, torch::tensor(suction).view({B, 1}), torch::stack(texts),
+                            &centres, &q1);
+      const double model_ms = MsSince(t1);  // includes the level-2 voxelization (about 1%)
+      if (timing) timing->model_ms = model_ms;
+      m.stats.items += B, m.stats.batches += 1, m.stats.model_ms += model_ms;
+      for (int64_t r = 0; r < B; ++r) results[ok_items[size_t(r)]] = m.DecodeC2F(out, q1, centres[size_t(r)], r);
+      return results;
+    }
     auto out = m.net->forward(voxels.narrow(0, 0, B), torch::tensor(suction).view({B, 1}), torch::stack(texts));
     const double model_ms = MsSince(t1);
     if (timing) timing->model_ms = model_ms;
@@ -585,7 +642,7 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
 Status Policy::Save(const std::string& path) const {
   std::lock_guard<std::mutex> lock(impl_->mu);
   try {
-    return WriteCheckpointFile(path, impl_->Meta(), SaveModuleBytes(*impl_->net), impl_->optimizer_bytes);
+    return WriteCheckpointFile(path, impl_->Meta(), SaveModuleBytes(impl_->module()), impl_->optimizer_bytes);
   } catch (const std::exception& e) {
     return InternalError(std::string("cannot serialise the actor: ") + e.what());
   }
@@ -596,11 +653,13 @@ const CellConfig& Policy::cell() const { return impl_->cell; }
 std::string Policy::text_encoder_name() const { return impl_->text->name(); }
 int64_t Policy::parameter_count() const {
   int64_t n = 0;
-  for (const auto& p : impl_->net->parameters()) n += p.numel();
+  for (const auto& p : impl_->module().parameters()) n += p.numel();
   return n;
 }
 int64_t Policy::training_steps() const { return impl_->training_steps; }
-double Policy::forward_flops_per_sample() const { return impl_->net->FlopsPerSample(); }
+double Policy::forward_flops_per_sample() const {
+  return impl_->c2f ? impl_->c2f->FlopsPerSample() : impl_->net->FlopsPerSample();
+}
 Policy::ForwardStats Policy::forward_stats() const {
   std::lock_guard<std::mutex> lock(impl_->mu);
   return impl_->stats;

@@ -36,6 +36,15 @@ ActorConfig TinyConfig() {
   return c;
 }
 
+ActorConfig TinyC2farmConfig() {
+  ActorConfig c = TinyConfig();
+  c.name = "tiny_c2farm";
+  c.architecture = "c2farm";
+  c.c2f_grid = 16;
+  c.c2f_channels = 4;
+  return c;
+}
+
 class PolicyTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -126,6 +135,65 @@ TEST_F(PolicyTest, CheckpointRoundTripAndCorruption) {
     EXPECT_NE(r.status().message().find("corrupt checkpoint"), std::string::npos) << r.status().message();
   }
   EXPECT_EQ(Policy::Load(dir_ + "/nope.pt", cell_).status().code(), StatusCode::kNotFound);
+}
+
+TEST_F(PolicyTest, C2farmPredictsBatchedOnTheCellGridAndRoundTrips) {
+  auto p = Make(TinyC2farmConfig());
+  ASSERT_TRUE(p);
+  EXPECT_GT(p->parameter_count(), 0);
+  EXPECT_GT(p->forward_flops_per_sample(), 0);
+  Observation empty = obs_;
+  std::fill(empty.frames[0].depth_m.begin(), empty.frames[0].depth_m.end(), 0.f);
+  // A batch: the level-2 boxes differ per item; bad items fail alone.
+  const std::vector<PredictInput> in = {{&obs_, "get red box"}, {&empty, "get red box"}, {&obs_, "get blue box"}};
+  auto a = p->Predict(in);
+  ASSERT_EQ(a.size(), 3u);
+  ASSERT_TRUE(a[0].ok()) << a[0].status().ToString();
+  EXPECT_EQ(a[1].status().code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(a[2].ok());
+  const VoxelGrid cell_grid = cell_.grid();
+  for (int i : {0, 2}) {
+    EXPECT_TRUE(cell_grid.IsValidIndex(a[size_t(i)]->action.voxel));
+    EXPECT_TRUE(cell_.bounds.Contains(a[size_t(i)]->position_m));
+    EXPECT_TRUE(VoxelGrid(cell_.bounds, 16).IsValidIndex(a[size_t(i)]->actor_voxel));
+  }
+  // One item alone gives the same answer as in the batch.
+  auto single = p->Predict({in[2]});
+  ASSERT_TRUE(single[0].ok());
+  EXPECT_EQ(single[0]->action.voxel, a[2]->action.voxel);
+
+  const std::string path = dir_ + "/c2farm.pt";
+  ASSERT_TRUE(p->Save(path).ok());
+  auto q = Policy::Load(path, cell_);
+  ASSERT_TRUE(q.ok()) << q.status().ToString();
+  EXPECT_EQ((*q)->config().architecture, "c2farm");
+  EXPECT_EQ((*q)->parameter_count(), p->parameter_count());
+  auto b = (*q)->Predict(in);
+  for (int i : {0, 2}) {
+    ASSERT_TRUE(b[size_t(i)].ok());
+    EXPECT_EQ(a[size_t(i)]->action.voxel, b[size_t(i)]->action.voxel);
+    EXPECT_EQ(a[size_t(i)]->action.rotation_bins, b[size_t(i)]->action.rotation_bins);
+    EXPECT_EQ(a[size_t(i)]->action.suction_on, b[size_t(i)]->action.suction_on);
+    EXPECT_EQ(a[size_t(i)]->position_m, b[size_t(i)]->position_m);
+    EXPECT_FLOAT_EQ(a[size_t(i)]->translation_confidence, b[size_t(i)]->translation_confidence);
+  }
+}
+
+// Checkpoints written before the architecture key existed hold the perceiver.
+TEST_F(PolicyTest, PresetsWithoutArchitectureAreThePerceiver) {
+  nlohmann::json j = TinyConfig().ToJson();
+  j.erase("architecture");
+  auto c = ActorConfigFromJson(j, "old checkpoint");
+  ASSERT_TRUE(c.ok()) << c.status().ToString();
+  EXPECT_EQ(c->architecture, "perceiver");
+  j["architecture"] = "resnet";
+  EXPECT_EQ(ActorConfigFromJson(j, "bad").status().code(), StatusCode::kInvalidArgument);
+  auto preset = LoadActorConfig("configs/actor_c2farm.json");
+  ASSERT_TRUE(preset.ok()) << preset.status().ToString();
+  EXPECT_TRUE(preset->c2farm());
+  auto cpu = LoadActorConfig("configs/actor_cpu.json");
+  ASSERT_TRUE(cpu.ok());
+  EXPECT_EQ(preset->ToJson()["training"], cpu->ToJson()["training"]);  // same training budget
 }
 
 // A CLIP-style encoder: a TorchScript module with forward(List[str]) -> [B, 77, 512], written by

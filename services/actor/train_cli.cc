@@ -15,7 +15,8 @@ namespace {
 const char kUsage[] =
     "usage: behact train --data DIR --out RUN_DIR [options]\n"
     "  --data DIR                demonstrations in behact-demos/1 format (repeatable)\n"
-    "  --preset FILE             actor preset (default configs/actor_cpu.json)\n"
+    "  --preset FILE             actor preset (default configs/actor_cpu.json;\n"
+    "                            configs/actor_c2farm.json: the C2FARM-BC-style baseline)\n"
     "  --out RUN_DIR             model.pt, curve.csv, curve.png, report.json go here\n"
     "  --steps N                 total training steps (default: the preset's)\n"
     "  --seed S                  seed (default 1); a fixed seed makes runs repeatable\n"

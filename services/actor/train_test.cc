@@ -75,6 +75,29 @@ TEST_F(TrainTest, CpuPresetOverfitsThreeBehaviors) {
             << " ms_per_step=" << r->ms_per_step << "\n";
 }
 
+// The C2FARM-BC-style baseline through the same trainer: both levels and the heads overfit the
+// same 6 keyframes; validation runs the level-1 argmax -> level-2 box path of inference.
+TEST_F(TrainTest, C2farmPresetOverfitsThreeBehaviors) {
+  TrainOptions o = Base("overfit_c2farm");
+  o.preset = "configs/actor_c2farm.json";
+  o.steps = 400;
+  o.augment = false;
+  o.validate_on_train = true;
+  o.stop_at_accuracy = 0.95;
+  std::ostringstream log;
+  auto r = Train(o, log);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_GE(r->val_translation_acc, 0.95) << log.str();
+  auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+  auto p = Policy::Load(o.out_dir, *cell);
+  ASSERT_TRUE(p.ok()) << p.status().ToString();
+  EXPECT_EQ((*p)->config().architecture, "c2farm");
+  std::cerr << "c2farm overfit: steps=" << r->steps << " val_translation_acc=" << r->val_translation_acc
+            << " val_rotation_acc=" << r->val_rotation_acc << " ms_per_step=" << r->ms_per_step
+            << " params=" << (*p)->parameter_count() << " gflops_per_sample=" << (*p)->forward_flops_per_sample() / 1e9
+            << "\n";
+}
+
 // Same seed -> same run, also when interrupted and resumed; then HG-DAgger corrections continue
 // the same run from its last checkpoint.
 TEST_F(TrainTest, ResumeIsRepeatableAndCorrectionsContinue) {

@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -44,10 +45,13 @@ struct Labels {
   int64_t flat = 0;
   Eigen::Vector3i voxel, bins;
   bool suction = false;
+  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();  // the (augmented) target
+  int64_t flat2 = 0;  // c2farm: the target's voxel in the level-2 box around its level-1 voxel
 };
 
 struct Batch {
   torch::Tensor voxels, suction, text, trans, rot, suc;
+  torch::Tensor voxels2, trans2;  // c2farm: the teacher-forced level-2 boxes and their labels
   std::vector<Labels> labels;
 };
 
@@ -161,6 +165,17 @@ Labels TrainerImpl::MakeLabels(const Eigen::Vector3d& p, const Eigen::Quaternion
   auto bins = m_->binner.QuaternionToBins(q);
   l.bins = bins.ok() ? *bins : Eigen::Vector3i::Zero();
   l.suction = suction;
+  l.position_m = p;
+  if (cfg_.c2farm()) {
+    const Eigen::Vector3d local = p - m_->C2FBoxCentre(l.flat);
+    const VoxelGrid& box = *m_->box_grid;
+    Eigen::Vector3i v2;
+    if (!box.TryPointToIndex(local, &v2)) {  // cannot happen for a target inside its level-1 voxel
+      const Eigen::Vector3d rel = (local - box.bounds().min_m).cwiseQuotient(box.voxel_size_m());
+      for (int a = 0; a < 3; ++a) v2[a] = std::clamp(int(std::floor(rel[a])), 0, box.dims()[a] - 1);
+    }
+    l.flat2 = box.FlatIndex(v2);
+  }
   return l;
 }
 
@@ -202,6 +217,11 @@ void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt1
   b->rot = torch::empty({B, 3}, torch::kInt64);
   b->suc = torch::empty({B}, torch::kInt64);
   b->labels.clear();
+  const bool c2farm = cfg_.c2farm();
+  if (c2farm) {
+    b->voxels2 = torch::empty({B, m_->box_grid->num_voxels(), kVoxelFeatures});
+    b->trans2 = torch::empty({B}, torch::kInt64);
+  }
   std::vector<torch::Tensor> texts;
   AugmentationOptions ao;
   ao.translation_fraction = cfg_.training.augment_translation_fraction;
@@ -218,6 +238,11 @@ void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt1
     const Labels l = MakeLabels(T * s.target_m, Eigen::Quaterniond(T.linear()) * s.target_q, s.suction_target);
     b->suction[r][0] = s.suction_state ? 1.f : 0.f;
     b->trans[r] = l.flat;
+    if (c2farm) {
+      // Teacher forcing: the level-2 box is centred on the label's level-1 voxel.
+      m_->C2FBoxVoxelize(scratch_, m_->C2FBoxCentre(l.flat), b->voxels2[r].data_ptr<float>());
+      b->trans2[r] = l.flat2;
+    }
     for (int a = 0; a < 3; ++a) b->rot[r][a] = int64_t(l.bins[a]);
     b->suc[r] = l.suction ? 1 : 0;
     b->labels.push_back(l);
@@ -228,7 +253,7 @@ void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt1
 
 std::array<double, 3> TrainerImpl::Validate() {
   torch::NoGradGuard no_grad;
-  m_->net->eval();
+  m_->module().eval();
   std::mt19937_64 rng(0);
   int t_ok = 0, r_ok = 0, s_ok = 0, n = 0;
   const int bs = std::max(1, cfg_.training.batch_size);
@@ -236,14 +261,33 @@ std::array<double, 3> TrainerImpl::Validate() {
     std::vector<int> idx(val_idx_.begin() + long(i), val_idx_.begin() + long(std::min(val_idx_.size(), i + size_t(bs))));
     Batch b;
     BuildBatch(idx, false, rng, &b);
-    auto out = m_->net->forward(b.voxels, b.suction, b.text);
+    NetOutput out;
+    std::vector<Eigen::Vector3d> centres;
+    if (cfg_.c2farm()) {
+      // As at inference: the level-1 argmax chooses the box (validation is never augmented).
+      std::vector<const PointCloud*> clouds;
+      for (int k : idx) clouds.push_back(&samples_[size_t(k)].cloud);
+      out = m_->C2FInfer(b.voxels, clouds, b.suction, b.text, &centres, nullptr);
+    } else {
+      out = m_->net->forward(b.voxels, b.suction, b.text);
+    }
     auto tr = out.translation.argmax(1);
     auto rot = out.rotation.argmax(2);
     auto su = out.suction.argmax(1);
     for (size_t r = 0; r < idx.size(); ++r) {
-      const Eigen::Vector3i pv = m_->actor_grid.UnflattenIndex(tr[long(r)].item<int64_t>());
       const Labels& l = b.labels[r];
-      t_ok += (pv - l.voxel).cwiseAbs().maxCoeff() <= 1;
+      if (cfg_.c2farm()) {
+        // The final (level-2) position within one level-1 voxel of the target, per axis.
+        const Eigen::Vector3d pos =
+            (centres[r] + *m_->box_grid->IndexToCenter(m_->box_grid->UnflattenIndex(tr[long(r)].item<int64_t>())))
+                .cwiseMax(cell_.bounds.min_m)
+                .cwiseMin(cell_.bounds.max_m);
+        const Eigen::Vector3d err = (pos - l.position_m).cwiseAbs();
+        t_ok += (err.array() <= m_->actor_grid.voxel_size_m().array()).all();
+      } else {
+        const Eigen::Vector3i pv = m_->actor_grid.UnflattenIndex(tr[long(r)].item<int64_t>());
+        t_ok += (pv - l.voxel).cwiseAbs().maxCoeff() <= 1;
+      }
       bool rr = true;
       for (int a = 0; a < 3; ++a) rr = rr && rot[long(r)][a].item<int64_t>() == l.bins[a];
       r_ok += rr;
@@ -251,7 +295,7 @@ std::array<double, 3> TrainerImpl::Validate() {
       ++n;
     }
   }
-  m_->net->train();
+  m_->module().train();
   if (n == 0) return {0, 0, 0};
   return {double(t_ok) / n, double(r_ok) / n, double(s_ok) / n};
 }
@@ -346,7 +390,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   }
   if (o_.validate_on_train || val_idx_.empty()) val_idx_ = train_idx_;
 
-  torch::optim::AdamW opt(m_->net->parameters(), torch::optim::AdamWOptions(cfg_.training.learning_rate)
+  torch::optim::AdamW opt(m_->module().parameters(), torch::optim::AdamWOptions(cfg_.training.learning_rate)
                                                      .weight_decay(cfg_.training.weight_decay));
   if (start_step > 0 && !m_->optimizer_bytes.empty()) {
     try {
@@ -372,7 +416,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   rep.train_samples = int(train_idx_.size());
   rep.val_samples = int(val_idx_.size());
   const auto t0 = Clock::now();
-  m_->net->train();
+  m_->module().train();
   double ema = -1;
   const int64_t total = target_steps - start_step;
   const int plain_every = int(std::max<int64_t>(1, total / 20));
@@ -389,8 +433,18 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     BuildBatch(idx, cfg_.training.augment, rng, &b);
     const double lr_now = LearningRate(cfg_.training, step - schedule_start, target_steps - schedule_start);
     for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr_now);
-    auto out = m_->net->forward(b.voxels, b.suction, b.text, b.trans);
-    auto lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
+    NetOutput out;
+    torch::Tensor lt;
+    if (cfg_.c2farm()) {
+      // Level 1 over the cell bounds, level 2 over the box around the label's level-1 voxel.
+      auto l1 = m_->c2f->Level1(b.voxels, b.suction, b.text, b.trans);
+      out = m_->c2f->Level2(b.voxels2, l1, b.trans2);
+      lt = torch::nn::functional::cross_entropy(l1.q, b.trans) +
+           torch::nn::functional::cross_entropy(out.translation, b.trans2);
+    } else {
+      out = m_->net->forward(b.voxels, b.suction, b.text, b.trans);
+      lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
+    }
     auto lr = torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;
     auto ls = torch::nn::functional::cross_entropy(out.suction, b.suc);
     auto loss = lt + lr + ls;
