@@ -227,6 +227,64 @@ class StackE2E : public ::testing::Test {
     job = WaitTerminal(Submit("expert"));
     EXPECT_EQ(job["status"], "succeeded") << job.dump(2);
   }
+  /// Kills `service` and at once submits a job that needs it (`source` = "actor" or
+  /// "expert"); the job must fail naming `needle` within the bar, the gateway keep serving,
+  /// and once `up` has restarted the service the next job must run every step again. Used
+  /// for the brain (called once, before the first step, so "mid-job" is the planning call)
+  /// and, with `mid_step`, for the actor (killed while the first step executes, so the next
+  /// step's Predict finds it gone).
+  void KillServiceOfJob(const std::string& service, const std::string& needle, const std::string& source,
+                        bool mid_step) {
+    ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << stack_->Log();
+    json job;
+    double detect_ms = -1;
+    for (int attempt = 0; attempt < 5 && detect_ms < 0; ++attempt) {
+      pid_t pid = stack_->PidOf(service);
+      ASSERT_GT(pid, 0) << stack_->Log();
+      if (!mid_step) kill(pid, SIGKILL);
+      std::string id = Submit(source);
+      if (mid_step) {
+        auto deadline = Clock::now() + std::chrono::seconds(120);
+        bool running = false;
+        while (Clock::now() < deadline && !running) {
+          job = Get(id);
+          if (Terminal(job)) break;
+          const json steps = job.value("steps", json::array());
+          running = !steps.empty() && steps[0]["status"] == "running" && steps.size() > 1;
+          if (!running) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+        }
+        if (!running) continue;
+        kill(pid, SIGKILL);
+      }
+      auto killed_at = Clock::now();
+      job = WaitTerminal(id, std::chrono::seconds(60));
+      const bool named = job["status"] == "failed" &&
+                         job["error"]["message"].get<std::string>().find(needle) != std::string::npos;
+      ASSERT_TRUE(WaitRestarted(service, pid)) << stack_->Log();
+      // A restart that beat the call, or a job that ended for another reason first, is retried.
+      if (!named) continue;
+      detect_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed_at).count();
+    }
+    ASSERT_GE(detect_ms, 0) << "never saw a job fail on the killed " << service << ": " << job.dump(2);
+    std::printf("killed %s -> job failed after %.0f ms: %s\n", service.c_str(), detect_ms,
+                job["error"]["message"].dump().c_str());
+    EXPECT_LT(detect_ms, 5000) << "the issue's bar is 2 s; this bound leaves room for a loaded machine";
+    auto r = client_->Get("/healthz");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 200);
+    ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << "not ready after the restart:\n" << stack_->Log();
+    job = WaitTerminal(Submit(source));
+    ASSERT_TRUE(Terminal(job)) << job.dump(2);
+    if (source == "expert") {
+      EXPECT_EQ(job["status"], "succeeded") << job.dump(2);
+    } else {
+      // The actor's own success depends on its model (with no trained model it may even reject
+      // the words); what must hold is that it answers again.
+      const bool unreachable = job["error"].is_object() && job["error"]["code"] == "unavailable";
+      EXPECT_FALSE(unreachable) << job.dump(2);
+      EXPECT_EQ(job["steps"].size(), job["behaviors"].size()) << job.dump(2);
+    }
+  }
   /// Bounded wait until `up` reports a new pid for `service`.
   bool WaitRestarted(const std::string& service, pid_t old_pid) {
     auto deadline = Clock::now() + std::chrono::seconds(180);
@@ -267,6 +325,14 @@ TEST_F(StackE2E, KilledBridgeFailsTheJobNamingItAndTheNextJobSucceeds) {
 
 TEST_F(StackE2E, KilledSimFailsTheJobNamingItAndTheNextJobSucceeds) {
   KillMidJobAndRecover("behact-sim", "sim");
+}
+
+TEST_F(StackE2E, KilledBrainFailsTheJobNamingItAndTheNextJobSucceeds) {
+  KillServiceOfJob("behact-brain", "brain", "expert", /*mid_step=*/false);
+}
+
+TEST_F(StackE2E, KilledActorFailsTheJobNamingItAndTheActorAnswersAgain) {
+  KillServiceOfJob("behact-actor", "actor", "actor", /*mid_step=*/true);
 }
 
 }  // namespace

@@ -24,6 +24,9 @@ Status ActorConfig::Validate() const {
   if (text.tokens < 1 || text.dim < 1) return bad("text_encoder tokens/dim must be positive");
   if (text.unknown_words != "error" && text.unknown_words != "unk") return bad("text_encoder.unknown_words: error|unk");
   if (refine_channels < 0) return bad("refine_channels must be >= 0");
+  if (refine_levels < 0 || refine_levels > 4 || (refine_levels > 0 && grid_dims % (1 << refine_levels) != 0)) {
+    return bad("refine_levels must be 0..4 with grid_dims divisible by 2^refine_levels");
+  }
   if (training.lr_schedule != "cosine" && training.lr_schedule != "constant") {
     return bad("training.lr_schedule must be cosine or constant");
   }
@@ -50,6 +53,7 @@ nlohmann::json ActorConfig::ToJson() const {
           {"up_channels", up_channels},
           {"head_hidden", head_hidden},
           {"refine_channels", refine_channels},
+          {"refine_levels", refine_levels},
           {"film", film},
           {"use_language", use_language},
           {"text_encoder",
@@ -92,6 +96,7 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   c.up_channels = r.GetIntOr("up_channels", c.up_channels, &e);
   c.head_hidden = r.GetIntOr("head_hidden", c.head_hidden, &e);
   c.refine_channels = r.GetIntOr("refine_channels", 0, &e);  // absent in early checkpoints
+  c.refine_levels = r.GetIntOr("refine_levels", 0, &e);
   c.film = r.GetBoolOr("film", false, &e);
   c.use_language = r.GetBoolOr("use_language", c.use_language, &e);
   c.text.type = r.GetStringOr("text_encoder.type", c.text.type, &e);

@@ -65,6 +65,11 @@ struct ActorConfig {
   /// decoder features and the (language-modulated) stem features, then two 3x3x3
   /// convolutions at full resolution. 0 = the plain per-voxel head (linear, as in early runs).
   int refine_channels = 8;
+  /// Downsampling levels of the refinement (a small 3-D U-Net: stride-2 convolutions to
+  /// grid/2^levels, the instruction FiLMed in at the bottom, transposed convolutions back with
+  /// skips), so that the head reaches targets in free space several voxels away from what it sees
+  /// ("above the box", "pull up"). 0 = the two full-resolution convolutions only.
+  int refine_levels = 0;
   /// Language FiLM (scale and shift) on the per-voxel stem features, so that the full-
   /// resolution path can tell the instructed object from the others.
   bool film = true;

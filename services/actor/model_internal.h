@@ -104,8 +104,8 @@ struct NetOutput {
 /// patchify (kernel = stride = patch, as a matmul over patches), suction through a dense layer
 /// tiled over tokens, language tokens projected and prepended, learned positional embeddings,
 /// PerceiverIO, transposed-conv upsampling (again as a matmul: kernel = stride) with a skip from
-/// the stem, then (refine_channels > 0) two 3x3x3 convolutions at full resolution, as PerAct's
-/// final layers -> translation Q. Rotation and suction Q come from an MLP over pooled features
+/// the stem, then (refine_channels > 0) 3x3x3 convolutions at full resolution, as PerAct's
+/// final layers, around a small U-Net (refine_levels) -> translation Q. Rotation and suction Q come from an MLP over pooled features
 /// and the features at the chosen voxel (its decoder token and its refined features).
 struct ActorNetImpl : torch::nn::Module {
   ActorNetImpl(const ActorConfig& c, int text_tokens, int text_dim, int vocab_size, int rotation_bins);
@@ -123,6 +123,9 @@ struct ActorNetImpl : torch::nn::Module {
   torch::nn::Linear trans_up{nullptr}, trans_skip{nullptr}, head1{nullptr}, head2{nullptr};
   torch::nn::Linear film{nullptr}, mix{nullptr};            // refine_channels > 0 / film
   torch::nn::Conv3d refine1{nullptr}, refine2{nullptr};
+  torch::nn::ModuleList down, up_convs;  // refine_levels > 0: the refinement U-Net
+  torch::nn::Conv3d bottom{nullptr};
+  torch::nn::Linear bottom_film{nullptr};
   torch::nn::Embedding lang_embed{nullptr};
   torch::Tensor lang_pos, pos, latents;
   Attention enc_cross{nullptr}, dec_cross{nullptr};

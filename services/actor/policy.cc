@@ -224,6 +224,18 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     mix = register_module("mix", torch::nn::Linear(c.up_channels + c.stem_channels, R));
     refine1 = register_module("refine1", torch::nn::Conv3d(torch::nn::Conv3dOptions(R, R, 3).padding(1)));
     refine2 = register_module("refine2", torch::nn::Conv3d(torch::nn::Conv3dOptions(R, 1, 3).padding(1)));
+    if (c.refine_levels > 0) {
+      down = register_module("down", torch::nn::ModuleList());
+      up_convs = register_module("up_convs", torch::nn::ModuleList());
+      for (int l = 0; l < c.refine_levels; ++l) {
+        const int cin = R << l, cout = R << (l + 1);
+        down->push_back(torch::nn::Conv3d(torch::nn::Conv3dOptions(cin, cout, 3).stride(2).padding(1)));
+        up_convs->push_back(torch::nn::ConvTranspose3d(torch::nn::ConvTranspose3dOptions(cout, cin, 2).stride(2)));
+      }
+      const int cb = R << c.refine_levels;
+      bottom = register_module("bottom", torch::nn::Conv3d(torch::nn::Conv3dOptions(cb, cb, 3).padding(1)));
+      bottom_film = register_module("bottom_film", torch::nn::Linear(E, 2 * cb));
+    }
     head_in += E + R;
   } else {
     trans_up = register_module("trans_up", torch::nn::Linear(c.up_channels, 1));
@@ -287,6 +299,22 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     // Patch order -> [B, R, X, Y, Z] for the 3x3x3 convolutions.
     h = h.view({B, t, t, t, p, p, p, R}).permute({0, 7, 1, 4, 2, 5, 3, 6}).reshape({B, R, D, D, D});
     h = torch::relu(refine1(h));
+    if (c.refine_levels > 0) {
+      // U-Net: each level halves the grid; the instruction modulates the coarsest features.
+      std::vector<torch::Tensor> skips = {h};
+      auto g = h;
+      for (int l = 0; l < c.refine_levels; ++l) {
+        g = torch::relu(down[size_t(l)]->as<torch::nn::Conv3d>()->forward(g));
+        skips.push_back(g);
+      }
+      const int64_t cb = R << c.refine_levels;
+      auto gb = bottom_film(lang_pooled).view({B, 2 * cb, 1, 1, 1}).chunk(2, 1);
+      g = torch::relu(bottom(g) * (1 + gb[0]) + gb[1]) + g;
+      for (int l = c.refine_levels - 1; l >= 0; --l) {
+        g = torch::relu(up_convs[size_t(l)]->as<torch::nn::ConvTranspose3d>()->forward(g)) + skips[size_t(l)];
+      }
+      h = g;
+    }
     out.translation = refine2(h).view({B, N});
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
     local = h.view({B, R, N}).gather(2, voxel.view({B, 1, 1}).expand({B, R, 1})).squeeze(2);
@@ -329,6 +357,14 @@ double ActorNetImpl::FlopsPerSample() const {
   if (R > 0) {
     mac += N * (c.up_channels + c.stem_channels) * R;               // per-voxel mix
     mac += N * 27 * R * R + N * 27 * R;                              // two 3x3x3 convolutions
+    for (int l = 0; l < c.refine_levels; ++l) {                      // U-Net: down, up per level
+      const double n_out = N / double(1 << (3 * (l + 1))), cin = R * (1 << l), cout = 2 * cin;
+      mac += n_out * 27 * cin * cout + n_out * 8 * cout * cin;
+    }
+    if (c.refine_levels > 0) {
+      const double cb = R * (1 << c.refine_levels), nb = N / double(1 << (3 * c.refine_levels));
+      mac += nb * 27 * cb * cb + E * 2 * cb;
+    }
   } else {
     mac += N * (c.up_channels + c.stem_channels);                    // translation head
   }

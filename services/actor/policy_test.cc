@@ -91,6 +91,30 @@ TEST_F(PolicyTest, PredictsOnTheCellGridAndFailsBadItemsAlone) {
   EXPECT_GT(p->forward_flops_per_sample(), 0);
 }
 
+TEST_F(PolicyTest, RefinementUNetPredictsAndRoundTrips) {
+  ActorConfig c = TinyConfig();
+  c.refine_channels = 4;
+  c.refine_levels = 2;
+  c.film = true;
+  ASSERT_TRUE(c.Validate().ok());
+  auto p = Make(c);
+  ASSERT_TRUE(p);
+  auto r = p->Predict({{&obs_, "get red box"}, {&obs_, "get blue box"}});
+  ASSERT_TRUE(r[0].ok() && r[1].ok());
+  EXPECT_TRUE(cell_.grid().IsValidIndex(r[0]->action.voxel));
+  const std::string path = dir_ + "/unet.pt";
+  ASSERT_TRUE(p->Save(path).ok());
+  auto q = Policy::Load(path, cell_);
+  ASSERT_TRUE(q.ok()) << q.status().ToString();
+  EXPECT_EQ((*q)->config().refine_levels, 2);
+  auto r2 = (*q)->Predict({{&obs_, "get red box"}});
+  ASSERT_TRUE(r2[0].ok());
+  EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
+  ActorConfig odd = c;
+  odd.refine_levels = 3;  // tiny grid not divisible by 8
+  if (odd.grid_dims % 8 != 0) EXPECT_FALSE(odd.Validate().ok());
+}
+
 TEST_F(PolicyTest, UnknownWordsMapToUnkWhenConfigured) {
   ActorConfig c = TinyConfig();
   c.text.unknown_words = "unk";

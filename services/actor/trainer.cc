@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <map>
 #include <random>
 #include <sstream>
 
@@ -154,6 +155,8 @@ class TrainerImpl {
   json run_json_;
   PointCloud scratch_;
   SparseVoxels sparse_;
+  /// The last validation per instruction: {instruction: [translation ok, rotation ok, suction ok, n]}.
+  std::map<std::string, std::array<int, 4>> val_by_instruction_;
 };
 
 Labels TrainerImpl::MakeLabels(const Eigen::Vector3d& p, const Eigen::Quaterniond& q, bool suction) const {
@@ -256,6 +259,7 @@ std::array<double, 3> TrainerImpl::Validate() {
   m_->module().eval();
   std::mt19937_64 rng(0);
   int t_ok = 0, r_ok = 0, s_ok = 0, n = 0;
+  val_by_instruction_.clear();
   const int bs = std::max(1, cfg_.training.batch_size);
   for (size_t i = 0; i < val_idx_.size(); i += size_t(bs)) {
     std::vector<int> idx(val_idx_.begin() + long(i), val_idx_.begin() + long(std::min(val_idx_.size(), i + size_t(bs))));
@@ -276,6 +280,7 @@ std::array<double, 3> TrainerImpl::Validate() {
     auto su = out.suction.argmax(1);
     for (size_t r = 0; r < idx.size(); ++r) {
       const Labels& l = b.labels[r];
+      const int t_before = t_ok;
       if (cfg_.c2farm()) {
         // The final (level-2) position within one level-1 voxel of the target, per axis.
         const Eigen::Vector3d pos =
@@ -291,8 +296,11 @@ std::array<double, 3> TrainerImpl::Validate() {
       bool rr = true;
       for (int a = 0; a < 3; ++a) rr = rr && rot[long(r)][a].item<int64_t>() == l.bins[a];
       r_ok += rr;
-      s_ok += su[long(r)].item<int64_t>() == (l.suction ? 1 : 0);
+      const bool ss = su[long(r)].item<int64_t>() == (l.suction ? 1 : 0);
+      s_ok += ss;
       ++n;
+      auto& per = val_by_instruction_[samples_[size_t(idx[r])].instruction];
+      per[0] += t_ok - t_before, per[1] += rr, per[2] += ss, per[3] += 1;
     }
   }
   m_->module().train();
@@ -513,6 +521,13 @@ StatusOr<TrainReport> TrainerImpl::Run() {
                  {"val_rotation_acc", rep.val_rotation_acc}, {"val_suction_acc", rep.val_suction_acc},
                  {"train_samples", rep.train_samples}, {"val_samples", rep.val_samples},
                  {"seconds", rep.seconds}, {"ms_per_step", rep.ms_per_step}};
+  // Where the held-out accuracy is lost: the last validation, per instruction.
+  json per = json::object();
+  for (const auto& [text, c] : val_by_instruction_) {
+    per[text] = {{"translation_acc", double(c[0]) / c[3]}, {"rotation_acc", double(c[1]) / c[3]},
+                 {"suction_acc", double(c[2]) / c[3]}, {"keyframes", c[3]}};
+  }
+  report["val_by_instruction"] = per;
   std::ofstream(run_ / "report.json") << report.dump(1) << '\n';
   return rep;
 }
