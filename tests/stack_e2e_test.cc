@@ -181,6 +181,17 @@ class StackE2E : public ::testing::Test {
 
   static inline Stack* stack_ = nullptr;
   static inline std::string skip_reason_, start_error_;
+  /// After a kill: reports the detection time, checks it against the bound, and waits until the
+  /// gateway is ready again with the service restarted.
+  void ExpectServingAfterKill(const std::string& service, double detect_ms, const json& job) {
+    std::printf("killed %s -> job failed after %.0f ms: %s\n", service.c_str(), detect_ms,
+                job["error"]["message"].dump().c_str());
+    EXPECT_LT(detect_ms, 5000) << "the issue's bar is 2 s; this bound leaves room for a loaded machine";
+    auto r = client_->Get("/healthz");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 200);
+    ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << "not ready after the restart:\n" << stack_->Log();
+  }
   /// Kills `service` while a step of an expert job runs; the job must fail naming
   /// `needle`, the gateway keep serving, and, once `up` has restarted the service, the next
   /// job succeed.
@@ -215,13 +226,8 @@ class StackE2E : public ::testing::Test {
     ASSERT_GE(detect_ms, 0) << "never caught a job mid-step";
     EXPECT_EQ(job["status"], "failed") << job.dump(2);
     EXPECT_NE(job["error"]["message"].get<std::string>().find(needle), std::string::npos) << job.dump(2);
-    std::printf("killed %s -> job failed after %.0f ms: %s\n", service.c_str(), detect_ms,
-                job["error"]["message"].dump().c_str());
-    EXPECT_LT(detect_ms, 5000) << "the issue's bar is 2 s; this bound leaves room for a loaded machine";
-    auto r = client_->Get("/healthz");
-    ASSERT_TRUE(r);
-    EXPECT_EQ(r->status, 200);
-    ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << "not ready after the restart:\n" << stack_->Log();
+    ExpectServingAfterKill(service, detect_ms, job);
+    if (HasFatalFailure()) return;
     // The restarted service may need a moment before its first real answer (a sim re-publishing
     // its state to the bridge); the next job is judged after readiness.
     job = WaitTerminal(Submit("expert"));
@@ -266,13 +272,8 @@ class StackE2E : public ::testing::Test {
       detect_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed_at).count();
     }
     ASSERT_GE(detect_ms, 0) << "never saw a job fail on the killed " << service << ": " << job.dump(2);
-    std::printf("killed %s -> job failed after %.0f ms: %s\n", service.c_str(), detect_ms,
-                job["error"]["message"].dump().c_str());
-    EXPECT_LT(detect_ms, 5000) << "the issue's bar is 2 s; this bound leaves room for a loaded machine";
-    auto r = client_->Get("/healthz");
-    ASSERT_TRUE(r);
-    EXPECT_EQ(r->status, 200);
-    ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << "not ready after the restart:\n" << stack_->Log();
+    ExpectServingAfterKill(service, detect_ms, job);
+    if (HasFatalFailure()) return;
     job = WaitTerminal(Submit(source));
     ASSERT_TRUE(Terminal(job)) << job.dump(2);
     if (source == "expert") {
