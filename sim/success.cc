@@ -44,7 +44,8 @@ SuccessResult CheckSuccess(const TaskVariation& v, const World& w) {
   const std::string& k = v.family_key;
   const auto& a = v.args;
   auto get = [&](const std::string& n) { return w.Get(n); };
-  if (!v.expressible) return Fail("not expressible with the behavior library");
+  // Variations the behavior library cannot express are judged like any other of their family: a
+  // policy that does not decompose (the baselines) may still solve them.
   if (k == "put_in" && a.size() >= 2) {
     const SceneObject* o = get(a[0]);
     const SceneObject* c = get(a[1]);
