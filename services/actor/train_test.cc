@@ -41,6 +41,17 @@ class TrainTest : public ::testing::Test {
     o.seed = 5;
     return o;
   }
+  /// An overfit run of `preset` on the training keyframes (the "overfits"): no
+  /// augmentation, stops once translation accuracy reaches 0.95.
+  TrainOptions Overfit(const std::string& name, const std::string& preset, int steps) {
+    TrainOptions o = Base(name);
+    o.preset = preset;
+    o.steps = steps;
+    o.augment = false;
+    o.validate_on_train = true;
+    o.stop_at_accuracy = 0.95;
+    return o;
+  }
   static std::string root_;
 };
 std::string TrainTest::root_;
@@ -57,11 +68,7 @@ std::string LastLossColumn(const std::string& csv) {
 // chance (0.33); the augmented path is exercised by the resume test below and by
 // AugmentationKeepsTheTargetOnItsObject.
 TEST_F(TrainTest, CpuPresetOverfitsThreeBehaviors) {
-  TrainOptions o = Base("overfit");
-  o.steps = 600;
-  o.augment = false;
-  o.validate_on_train = true;
-  o.stop_at_accuracy = 0.95;
+  TrainOptions o = Overfit("overfit", "configs/actor_cpu.json", 600);
   std::ostringstream log;
   auto r = Train(o, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
@@ -78,12 +85,7 @@ TEST_F(TrainTest, CpuPresetOverfitsThreeBehaviors) {
 // The C2FARM-BC-style baseline through the same trainer: both levels and the heads overfit the
 // same 6 keyframes; validation runs the level-1 argmax -> level-2 box path of inference.
 TEST_F(TrainTest, C2farmPresetOverfitsThreeBehaviors) {
-  TrainOptions o = Base("overfit_c2farm");
-  o.preset = "configs/actor_c2farm.json";
-  o.steps = 400;
-  o.augment = false;
-  o.validate_on_train = true;
-  o.stop_at_accuracy = 0.95;
+  TrainOptions o = Overfit("overfit_c2farm", "configs/actor_c2farm.json", 400);
   std::ostringstream log;
   auto r = Train(o, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
