@@ -387,10 +387,14 @@ Status Orchestrator::ProbeSim() {
 }
 
 void Orchestrator::RememberFrame(const void* observe_response) {
+  std::lock_guard<std::mutex> lock(camera_mu_);
+  RememberFrameLocked(observe_response);
+}
+
+void Orchestrator::RememberFrameLocked(const void* observe_response) {
   const auto& resp = *static_cast<const v1::ObserveResponse*>(observe_response);
   if (resp.observation().frames_size() == 0) return;
   const v1::RgbdFrame& f = resp.observation().frames(0);
-  std::lock_guard<std::mutex> lock(camera_mu_);
   camera_rgb_.assign(f.rgb().begin(), f.rgb().end());
   camera_width_ = static_cast<int>(f.intrinsics().width());
   camera_height_ = static_cast<int>(f.intrinsics().height());
@@ -727,13 +731,7 @@ StatusOr<CameraImage> Orchestrator::LatestCamera() {
     v1::ObserveResponse resp;
     grpc::Status s = clients_->bridge->Observe(&ctx, req, &resp);
     if (s.ok() && resp.observation().frames_size() > 0) {
-      const v1::RgbdFrame& f = resp.observation().frames(0);
-      camera_rgb_.assign(f.rgb().begin(), f.rgb().end());
-      camera_width_ = static_cast<int>(f.intrinsics().width());
-      camera_height_ = static_cast<int>(f.intrinsics().height());
-      camera_name_ = f.camera_name();
-      camera_stamp_ns_ = f.stamp_ns();
-      camera_dirty_ = true;
+      RememberFrameLocked(&resp);
     } else if (camera_rgb_.empty()) {
       if (!s.ok()) return ServiceError("bridge", "Observe", s, 1000);
       return UnavailableError("bridge: Observe returned no camera frames");

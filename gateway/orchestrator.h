@@ -150,6 +150,7 @@ class Orchestrator {
   void EvictOldLocked();
   Status ProbeSim();
   void RememberFrame(const void* observe_response);
+  void RememberFrameLocked(const void* observe_response);  // camera_mu_ held
 
   OrchestratorOptions options_;
   JobStore* store_;

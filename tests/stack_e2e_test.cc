@@ -181,6 +181,18 @@ class StackE2E : public ::testing::Test {
 
   static inline Stack* stack_ = nullptr;
   static inline std::string skip_reason_, start_error_;
+  /// Polls job `id` (bounded) until `ready(steps)` holds; false when the job ended first.
+  template <typename Pred>
+  bool WaitForStep(const std::string& id, json* job, Pred ready) {
+    auto deadline = Clock::now() + std::chrono::seconds(120);
+    while (Clock::now() < deadline) {
+      *job = Get(id);
+      if (Terminal(*job)) return false;
+      if (ready(job->value("steps", json::array()))) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    return false;
+  }
   /// After a kill: reports the detection time, checks it against the bound, and waits until the
   /// gateway is ready again with the service restarted.
   void ExpectServingAfterKill(const std::string& service, double detect_ms, const json& job) {
@@ -204,14 +216,11 @@ class StackE2E : public ::testing::Test {
       pid_t pid = stack_->PidOf(service);
       ASSERT_GT(pid, 0) << stack_->Log();
       std::string id = Submit("expert");
-      auto deadline = Clock::now() + std::chrono::seconds(120);
-      bool running = false;
-      while (Clock::now() < deadline && !running) {
-        job = Get(id);
-        if (Terminal(job)) break;
-        for (const json& s : job.value("steps", json::array())) running |= s["status"] == "running";
-        if (!running) std::this_thread::sleep_for(std::chrono::milliseconds(2));
-      }
+      const bool running = WaitForStep(id, &job, [](const json& steps) {
+        for (const json& s : steps)
+          if (s["status"] == "running") return true;
+        return false;
+      });
       if (!running) continue;
       kill(pid, SIGKILL);
       auto killed_at = Clock::now();
@@ -250,15 +259,9 @@ class StackE2E : public ::testing::Test {
       if (!mid_step) kill(pid, SIGKILL);
       std::string id = Submit(source);
       if (mid_step) {
-        auto deadline = Clock::now() + std::chrono::seconds(120);
-        bool running = false;
-        while (Clock::now() < deadline && !running) {
-          job = Get(id);
-          if (Terminal(job)) break;
-          const json steps = job.value("steps", json::array());
-          running = !steps.empty() && steps[0]["status"] == "running" && steps.size() > 1;
-          if (!running) std::this_thread::sleep_for(std::chrono::milliseconds(2));
-        }
+        const bool running = WaitForStep(id, &job, [](const json& steps) {
+          return steps.size() > 1 && steps[0]["status"] == "running";
+        });
         if (!running) continue;
         kill(pid, SIGKILL);
       }
