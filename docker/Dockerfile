@@ -14,6 +14,9 @@ WORKDIR /src
 COPY scripts/install-deps scripts/install-deps
 RUN scripts/install-deps && rm -rf /var/lib/apt/lists/*
 COPY . .
+# CCACHE_DIR may be a build-time volume (scripts/container-smoke mounts one); without it the cache
+# is simply empty and the build is a plain one.
+ENV CCACHE_DIR=/ccache CCACHE_BASEDIR=/src CCACHE_NOHASHDIR=1
 RUN rm -rf build && cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release \
  && cmake --build build -j"$(nproc)" --target behact behact-gateway behact-brain behact-actor behact-bridge behact-sim
 # The runtime packages: every shared library the binaries load, mapped back to its Debian package.

@@ -4,10 +4,12 @@
 // rgb in one pass; PCL's equivalent is CropBox(bounds) then VoxelGrid(leaf = one voxel,
 // downsample all data). Also printed: VoxelGrid alone on the pre-cropped cloud, and VoxelGrid
 // alone on the uncropped cloud.
+// Ours and CropBox+VoxelGrid are timed in alternating blocks (the same load for both).
 // Last line: voxelizer_speedup_vs_pcl=<the smaller of the two frame sizes' ratios vs CropBox+VoxelGrid>.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <utility>
 #include <vector>
 
 #include <pcl/filters/crop_box.h>
@@ -33,6 +35,30 @@ double MedianMs(F&& f, int reps) {
   }
   std::sort(t.begin(), t.end());
   return t[t.size() / 2];
+}
+
+// Medians of a and b timed in alternating blocks of kBlock consecutive runs (a x10, b x10, a x10,
+// ...): each is measured in its steady state, as in a benchmark loop of its own, while load
+// changes on this shared machine fall on both alike.
+template <typename A, typename B>
+std::pair<double, double> InterleavedMedianMs(A&& a, B&& b, int reps) {
+  constexpr int kBlock = 10;
+  std::vector<double> ta, tb;
+  auto time_block = [](auto& f, int n, std::vector<double>* t) {
+    for (int i = 0; i < n; ++i) {
+      const auto t0 = Clock::now();
+      f();
+      t->push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+    }
+  };
+  for (int done = 0; done < reps; done += kBlock) {
+    const int n = std::min(kBlock, reps - done);
+    time_block(a, n, &ta);
+    time_block(b, n, &tb);
+  }
+  std::sort(ta.begin(), ta.end());
+  std::sort(tb.begin(), tb.end());
+  return {ta[ta.size() / 2], tb[tb.size() / 2]};
 }
 
 int main() {
@@ -83,7 +109,8 @@ int main() {
     SparseVoxels sparse;
     size_t ours_voxels = 0;
     const int reps = wh[0] > 200 ? 31 : 201;
-    const double ours = MedianMs([&] { vox.Voxelize(raw_view, &sparse); ours_voxels = sparse.size(); }, reps);
+    const PointView cropped_view = view_of(*cloud);
+    const double ours_cropped = MedianMs([&] { vox.Voxelize(cropped_view, &sparse); }, reps);
 
     const Eigen::Vector3d leaf = grid.voxel_size_m();
     pcl::PointCloud<pcl::PointXYZRGB>::Ptr cropped(new pcl::PointCloud<pcl::PointXYZRGB>);
@@ -91,12 +118,18 @@ int main() {
     pcl::VoxelGrid<pcl::PointXYZRGB> vg;
     vg.setLeafSize(float(leaf.x()), float(leaf.y()), float(leaf.z()));
     vg.setDownsampleAllData(true);
-    const double pcl_ms = MedianMs([&] {
-      crop.setInputCloud(raw);
-      crop.filter(*cropped);
-      vg.setInputCloud(cropped);
-      vg.filter(out);
-    }, reps);
+    const auto [ours, pcl_ms] = InterleavedMedianMs(
+        [&] {
+          vox.Voxelize(raw_view, &sparse);
+          ours_voxels = sparse.size();
+        },
+        [&] {
+          crop.setInputCloud(raw);
+          crop.filter(*cropped);
+          vg.setInputCloud(cropped);
+          vg.filter(out);
+        },
+        reps);
     const size_t pcl_voxels = out.size();
     vg.setInputCloud(cloud);
     const double vg_cropped_ms = MedianMs([&] { vg.filter(out); }, reps);
@@ -112,9 +145,9 @@ int main() {
     worst = std::min(worst, speedup);
     std::printf("frame %dx%d: %zu valid points, %zu in bounds -> ours %zu voxels %.4f ms | pcl CropBox+VoxelGrid "
                 "%zu voxels %.4f ms | speedup %.2fx | (VoxelGrid alone: pre-cropped %.4f ms = %.2fx, uncropped %.4f ms "
-                "= %.2fx) | ours frame->dense 100^3x10 features %.2f ms\n",
+                "= %.2fx) | ours on the pre-cropped cloud %.4f ms | ours frame->dense 100^3x10 features %.2f ms\n",
                 wh[0], wh[1], raw->size(), cloud->size(), ours_voxels, ours, pcl_voxels, pcl_ms, speedup, vg_cropped_ms,
-                vg_cropped_ms / ours, vg_raw_ms, vg_raw_ms / ours, frame_ms);
+                vg_cropped_ms / ours, vg_raw_ms, vg_raw_ms / ours, ours_cropped, frame_ms);
   }
   std::printf("voxelizer_speedup_vs_pcl=%.2f\n", worst);
   return 0;

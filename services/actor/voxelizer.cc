@@ -2,8 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <new>
 #include <string>
+#include <type_traits>
+
+#include <sys/mman.h>
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -92,27 +97,42 @@ void TransformCloud(const Eigen::Isometry3d& T, PointCloud* cloud) {
 
 Voxelizer::Voxelizer(const VoxelGrid& grid) : grid_(grid) {
   const int64_t n = grid_.num_voxels();
-  slot_.assign(size_t(n), 0);
+  // Tables under one huge page (small grids) are cache-line aligned only.
+  constexpr size_t kHuge = size_t(2) << 20;
+  const size_t need = size_t(n) * sizeof(uint32_t);
+  const size_t align = need >= kHuge ? kHuge : 64;
+  const size_t bytes = (need + align - 1) / align * align;
+  void* table = std::aligned_alloc(align, bytes);
+  if (table == nullptr) throw std::bad_alloc();
+#if defined(MADV_HUGEPAGE)
+  // Advice only: without huge pages the table works the same, more slowly.
+  if (align == kHuge) madvise(table, bytes, MADV_HUGEPAGE);
+#endif
+  slot_.reset(static_cast<uint32_t*>(table));
+  std::fill_n(slot_.get(), size_t(n), kNoSlot);
 }
+
+void Voxelizer::FreeDeleter::operator()(uint32_t* p) const { std::free(p); }
 
 namespace {
 
 struct BinState {
-  uint64_t* slot;
+  uint32_t* slot;
   int32_t* flat_out;
   float* feat;  // the output rows, which hold the sums until the final pass
-  uint64_t gen;  // this call's generation, shifted into the upper 32 bits
   int32_t m;
 };
+
+constexpr uint32_t kEmpty = 0xffffffffu;  // Voxelizer::kNoSlot
 
 // Bins one in-bounds point, with no branch on whether its voxel is new: a new voxel's slot is
 // m, and its sums start from zero through a mask.
 [[gnu::always_inline]] inline void Bin(BinState& st, int32_t flat, float x, float y, float z, float r, float g,
                                       float b, float fi, float fj, float fk) {
-  const uint64_t e = st.slot[flat];
-  const bool fresh = (e & ~uint64_t(0xffffffff)) != st.gen;
-  const int32_t s = fresh ? st.m : int32_t(uint32_t(e));
-  st.slot[flat] = st.gen | uint32_t(s);
+  const uint32_t e = st.slot[flat];
+  const bool fresh = e == kEmpty;
+  const int32_t s = fresh ? st.m : int32_t(e);
+  st.slot[flat] = uint32_t(s);
   st.flat_out[s] = flat;
   st.m += fresh;
   float* f = st.feat + size_t(s) * kVoxelFeatures;  // sums: x y z r g b, then i j k, count
@@ -125,29 +145,26 @@ struct BinState {
 }
 
 #if defined(__SSE2__)
-// The same as Bin with the point already in vectors: xyz1 = (x, y, z, 1), rgb0 = (r, g, b, 0),
-// ijk1 = (i/dx, j/dy, k/dz, 1).
-[[gnu::always_inline]] inline void BinVec(BinState& st, int32_t flat, __m128 xyz1, __m128 rgb0, __m128 ijk1) {
-  const uint64_t e = st.slot[flat];
-  const bool fresh = (e & ~uint64_t(0xffffffff)) != st.gen;
-  const int32_t s = fresh ? st.m : int32_t(uint32_t(e));
-  st.slot[flat] = st.gen | uint32_t(s);
-  st.flat_out[s] = flat;
-  st.m += fresh;
-  // Sums accumulate in the output row itself (10 floats: x y z r | g b i j | k n), so that the
-  // working set is the output plus the slot table.
-  float* f = st.feat + size_t(s) * kVoxelFeatures;
-  const __m128 keep = _mm_castsi128_ps(_mm_set1_epi32(fresh ? 0 : -1));
-  // (x, y, z, r)
-  const __m128 zzrr = _mm_shuffle_ps(xyz1, rgb0, _MM_SHUFFLE(0, 0, 2, 2));
-  const __m128 xyzr = _mm_shuffle_ps(xyz1, zzrr, _MM_SHUFFLE(2, 0, 1, 0));
-  _mm_storeu_ps(f, _mm_add_ps(_mm_and_ps(_mm_loadu_ps(f), keep), xyzr));
-  // (g, b, i, j): the index lanes are replaced, not summed.
-  const __m128 keep_gb = _mm_and_ps(keep, _mm_castsi128_ps(_mm_set_epi32(0, 0, -1, -1)));
-  const __m128 gbij = _mm_shuffle_ps(rgb0, ijk1, _MM_SHUFFLE(1, 0, 2, 1));
-  _mm_storeu_ps(f + 4, _mm_add_ps(_mm_and_ps(_mm_loadu_ps(f + 4), keep_gb), gbij));
-  f[8] = _mm_cvtss_f32(_mm_shuffle_ps(ijk1, ijk1, _MM_SHUFFLE(2, 2, 2, 2)));
-  f[9] = (fresh ? 0.f : f[9]) + 1.f;
+// The same as Bin with the point already in output order: xyzr = (x, y, z, r), gbij = (g, b,
+// i/dx, j/dy), k = k/dz. The row (x y z r | g b i j | k n) holds the sums until the final pass;
+// a new voxel's row is written outright, an occupied one's is added to (its index lanes kept).
+[[gnu::always_inline]] inline void BinVec(BinState& st, int32_t flat, __m128 xyzr, __m128 gbij, float k,
+                                         __m128 gb_mask) {
+  const uint32_t e = st.slot[flat];
+  if (e == kEmpty) {
+    const int32_t s = st.m++;
+    st.slot[flat] = uint32_t(s);
+    st.flat_out[s] = flat;
+    float* f = st.feat + size_t(s) * kVoxelFeatures;
+    _mm_storeu_ps(f, xyzr);
+    _mm_storeu_ps(f + 4, gbij);
+    f[8] = k, f[9] = 1.f;
+  } else {
+    float* f = st.feat + size_t(e) * kVoxelFeatures;
+    _mm_storeu_ps(f, _mm_add_ps(_mm_loadu_ps(f), xyzr));
+    _mm_storeu_ps(f + 4, _mm_add_ps(_mm_loadu_ps(f + 4), _mm_and_ps(gbij, gb_mask)));
+    f[9] += 1.f;
+  }
 }
 #endif
 
@@ -169,11 +186,7 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
   const size_t max_slots = std::min(pts.count, size_t(grid_.num_voxels()));
   if (out->flat_index.size() < max_slots) out->flat_index.resize(max_slots);
   if (out->features.size() < max_slots * kVoxelFeatures) out->features.resize(max_slots * kVoxelFeatures);
-  if (++generation_ == 0) {  // wrapped: entries from 2^32 calls ago would look current
-    std::fill(slot_.begin(), slot_.end(), 0);
-    generation_ = 1;
-  }
-  BinState st{slot_.data(), out->flat_index.data(), out->features.data(), uint64_t(generation_) << 32, 0};
+  BinState st{slot_.get(), out->flat_index.data(), out->features.data(), 0};
   const char* px = reinterpret_cast<const char*>(pts.x);
   const char* py = reinterpret_cast<const char*>(pts.y);
   const char* pz = reinterpret_cast<const char*>(pts.z);
@@ -192,27 +205,76 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
     const __m128 vmin = _mm_set_ps(0.f, min2, min1, min0), vmax = _mm_set_ps(0.f, max2, max1, max0);
     const __m128 vinv = _mm_set_ps(0.f, inv2, inv1, inv0);
     const __m128 vlast = _mm_set_ps(0.f, float(dz - 1), float(dy - 1), float(dx - 1));
-    const __m128 vf = _mm_set_ps(0.f, fz, fy, fx);  // lane 3: (0 * 0) | 1 = 1
+    const __m128 vf = _mm_set_ps(0.f, fz, fy, fx);
     const __m128 xyz_mask = _mm_castsi128_ps(_mm_set_epi32(0, -1, -1, -1));
-    const __m128 w_one = _mm_set_ps(1.f, 0.f, 0.f, 0.f);
     const int32_t sdx = dy * dz;
-    for (; i < vec_end; ++i) {
-      const __m128 p = _mm_loadu_ps(reinterpret_cast<const float*>(px + i * fs));
-      // NaN fails every comparison, so it is rejected here too.
-      const int in = _mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(p, vmin), _mm_cmple_ps(p, vmax)));
-      if ((in & 7) != 7) continue;
-      // min(., dims - 1) in float before truncating = clamping the truncated index (q >= 0 here).
-      const __m128i q = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(_mm_sub_ps(p, vmin), vinv), vlast));
-      const int32_t flat = _mm_cvtsi128_si32(q) * sdx + _mm_cvtsi128_si32(_mm_shuffle_epi32(q, 0x55)) * dz +
-                           _mm_cvtsi128_si32(_mm_shuffle_epi32(q, 0xAA));
-      const __m128 xyz1 = _mm_or_ps(_mm_and_ps(p, xyz_mask), w_one);
-      const __m128 ijk1 = _mm_or_ps(_mm_mul_ps(_mm_cvtepi32_ps(q), vf), w_one);
-      const __m128i c8 = _mm_cvtsi32_si128(int(pr[i * cs]) | int(pg[i * cs]) << 8 | int(pb[i * cs]) << 16);
-      const __m128i zero = _mm_setzero_si128();
-      const __m128 rgb0 = _mm_cvtepi32_ps(_mm_unpacklo_epi16(_mm_unpacklo_epi8(c8, zero), zero));
-      BinVec(st, flat, xyz1, rgb0, ijk1);
-      ++landed;
-    }
+    // Chunks of points in two passes: (1) crop and quantise, keeping the landed points' vectors
+    // in a small L1-resident buffer; (2) bin them, prefetching the slot-table entries a few
+    // points ahead. Binning has a serial dependency (the next free slot depends on whether the
+    // previous point's voxel was new), so without the split every table miss stalls it.
+    constexpr size_t kChunk = 256, kAhead = 32;
+    alignas(16) int32_t flat_buf[kChunk];
+    alignas(16) float k_buf[kChunk];
+    alignas(16) __m128 xyzr_buf[kChunk], gbij_buf[kChunk];
+    const __m128i zero = _mm_setzero_si128();
+    const __m128 gb_mask = _mm_castsi128_ps(_mm_set_epi32(0, 0, -1, -1));
+    const __m128 r_lane = _mm_castsi128_ps(_mm_set_epi32(-1, 0, 0, 0));
+    // Colour bytes: kAnywhere (three byte loads), kRgb (r g b adjacent: PointCloud) or kBgr (b g r
+    // adjacent: pcl::PointXYZRGB's BGRA); the adjacent layouts take one 4-byte load, which reads
+    // one byte past the colour, so their last point goes the scalar way.
+    enum ColourLayout { kAnywhere, kRgb, kBgr };
+    const uint8_t* c0 = std::min(pr, pb);
+    const ColourLayout layout = pg != c0 + 1 ? kAnywhere : pr == c0 && pb == c0 + 2 ? kRgb
+                                : pb == c0 && pr == c0 + 2                          ? kBgr
+                                                                                    : kAnywhere;
+    size_t vec_end_here = vec_end;
+    if (layout != kAnywhere && vec_end_here == pts.count && vec_end_here > 0) --vec_end_here;
+    auto bin_chunks = [&](auto layout_tag) {
+      constexpr ColourLayout kLayout = decltype(layout_tag)::value;
+      while (i < vec_end_here) {
+        const size_t end = std::min(vec_end_here, i + kChunk);
+        size_t n = 0;
+        for (; i < end; ++i) {
+          const __m128 p = _mm_loadu_ps(reinterpret_cast<const float*>(px + i * fs));
+          // NaN fails every comparison, so it is rejected here too.
+          const int in = _mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(p, vmin), _mm_cmple_ps(p, vmax)));
+          if ((in & 7) != 7) continue;
+          // min(., dims - 1) in float before truncating = clamping the truncated index (q >= 0 here).
+          const __m128i q = _mm_cvttps_epi32(_mm_min_ps(_mm_mul_ps(_mm_sub_ps(p, vmin), vinv), vlast));
+          flat_buf[n] = _mm_cvtsi128_si32(q) * sdx + _mm_cvtsi128_si32(_mm_shuffle_epi32(q, 0x55)) * dz +
+                        _mm_cvtsi128_si32(_mm_shuffle_epi32(q, 0xAA));
+          const __m128 ijk = _mm_mul_ps(_mm_cvtepi32_ps(q), vf);
+          int32_t word;
+          if constexpr (kLayout == kAnywhere) {
+            word = int(pr[i * cs]) | int(pg[i * cs]) << 8 | int(pb[i * cs]) << 16;
+          } else {
+            std::memcpy(&word, c0 + i * cs, 4);
+          }
+          // Lanes: (r, g, b, .) or, for kBgr, (b, g, r, .).
+          const __m128 c = _mm_cvtepi32_ps(_mm_unpacklo_epi16(_mm_unpacklo_epi8(_mm_cvtsi32_si128(word), zero), zero));
+          if constexpr (kLayout == kBgr) {
+            xyzr_buf[n] = _mm_or_ps(_mm_and_ps(p, xyz_mask), _mm_and_ps(_mm_shuffle_ps(c, c, _MM_SHUFFLE(2, 3, 3, 3)), r_lane));
+            gbij_buf[n] = _mm_shuffle_ps(c, ijk, _MM_SHUFFLE(1, 0, 0, 1));
+          } else {
+            xyzr_buf[n] = _mm_or_ps(_mm_and_ps(p, xyz_mask), _mm_and_ps(_mm_shuffle_ps(c, c, _MM_SHUFFLE(0, 3, 3, 3)), r_lane));
+            gbij_buf[n] = _mm_shuffle_ps(c, ijk, _MM_SHUFFLE(1, 0, 2, 1));
+          }
+          k_buf[n] = _mm_cvtss_f32(_mm_shuffle_ps(ijk, ijk, _MM_SHUFFLE(2, 2, 2, 2)));
+          ++n;
+        }
+        for (size_t k = 0; k < std::min(n, kAhead); ++k) {
+          _mm_prefetch(reinterpret_cast<const char*>(st.slot + flat_buf[k]), _MM_HINT_T0);
+        }
+        for (size_t k = 0; k < n; ++k) {
+          if (k + kAhead < n) _mm_prefetch(reinterpret_cast<const char*>(st.slot + flat_buf[k + kAhead]), _MM_HINT_T0);
+          BinVec(st, flat_buf[k], xyzr_buf[k], gbij_buf[k], k_buf[k], gb_mask);
+        }
+        landed += n;
+      }
+    };
+    if (layout == kRgb) bin_chunks(std::integral_constant<ColourLayout, kRgb>{});
+    else if (layout == kBgr) bin_chunks(std::integral_constant<ColourLayout, kBgr>{});
+    else bin_chunks(std::integral_constant<ColourLayout, kAnywhere>{});
   }
 #endif
   for (; i < pts.count; ++i) {
@@ -231,12 +293,33 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
   }
   const int32_t m = st.m;
   out->count = size_t(m);
+  // The slot entries set by this call are reset in the final pass, while still cached.
+  const int32_t* flat_out = out->flat_index.data();
+  uint32_t* slot = slot_.get();
 
   // Means, rgb to [-1, 1]; index features as stored; occupancy.
   constexpr float kRgb = 2.f / 255.f;
   float* feat = out->features.data();
-  for (int32_t s = 0; s < m; ++s) {
+  int32_t s = 0;
+#if defined(__SSE2__)
+  // Row = (x y z r | g b i j | k n): two 4-lane multiply-adds and two scalars per voxel.
+  const __m128 scale_a = _mm_set_ps(kRgb, 1.f, 1.f, 1.f), offset_a = _mm_set_ps(-1.f, 0.f, 0.f, 0.f);
+  const __m128 scale_b = _mm_set_ps(0.f, 0.f, kRgb, kRgb), offset_b = _mm_set_ps(0.f, 0.f, -1.f, -1.f);
+  const __m128 keep_ij = _mm_castsi128_ps(_mm_set_epi32(-1, -1, 0, 0));
+  for (; s < m; ++s) {
     float* f = feat + size_t(s) * kVoxelFeatures;
+    slot[flat_out[s]] = kNoSlot;
+    const __m128 inv = _mm_set1_ps(1.f / f[9]);  // f[9]: the point count
+    _mm_storeu_ps(f, _mm_add_ps(_mm_mul_ps(_mm_loadu_ps(f), _mm_mul_ps(inv, scale_a)), offset_a));
+    const __m128 b = _mm_loadu_ps(f + 4);
+    const __m128 gb = _mm_add_ps(_mm_mul_ps(b, _mm_mul_ps(inv, scale_b)), offset_b);
+    _mm_storeu_ps(f + 4, _mm_or_ps(_mm_andnot_ps(keep_ij, gb), _mm_and_ps(keep_ij, b)));
+    f[9] = 1.f;
+  }
+#endif
+  for (; s < m; ++s) {
+    float* f = feat + size_t(s) * kVoxelFeatures;
+    slot[flat_out[s]] = kNoSlot;
     const float inv = 1.f / f[9];  // f[9]: the point count
     f[0] *= inv, f[1] *= inv, f[2] *= inv;
     f[3] = f[3] * inv * kRgb - 1.f, f[4] = f[4] * inv * kRgb - 1.f, f[5] = f[5] * inv * kRgb - 1.f;

@@ -11,6 +11,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -85,11 +86,16 @@ class Voxelizer {
 
  private:
   VoxelGrid grid_;
-  // Flat index -> (call generation << 32 | accumulator slot), 8 bytes per voxel: an entry whose
-  // generation is not this call's is an empty voxel, so the table never needs clearing (except
-  // once when the 32-bit generation wraps), and one load per point answers "occupied? slot?".
-  std::vector<uint64_t> slot_;
-  uint32_t generation_ = 0;
+  // Flat index -> accumulator slot, or kNoSlot for an empty voxel: 4 bytes per voxel, so that the
+  // table of a 100^3 grid (4 MB) stays in the last-level cache. One load per point answers
+  // "occupied? which slot?". Each call resets only the entries it set (they are still cached),
+  // so the table is never swept. It is 2 MB-aligned and asks for transparent huge pages: points
+  // land all over it, and with 4 KB pages nearly every point would miss the TLB.
+  static constexpr uint32_t kNoSlot = 0xffffffffu;
+  struct FreeDeleter {
+    void operator()(uint32_t* p) const;
+  };
+  std::unique_ptr<uint32_t[], FreeDeleter> slot_;
   PointCloud scratch_cloud_;
   SparseVoxels scratch_sparse_;
 };

@@ -103,6 +103,17 @@ TEST(VoxelizerTest, ConsecutiveCallsMatchFreshCalls) {
     sv.x = &strided[0].x, sv.y = &strided[0].y, sv.z = &strided[0].z;
     sv.r = &strided[0].r, sv.g = &strided[0].g, sv.b = &strided[0].b;
     sv.stride_bytes = sizeof(P), sv.count = strided.size();
+    // Colour bytes that are not adjacent take the voxelizer's general colour path.
+    struct Q { float x, y, z, w; uint8_t r, pad0, g, pad1, b, pad2[3]; float pad3[2]; };
+    std::vector<Q> spread(c.size());
+    for (size_t i = 0; i < c.size(); ++i) {
+      spread[i] = {c.xyz[3 * i], c.xyz[3 * i + 1], c.xyz[3 * i + 2], 1.f, c.rgb[3 * i], 0, c.rgb[3 * i + 1], 0,
+                   c.rgb[3 * i + 2], {}, {}};
+    }
+    PointView qv;
+    qv.x = &spread[0].x, qv.y = &spread[0].y, qv.z = &spread[0].z;
+    qv.r = &spread[0].r, qv.g = &spread[0].g, qv.b = &spread[0].b;
+    qv.stride_bytes = sizeof(Q), qv.count = spread.size();
 
     Voxelizer fresh(grid);
     SparseVoxels fresh_sparse;
@@ -110,7 +121,7 @@ TEST(VoxelizerTest, ConsecutiveCallsMatchFreshCalls) {
     std::vector<float> fresh_dense(size_t(grid.num_voxels()) * kVoxelFeatures);
     fresh.ToDense(fresh_sparse, fresh_dense.data());
 
-    const PointView views[2] = {ViewOf(c), sv};
+    const PointView views[3] = {ViewOf(c), sv, qv};
     for (const PointView& view : views) {
       EXPECT_EQ(reused.Voxelize(view, &reused_sparse), fresh_landed) << "call " << call;
       ASSERT_EQ(reused_sparse.size(), fresh_sparse.size()) << "call " << call;
