@@ -113,6 +113,40 @@ bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std:
   return true;
 }
 
+/// Execute on the bridge while watching `peer` (the actor, when later steps need it): the
+/// actor dying during a motion then fails the job now, not at the next step's Predict after
+/// the motion. The call runs asynchronously; every kWatchTickMs the peer's channel is looked
+/// at, and when it has left READY a health probe decides. A dead peer cancels the call (the
+/// bridge stops the motion) and is reported in `peer_lost`.
+grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx,
+                                 const v1::ExecuteRequest& req, v1::ExecuteResponse* resp,
+                                 const std::shared_ptr<grpc::Channel>& peer, std::string* peer_lost) {
+  constexpr int kWatchTickMs = 50, kProbeMs = 300;
+  grpc::CompletionQueue cq;
+  grpc::Status status;
+  auto rpc = bridge->AsyncExecute(ctx, req, &cq);
+  rpc->Finish(resp, &status, reinterpret_cast<void*>(1));
+  bool watching = peer != nullptr && peer->GetState(false) == GRPC_CHANNEL_READY;
+  for (;;) {
+    void* tag = nullptr;
+    bool ok = false;
+    const auto next = cq.AsyncNext(&tag, &ok, std::chrono::system_clock::now() + std::chrono::milliseconds(kWatchTickMs));
+    if (next != grpc::CompletionQueue::TIMEOUT) break;  // the call finished (or the queue is gone)
+    if (!watching || peer->GetState(false) == GRPC_CHANNEL_READY) continue;
+    std::string why;
+    if (CheckHealth(peer, kProbeMs, &why)) continue;
+    *peer_lost = why;
+    watching = false;
+    ctx->TryCancel();  // Finish still completes, with CANCELLED
+  }
+  cq.Shutdown();
+  void* tag = nullptr;
+  bool ok = false;
+  while (cq.Next(&tag, &ok)) {
+  }
+  return status;
+}
+
 }  // namespace
 
 Orchestrator::Orchestrator(OrchestratorOptions options, JobStore* store, Metrics* metrics)
@@ -438,7 +472,8 @@ void Orchestrator::RunJob(const std::string& id) {
     if (s.error_code() == grpc::StatusCode::FAILED_PRECONDITION && s.error_message().rfind("infeasible", 0) == 0) {
       return FailedPreconditionError(s.error_message());
     }
-    metrics_->CountServiceFailure(service);
+    // A cancelled call was cancelled here (by a user's cancel or a watch), not failed by the service.
+    if (s.error_code() != grpc::StatusCode::CANCELLED) metrics_->CountServiceFailure(service);
     return ServiceError(service, rpc, s, deadline_ms);
   };
   auto stop_if_cancelled = [&]() {
@@ -600,10 +635,20 @@ void Orchestrator::RunJob(const std::string& id) {
       }
       req.set_suction_on(action.suction_on());
       v1::ExecuteResponse resp;
+      // With actor steps still to come, a dead actor is noticed during this motion.
+      const bool watch_actor = !expert && i + 1 < static_cast<int>(behaviors.size());
+      std::string actor_lost;
       t0 = Clock::now();
-      st = call("bridge", "Execute", options_.execute_deadline_ms,
-                [&](grpc::ClientContext* c) { return clients_->bridge->Execute(c, req, &resp); });
+      st = call("bridge", "Execute", options_.execute_deadline_ms, [&](grpc::ClientContext* c) {
+        return ExecuteWatchingPeer(clients_->bridge.get(), c, req, &resp, watch_actor ? clients_->actor_ch : nullptr,
+                                   &actor_lost);
+      });
       timings["execute"] = MsSince(t0);
+      if (!actor_lost.empty()) {
+        metrics_->CountServiceFailure("actor");
+        st = UnavailableError("actor: went away while the bridge executed step " + std::to_string(i + 1) +
+                              " (health check: " + actor_lost + "); the motion was stopped and the job cannot go on");
+      }
       if (st.ok()) {
         result = {{"position_error_m", resp.position_error_m()},
                   {"orientation_error_rad", resp.orientation_error_rad()},
