@@ -123,9 +123,10 @@ Status TrajectoryRoundTrip(DdsArmClient& arm, double q0, double* us) {
   one.points.resize(1);
   one.points[0].position[0] = q0;
   one.points[0].time_from_start_s = 0.01;
+  // The version is read before sending: the echo can arrive before the write call returns.
+  uint64_t v = arm.Snapshot().version;
   const auto t0 = Clock::now();
   BEHACT_RETURN_IF_ERROR(arm.SendTrajectory(one));
-  uint64_t v = arm.Snapshot().version;
   for (;;) {
     v = arm.WaitForUpdate(v, t0 + std::chrono::seconds(1));
     if (std::abs(arm.Snapshot().position_rad[0] - q0) < 1e-12) break;
