@@ -20,10 +20,18 @@ ENV CCACHE_DIR=/ccache CCACHE_BASEDIR=/src CCACHE_NOHASHDIR=1
 RUN rm -rf build && cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release \
  && cmake --build build -j"$(nproc)" --target behact behact-gateway behact-brain behact-actor behact-bridge behact-sim
 # The runtime packages: every shared library the binaries load, mapped back to its Debian package.
+# With merged /usr, ldd may name /lib/... where dpkg recorded /usr/lib/... (or the reverse), so
+# each path is tried in both spellings and resolved; a library no package owns stops the build.
 RUN mkdir -p /out/bin \
  && for b in behact behact-gateway behact-brain behact-actor behact-bridge behact-sim; do cp build/bin/$b /out/bin/; done \
- && ldd /out/bin/* | awk '/=> \//{print $3}' | sort -u | xargs -r dpkg -S 2>/dev/null \
-    | cut -d: -f1 | sort -u > /out/runtime-packages.txt \
+ && for lib in $(ldd /out/bin/* | awk '/=> \//{print $3}' | sort -u); do \
+      owner=$(dpkg -S "$lib" 2>/dev/null || dpkg -S "/usr$lib" 2>/dev/null || dpkg -S "${lib#/usr}" 2>/dev/null \
+              || dpkg -S "$(readlink -f "$lib")" 2>/dev/null || dpkg -S "/usr$(readlink -f "$lib")" 2>/dev/null) \
+        || { echo "no Debian package owns $lib" >&2; exit 1; }; \
+      echo "${owner%%:*}" >> /tmp/owners.txt; \
+    done \
+ && sort -u /tmp/owners.txt > /out/runtime-packages.txt \
+ && test -s /out/runtime-packages.txt \
  && echo "runtime packages: $(wc -l < /out/runtime-packages.txt)"
 
 FROM ${DEBIAN_IMAGE} AS runtime
