@@ -2,6 +2,8 @@
 
 #include <sqlite3.h>
 
+#include "services/common/sqlite_statement.h"
+
 namespace behact::gateway {
 namespace {
 
@@ -36,25 +38,7 @@ CREATE TABLE IF NOT EXISTS steps (
 )sql";
 
 // RAII prepared statement.
-class Stmt {
- public:
-  Stmt(sqlite3* db, const char* sql) { rc_ = sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr); }
-  ~Stmt() { sqlite3_finalize(stmt_); }
-  bool ok() const { return rc_ == SQLITE_OK; }
-  sqlite3_stmt* get() { return stmt_; }
-  void Text(int i, const std::string& s) { sqlite3_bind_text(stmt_, i, s.data(), static_cast<int>(s.size()), SQLITE_TRANSIENT); }
-  void Int(int i, int64_t v) { sqlite3_bind_int64(stmt_, i, v); }
-  int Step() { return sqlite3_step(stmt_); }
-  std::string ColText(int i) {
-    const unsigned char* t = sqlite3_column_text(stmt_, i);
-    return t ? std::string(reinterpret_cast<const char*>(t), sqlite3_column_bytes(stmt_, i)) : std::string();
-  }
-  int64_t ColInt(int i) { return sqlite3_column_int64(stmt_, i); }
-
- private:
-  sqlite3_stmt* stmt_ = nullptr;
-  int rc_;
-};
+using Stmt = sqlite::Statement;
 
 nlohmann::json ParseOrNull(const std::string& s) {
   if (s.empty()) return nullptr;

@@ -1,40 +1,6 @@
 #include "gateway/metrics.h"
 
-#include <cstdio>
-
 namespace behact::gateway {
-namespace {
-
-std::string Num(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof(buf), "%.9g", v);
-  return buf;
-}
-
-}  // namespace
-
-void Histogram::Observe(double seconds) {
-  std::lock_guard<std::mutex> lock(mu_);
-  size_t i = 0;
-  while (i < kBounds.size() && seconds > kBounds[i]) ++i;
-  ++counts_[i];
-  sum_ += seconds;
-  ++count_;
-}
-
-void Histogram::Render(const std::string& name, const std::string& help, std::string* out) const {
-  std::lock_guard<std::mutex> lock(mu_);
-  *out += "# HELP " + name + " " + help + "\n# TYPE " + name + " histogram\n";
-  uint64_t cumulative = 0;
-  for (size_t i = 0; i < kBounds.size(); ++i) {
-    cumulative += counts_[i];
-    *out += name + "_bucket{le=\"" + Num(kBounds[i]) + "\"} " + std::to_string(cumulative) + "\n";
-  }
-  cumulative += counts_[kBounds.size()];
-  *out += name + "_bucket{le=\"+Inf\"} " + std::to_string(cumulative) + "\n";
-  *out += name + "_sum " + Num(sum_) + "\n" + name + "_count " + std::to_string(count_) + "\n";
-}
-
 void Metrics::CountHttp(int status_code) {
   std::lock_guard<std::mutex> lock(mu_);
   ++http_[status_code];

@@ -2,30 +2,17 @@
 /// The gateway's Prometheus metrics: HTTP requests by code, jobs by outcome, step and
 /// planning latencies (histograms, seconds), service failures by service. Thread-safe.
 
-#include <array>
-#include <atomic>
 #include <cstdint>
 #include <map>
 #include <mutex>
 #include <string>
+#include <vector>
+
+#include "services/common/prometheus.h"
 
 namespace behact::gateway {
 
-/// A fixed-bucket histogram of seconds.
-class Histogram {
- public:
-  void Observe(double seconds);
-  /// Appends the `_bucket`, `_sum` and `_count` lines of `name`.
-  void Render(const std::string& name, const std::string& help, std::string* out) const;
-
- private:
-  static constexpr std::array<double, 12> kBounds = {0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025,
-                                                     0.05,   0.1,   0.25,   0.5,   1.0,  5.0};
-  mutable std::mutex mu_;
-  std::array<uint64_t, 13> counts_{};
-  double sum_ = 0;
-  uint64_t count_ = 0;
-};
+using prometheus::Histogram;
 
 class Metrics {
  public:
@@ -44,7 +31,11 @@ class Metrics {
   std::map<int, uint64_t> http_;
   std::map<std::string, uint64_t> jobs_;
   std::map<std::string, uint64_t> service_failures_;
-  Histogram step_seconds_, plan_seconds_, job_seconds_;
+  // Seconds, from half a millisecond to five seconds.
+  static std::vector<double> SecondsBounds() {
+    return {0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 5.0};
+  }
+  Histogram step_seconds_{SecondsBounds()}, plan_seconds_{SecondsBounds()}, job_seconds_{SecondsBounds()};
 };
 
 }  // namespace behact::gateway

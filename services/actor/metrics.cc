@@ -1,31 +1,6 @@
 #include "services/actor/metrics.h"
 
-#include <cstdio>
-
 namespace behact::actor {
-
-Histogram::Histogram(std::vector<double> b) : bounds_(std::move(b)), counts_(bounds_.size(), 0) {}
-
-void Histogram::Observe(double v) {
-  for (size_t i = 0; i < bounds_.size(); ++i)
-    if (v <= bounds_[i]) ++counts_[i];
-  ++count_;
-  sum_ += v;
-}
-
-void Histogram::Render(const std::string& name, const std::string& help, std::string* out) const {
-  char buf[256];
-  *out += "# HELP " + name + " " + help + "\n# TYPE " + name + " histogram\n";
-  for (size_t i = 0; i < bounds_.size(); ++i) {
-    std::snprintf(buf, sizeof(buf), "%s_bucket{le=\"%g\"} %llu\n", name.c_str(), bounds_[i],
-                  static_cast<unsigned long long>(counts_[i]));
-    *out += buf;
-  }
-  std::snprintf(buf, sizeof(buf), "%s_bucket{le=\"+Inf\"} %llu\n%s_sum %.9g\n%s_count %llu\n", name.c_str(),
-                static_cast<unsigned long long>(count_), name.c_str(), sum_, name.c_str(),
-                static_cast<unsigned long long>(count_));
-  *out += buf;
-}
 
 ActorMetrics::ActorMetrics()
     : batch_sizes_({1, 2, 4, 8, 16, 32, 64}),

@@ -1,28 +1,17 @@
 #pragma once
 /// The actor service's Prometheus metrics (text exposition format 0.0.4). Thread-safe.
 
-#include <array>
 #include <cstdint>
 #include <map>
 #include <mutex>
 #include <string>
 #include <vector>
 
+#include "services/common/prometheus.h"
+
 namespace behact::actor {
 
-/// A fixed-bucket histogram (cumulative on export).
-class Histogram {
- public:
-  explicit Histogram(std::vector<double> upper_bounds);
-  void Observe(double v);
-  void Render(const std::string& name, const std::string& help, std::string* out) const;
-
- private:
-  std::vector<double> bounds_;
-  std::vector<uint64_t> counts_;
-  uint64_t count_ = 0;
-  double sum_ = 0;
-};
+using prometheus::Histogram;
 
 class ActorMetrics {
  public:

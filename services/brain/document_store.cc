@@ -5,27 +5,12 @@
 #include <nlohmann/json.hpp>
 #include <sqlite3.h>
 
+#include "services/common/sqlite_statement.h"
+
 namespace behact::brain {
 namespace {
 
-// RAII for prepared statements.
-class Stmt {
- public:
-  Stmt(sqlite3* db, const char* sql) { rc_ = sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr); }
-  ~Stmt() { sqlite3_finalize(stmt_); }
-  bool ok() const { return rc_ == SQLITE_OK; }
-  sqlite3_stmt* get() { return stmt_; }
-  void Bind(int i, const std::string& s) { sqlite3_bind_text(stmt_, i, s.data(), static_cast<int>(s.size()), SQLITE_TRANSIENT); }
-
- private:
-  sqlite3_stmt* stmt_ = nullptr;
-  int rc_;
-};
-
-std::string Column(sqlite3_stmt* s, int i) {
-  const unsigned char* t = sqlite3_column_text(s, i);
-  return t ? reinterpret_cast<const char*>(t) : "";
-}
+using Stmt = sqlite::Statement;
 
 }  // namespace
 
@@ -71,7 +56,7 @@ Status DocumentStore::Seed(const std::vector<Document>& documents) {
   {
     Stmt q(db_, "SELECT id FROM tombstones");
     if (!q.ok()) return fail("select tombstones");
-    while (sqlite3_step(q.get()) == SQLITE_ROW) tomb.insert(Column(q.get(), 0));
+    while (q.Step() == SQLITE_ROW) tomb.insert(q.ColText(0));
   }
   std::set<std::string> seeded;
   for (const Document& d : documents) {
@@ -81,24 +66,24 @@ Status DocumentStore::Seed(const std::vector<Document>& documents) {
             "INSERT INTO documents(id, kind, source, body) VALUES(?1, ?2, 'kb', ?3) "
             "ON CONFLICT(id) DO UPDATE SET kind = excluded.kind, body = excluded.body WHERE source = 'kb'");
     if (!up.ok()) return fail("prepare upsert");
-    up.Bind(1, d.id);
-    up.Bind(2, d.kind);
-    up.Bind(3, DocumentToJson(d).dump());
-    if (sqlite3_step(up.get()) != SQLITE_DONE) return fail("upsert " + d.id);
+    up.Text(1, d.id);
+    up.Text(2, d.kind);
+    up.Text(3, DocumentToJson(d).dump());
+    if (up.Step() != SQLITE_DONE) return fail("upsert " + d.id);
   }
   std::vector<std::string> stale;
   {
     Stmt q(db_, "SELECT id FROM documents WHERE source = 'kb'");
     if (!q.ok()) return fail("select kb rows");
-    while (sqlite3_step(q.get()) == SQLITE_ROW) {
-      std::string id = Column(q.get(), 0);
+    while (q.Step() == SQLITE_ROW) {
+      std::string id = q.ColText(0);
       if (!seeded.count(id)) stale.push_back(id);
     }
   }
   for (const std::string& id : stale) {
     Stmt del(db_, "DELETE FROM documents WHERE id = ?1");
-    del.Bind(1, id);
-    if (sqlite3_step(del.get()) != SQLITE_DONE) return fail("delete " + id);
+    del.Text(1, id);
+    if (del.Step() != SQLITE_DONE) return fail("delete " + id);
   }
   return Exec("COMMIT");
 }
@@ -107,15 +92,15 @@ Status DocumentStore::Add(const Document& d) {
   std::lock_guard<std::mutex> lock(mu_);
   Stmt ins(db_, "INSERT INTO documents(id, kind, source, body) VALUES(?1, ?2, 'admin', ?3)");
   if (!ins.ok()) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
-  ins.Bind(1, d.id);
-  ins.Bind(2, d.kind);
-  ins.Bind(3, DocumentToJson(d).dump());
-  const int rc = sqlite3_step(ins.get());
+  ins.Text(1, d.id);
+  ins.Text(2, d.kind);
+  ins.Text(3, DocumentToJson(d).dump());
+  const int rc = ins.Step();
   if (rc == SQLITE_CONSTRAINT) return Status(StatusCode::kAlreadyExists, "document '" + d.id + "' already exists");
   if (rc != SQLITE_DONE) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
   Stmt untomb(db_, "DELETE FROM tombstones WHERE id = ?1");
-  untomb.Bind(1, d.id);
-  sqlite3_step(untomb.get());
+  untomb.Text(1, d.id);
+  untomb.Step();
   return Status::Ok();
 }
 
@@ -124,17 +109,17 @@ Status DocumentStore::Remove(const std::string& id) {
   std::string source;
   {
     Stmt q(db_, "SELECT source FROM documents WHERE id = ?1");
-    q.Bind(1, id);
-    if (sqlite3_step(q.get()) != SQLITE_ROW) return NotFoundError("no document '" + id + "'");
-    source = Column(q.get(), 0);
+    q.Text(1, id);
+    if (q.Step() != SQLITE_ROW) return NotFoundError("no document '" + id + "'");
+    source = q.ColText(0);
   }
   Stmt del(db_, "DELETE FROM documents WHERE id = ?1");
-  del.Bind(1, id);
-  if (sqlite3_step(del.get()) != SQLITE_DONE) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
+  del.Text(1, id);
+  if (del.Step() != SQLITE_DONE) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
   if (source == "kb") {
     Stmt t(db_, "INSERT OR IGNORE INTO tombstones(id) VALUES(?1)");
-    t.Bind(1, id);
-    if (sqlite3_step(t.get()) != SQLITE_DONE) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
+    t.Text(1, id);
+    if (t.Step() != SQLITE_DONE) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
   }
   return Status::Ok();
 }
@@ -145,9 +130,9 @@ StatusOr<std::vector<Document>> DocumentStore::LoadAll() {
   if (!q.ok()) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
   std::vector<Document> out;
   int rc;
-  while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
-    const std::string id = Column(q.get(), 0);
-    nlohmann::json j = nlohmann::json::parse(Column(q.get(), 1), nullptr, /*allow_exceptions=*/false);
+  while ((rc = q.Step()) == SQLITE_ROW) {
+    const std::string id = q.ColText(0);
+    nlohmann::json j = nlohmann::json::parse(q.ColText(1), nullptr, /*allow_exceptions=*/false);
     if (j.is_discarded()) return DataLossError("brain database: row '" + id + "' is not valid JSON");
     BEHACT_ASSIGN_OR_RETURN(Document d, DocumentFromJson(j, "brain database row '" + id + "'"));
     out.push_back(std::move(d));
