@@ -41,3 +41,6 @@ behact_test(actor_train_test
 
 add_executable(bench_actor bench_actor.cc)
 target_link_libraries(bench_actor PRIVATE behact_actor_service behact_wire behact_actor_proto gRPC::grpc++)
+
+# The voxelizer's hot loops, at -O3 (bench_voxelizer).
+set_source_files_properties(voxelizer.cc PROPERTIES COMPILE_OPTIONS "-O3")

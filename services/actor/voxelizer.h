@@ -89,8 +89,9 @@ class Voxelizer {
   // Flat index -> accumulator slot, or kNoSlot for an empty voxel: 4 bytes per voxel, so that the
   // table of a 100^3 grid (4 MB) stays in the last-level cache. One load per point answers
   // "occupied? which slot?". Each call resets only the entries it set (they are still cached),
-  // so the table is never swept. It is 2 MB-aligned and asks for transparent huge pages: points
-  // land all over it, and with 4 KB pages nearly every point would miss the TLB.
+  // so the table is never swept. A table of a huge page or more is 2 MB-aligned and asks for
+  // transparent huge pages (points land all over it); where the kernel gives none, as on the
+  // development VM, that advice has no effect.
   static constexpr uint32_t kNoSlot = 0xffffffffu;
   struct FreeDeleter {
     void operator()(uint32_t* p) const;
