@@ -9,6 +9,7 @@
 #include "gateway/http_api.h"
 #include "gateway/job_store.h"
 #include "gateway/orchestrator.h"
+#include "services/common/process.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
 
@@ -115,15 +116,7 @@ int main(int argc, char** argv) {
   http.web_dir = behact::ResolveProjectPath(web_dir.empty() ? "gateway/web" : web_dir);
 
   // Signals are taken by one thread with sigwait; block them everywhere else first.
-  // A shell starts background jobs with SIGINT ignored; an ignored signal never becomes
-  // pending, so restore the default before blocking it for sigwait.
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  behact::process::BlockShutdownSignals();
 
   auto store = JobStore::Open(db);
   if (!store.ok()) {
@@ -147,15 +140,13 @@ int main(int argc, char** argv) {
   }
   orch.Start();
   std::thread signal_thread([&] {
-    int sig = 0;
-    sigwait(&signals, &sig);
+    const int sig = behact::process::WaitForShutdownSignal();
     behact::log::Info("shutdown", {{"signal", sig}});
     orch.Stop(std::chrono::milliseconds(10000));
     api.Stop();
   });
   behact::log::Info("serving", {{"address", host + ":" + std::to_string(*bound)}, {"db", db}});
-  std::printf("LISTENING %s:%d\n", host.c_str(), *bound);
-  std::fflush(stdout);
+  behact::process::AnnounceListening(host, *bound);
   api.Serve();
   // Serve returned: either a signal stopped us, or the listener failed.
   if (signal_thread.joinable()) {

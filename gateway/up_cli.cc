@@ -2,6 +2,7 @@
 
 // Before httplib.h: glibc's <resolv.h> (pulled in by httplib) defines `_res`, which Eigen uses.
 #include "services/common/config.h"
+#include "services/common/process.h"
 
 #include <fcntl.h>
 #include <signal.h>
@@ -216,28 +217,9 @@ void StopAll(std::vector<Child*>& order) {
 
 }  // namespace
 
-bool StopSignalWithin(int ms) {
-  sigset_t stop;
-  sigemptyset(&stop);
-  sigaddset(&stop, SIGINT);
-  sigaddset(&stop, SIGTERM);
-  timespec t{ms / 1000, (ms % 1000) * 1000L * 1000L};
-  int sig = sigtimedwait(&stop, nullptr, &t);
-  return sig == SIGINT || sig == SIGTERM;
-}
+bool StopSignalWithin(int ms) { return process::ShutdownSignalWithin(ms); }
 
-void BlockStopSignals() {
-  // A shell starts background jobs with SIGINT ignored; an ignored signal never becomes
-  // pending, so restore the default before blocking it for sigwait.
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGCHLD);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-}
+void BlockStopSignals() { process::BlockShutdownSignals(SIGCHLD); }
 
 struct Stack::Impl {
   StackOptions options;

@@ -13,6 +13,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "robot_bridge/bridge.h"
+#include "services/common/process.h"
 #include "services/common/log.h"
 
 namespace {
@@ -114,11 +115,7 @@ int main(int argc, char** argv) {
   if (Status s = log::Init("behact-bridge", log_level); !s.ok()) return BadFlag(s.message());
 
   // Signals are taken by sigwait below; block them before any thread starts.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  process::BlockShutdownSignals();
 
   StatusOr<std::unique_ptr<bridge::Bridge>> b = bridge::Bridge::Create(options);
   if (!b.ok()) {
@@ -134,11 +131,9 @@ int main(int argc, char** argv) {
   log::Info("bridge.serving", {{"port", port},
                                {"dds_domain", static_cast<int>(options.dds_domain)},
                                {"planner", options.executor.planner.planner}});
-  std::printf("LISTENING 127.0.0.1:%d\n", port);
-  std::fflush(stdout);
+  process::AnnounceListening("127.0.0.1", port);
 
-  int sig = 0;
-  sigwait(&signals, &sig);
+  const int sig = process::WaitForShutdownSignal();
   log::Info("bridge.shutdown", {{"signal", sig}});
   (*b)->executor().Stop();
   (*server)->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));

@@ -9,6 +9,7 @@
 #include <sstream>
 #include <string>
 
+#include "services/common/process.h"
 #include "services/common/cell_config.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
@@ -163,11 +164,7 @@ int main(int argc, char** argv) {
   }
 
   // Signals are taken by sigwait (serve mode) or end the run; block them before threads start.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  process::BlockShutdownSignals();
 
   sim::DdsDriverOptions dopt;
   dopt.domain_id = static_cast<uint32_t>(domain);
@@ -212,10 +209,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   log::Info("sim.serving", {{"port", port}, {"dds_domain", static_cast<int>(domain)}, {"realtime", realtime}});
-  std::printf("LISTENING 127.0.0.1:%d\n", port);
-  std::fflush(stdout);
-  int sig = 0;
-  sigwait(&signals, &sig);
+  process::AnnounceListening("127.0.0.1", port);
+  const int sig = process::WaitForShutdownSignal();
   log::Info("sim.shutdown", {{"signal", sig}});
   (*server)->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
   (*server)->Wait();

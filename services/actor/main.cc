@@ -17,6 +17,7 @@
 
 #include "services/actor/actor_service.h"
 #include "services/actor/policy.h"
+#include "services/common/process.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
 // Last: <resolv.h>, which httplib pulls in, defines a macro `_res` that breaks Eigen.
@@ -119,11 +120,7 @@ int main(int argc, char** argv) {
   }
 
   // Signals are taken synchronously by this thread; block them before any other thread starts.
-  sigset_t sigs;
-  sigemptyset(&sigs);
-  sigaddset(&sigs, SIGINT);
-  sigaddset(&sigs, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &sigs, nullptr);
+  behact::process::BlockShutdownSignals();
 
   behact::actor::ActorService service(policy.get(), bo, model_name);
   grpc::EnableDefaultHealthCheckService(true);
@@ -160,11 +157,9 @@ int main(int argc, char** argv) {
                     {{"model", model_name}, {"preset", policy->config().name}, {"params", policy->parameter_count()},
                      {"max_batch", bo.max_batch_size}, {"max_queue_delay_ms", bo.max_queue_delay_ms},
                      {"threads", threads}});
-  std::printf("LISTENING 127.0.0.1:%d\n", port);
-  std::fflush(stdout);
+  behact::process::AnnounceListening("127.0.0.1", port);
 
-  int sig = 0;
-  sigwait(&sigs, &sig);
+  const int sig = behact::process::WaitForShutdownSignal();
   behact::log::Info("actor_shutdown", {{"signal", sig}});
   server->GetHealthCheckService()->SetServingStatus(false);
   const auto deadline = std::chrono::system_clock::now() + std::chrono::seconds(5);

@@ -8,6 +8,7 @@
 
 #include "services/brain/brain.h"
 #include "services/brain/brain_service.h"
+#include "services/common/process.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
 
@@ -72,11 +73,7 @@ int main(int argc, char** argv) {
   }
 
   // Signals are taken by sigwait below; block them before any thread starts.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  process::BlockShutdownSignals();
 
   auto b = brain::Brain::Create(options);
   if (!b.ok()) {
@@ -92,11 +89,9 @@ int main(int argc, char** argv) {
   }
   log::Info("brain.serving", {{"port", port}, {"planner", (*b)->config().planner},
                               {"db", options.db_path.empty() ? std::string(":memory:") : options.db_path}});
-  std::printf("LISTENING 127.0.0.1:%d\n", port);
-  std::fflush(stdout);
+  process::AnnounceListening("127.0.0.1", port);
 
-  int sig = 0;
-  sigwait(&signals, &sig);
+  const int sig = process::WaitForShutdownSignal();
   log::Info("brain.shutdown", {{"signal", sig}});
   (*server)->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
   (*server)->Wait();

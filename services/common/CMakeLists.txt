@@ -1,6 +1,7 @@
 add_library(behact_common
   config.cc
   log.cc
+  process.cc
   prometheus.cc
   cell_config.cc
   rotation.cc
