@@ -647,7 +647,9 @@ void Orchestrator::RunJob(const std::string& id) {
       if (!actor_lost.empty()) {
         metrics_->CountServiceFailure("actor");
         st = UnavailableError("actor: went away while the bridge executed step " + std::to_string(i + 1) +
-                              " (health check: " + actor_lost + "); the motion was stopped and the job cannot go on");
+                              " (health check: " + actor_lost + "); " +
+                              (st.ok() ? "the motion completed" : "the motion was stopped") +
+                              " and the job cannot go on");
       }
       if (st.ok()) {
         result = {{"position_error_m", resp.position_error_m()},
