@@ -208,10 +208,10 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
     const __m128 vf = _mm_set_ps(0.f, fz, fy, fx);
     const __m128 xyz_mask = _mm_castsi128_ps(_mm_set_epi32(0, -1, -1, -1));
     const int32_t sdx = dy * dz;
-    // Chunks of points in two passes: (1) crop and quantise, keeping the landed points' vectors
-    // in a small L1-resident buffer; (2) bin them, prefetching the slot-table entries a few
-    // points ahead. Binning has a serial dependency (the next free slot depends on whether the
-    // previous point's voxel was new), so without the split every table miss stalls it.
+    // Chunks of points in two passes: (1) crop and quantise, keeping the landed points' output
+    // rows in a small L1-resident buffer; (2) bin them, prefetching the slot-table entries 32
+    // points ahead, for the cold table of a fresh frame (on bench_voxelizer's warm cache the
+    // prefetch is neutral).
     constexpr size_t kChunk = 256, kAhead = 32;
     alignas(16) int32_t flat_buf[kChunk];
     alignas(16) float k_buf[kChunk];
