@@ -9,6 +9,7 @@
 #include "gateway/http_api.h"
 #include "gateway/job_store.h"
 #include "gateway/orchestrator.h"
+#include "services/common/flags.h"
 #include "services/common/process.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
@@ -72,13 +73,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     std::string v;
-    size_t eq = a.find('=');
-    if (a.rfind("--", 0) == 0 && eq != std::string::npos) {
-      v = a.substr(eq + 1);
-      a = a.substr(0, eq);
-    } else if (i + 1 < argc) {
-      v = argv[++i];
-    } else {
+    if (!behact::flags::NameAndValue(argc, argv, &i, &a, &v)) {
       return UsageError("missing value for " + a);
     }
     if (a == "--listen") listen = v;

@@ -2,6 +2,7 @@
 
 // Before httplib.h: glibc's <resolv.h> (pulled in by httplib) defines `_res`, which Eigen uses.
 #include "services/common/config.h"
+#include "services/common/flags.h"
 #include "services/common/process.h"
 
 #include <fcntl.h>
@@ -342,13 +343,7 @@ int UpMain(int argc, char** argv) {
       continue;
     }
     std::string v;
-    size_t eq = a.find('=');
-    if (a.rfind("--", 0) == 0 && eq != std::string::npos) {
-      v = a.substr(eq + 1);
-      a = a.substr(0, eq);
-    } else if (i + 1 < argc) {
-      v = argv[++i];
-    } else {
+    if (!flags::NameAndValue(argc, argv, &i, &a, &v)) {
       std::fprintf(stderr, "up: missing value for %s (see --help)\n", a.c_str());
       return 2;
     }
