@@ -205,6 +205,15 @@ class StackE2E : public ::testing::Test {
     EXPECT_EQ(r->status, 200);
     ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << "not ready after the restart:\n" << stack_->Log();
   }
+  /// SIGKILLs `pid_to_kill` (0: nothing to kill, it is dead already), then waits (bounded) for
+  /// job `id` to end; `took_ms` is the time from the kill to the terminal state.
+  json KillAndAwaitEnd(pid_t pid_to_kill, const std::string& id, std::chrono::seconds limit, double* took_ms) {
+    if (pid_to_kill > 0) kill(pid_to_kill, SIGKILL);
+    const auto killed_at = Clock::now();
+    json job = WaitTerminal(id, limit);
+    *took_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed_at).count();
+    return job;
+  }
   /// Kills `service` while a step of an expert job runs; the job must fail naming
   /// `needle`, the gateway keep serving, and, once `up` has restarted the service, the next
   /// job succeed.
@@ -223,15 +232,10 @@ class StackE2E : public ::testing::Test {
         return false;
       });
       if (!running) continue;
-      kill(pid, SIGKILL);
-      auto killed_at = Clock::now();
-      job = WaitTerminal(id, std::chrono::seconds(30));
-      if (job["status"] == "succeeded") {
-        ASSERT_TRUE(WaitRestarted(service, pid)) << stack_->Log();
-        continue;
-      }
-      detect_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed_at).count();
+      double took_ms = 0;
+      job = KillAndAwaitEnd(pid, id, std::chrono::seconds(30), &took_ms);
       ASSERT_TRUE(WaitRestarted(service, pid)) << stack_->Log();
+      if (job["status"] != "succeeded") detect_ms = took_ms;
     }
     ASSERT_GE(detect_ms, 0) << "never caught a job mid-step";
     EXPECT_EQ(job["status"], "failed") << job.dump(2);
@@ -247,8 +251,8 @@ class StackE2E : public ::testing::Test {
   /// "expert"); the job must fail naming `needle` within the bar, the gateway keep serving,
   /// and once `up` has restarted the service the next job must run every step again. Used
   /// for the brain (called once, before the first step, so "mid-job" is the planning call)
-  /// and, with `mid_step`, for the actor (killed while the first step executes, so the next
-  /// step's Predict finds it gone).
+  /// and, with `mid_step`, for the actor (killed while the bridge executes the first step, so
+  /// the gateway's watch of the actor must notice).
   void KillServiceOfJob(const std::string& service, const std::string& needle, const std::string& source,
                         bool mid_step) {
     ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << stack_->Log();
@@ -267,11 +271,9 @@ class StackE2E : public ::testing::Test {
                  steps[0]["action"].is_object();
         });
         if (!moving) continue;
-        kill(pid, SIGKILL);
       }
-      auto killed_at = Clock::now();
-      job = WaitTerminal(id, std::chrono::seconds(60));
-      const double took_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed_at).count();
+      double took_ms = 0;
+      job = KillAndAwaitEnd(mid_step ? pid : 0, id, std::chrono::seconds(60), &took_ms);
       const bool named = job["status"] == "failed" &&
                          job["error"]["message"].get<std::string>().find(needle) != std::string::npos;
       ASSERT_TRUE(WaitRestarted(service, pid)) << stack_->Log();
