@@ -12,6 +12,8 @@
 #include <set>
 #include <sstream>
 
+#include <ATen/ops/mkldnn_convolution.h>
+
 #include "services/actor/model_internal.h"
 #include "services/common/config.h"
 
@@ -40,6 +42,7 @@ bool GetU64(const std::string& s, size_t* pos, uint64_t* v) {
   *pos += 8;
   return true;
 }
+
 
 }  // namespace
 
@@ -156,6 +159,24 @@ StatusOr<std::unique_ptr<TextEncoder>> MakeTextEncoder(const ActorConfig& c, con
 }
 
 // ---------------------------------------------------------------- network
+
+namespace {
+
+// A 3-D convolution that takes oneDNN's kernel at every batch size when no gradient is needed.
+// LibTorch 1.13 sends a batch of one with few channels (N*C*D*H <= 20480, e.g. 8 channels on a
+// 40^3 grid) to its native im2col kernel instead, which profile_actor measured at about twice the
+// per-item cost of the batched oneDNN path; training (batch >= 2) takes oneDNN by itself.
+torch::Tensor Conv3dForward(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
+  if (torch::GradMode::is_enabled() || !at::hasMKLDNN() || !x.device().is_cpu() || x.scalar_type() != torch::kFloat ||
+      !c10::holds_alternative<torch::ExpandingArray<3>>(m.options.padding())) {
+    return m.forward(x);
+  }
+  const auto& pad = c10::get<torch::ExpandingArray<3>>(m.options.padding());
+  return at::mkldnn_convolution(x.contiguous(), m.weight, m.bias.defined() ? c10::optional<at::Tensor>(m.bias) : c10::nullopt,
+                                *pad, *m.options.stride(), *m.options.dilation(), m.options.groups());
+}
+
+}  // namespace
 
 AttentionImpl::AttentionImpl(int q_dim, int kv_dim, int inner, int heads_, bool self)
     : heads(heads_), self_attention(self) {
@@ -298,24 +319,24 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     auto h = torch::relu(mix(torch::cat({u, s0}, -1)));  // [B, T, p^3, R], patch order
     // Patch order -> [B, R, X, Y, Z] for the 3x3x3 convolutions.
     h = h.view({B, t, t, t, p, p, p, R}).permute({0, 7, 1, 4, 2, 5, 3, 6}).reshape({B, R, D, D, D});
-    h = torch::relu(refine1(h));
+    h = torch::relu(Conv3dForward(*refine1, h));
     if (c.refine_levels > 0) {
       // U-Net: each level halves the grid; the instruction modulates the coarsest features.
       std::vector<torch::Tensor> skips = {h};
       auto g = h;
       for (int l = 0; l < c.refine_levels; ++l) {
-        g = torch::relu(down[size_t(l)]->as<torch::nn::Conv3d>()->forward(g));
+        g = torch::relu(Conv3dForward(*down[size_t(l)]->as<torch::nn::Conv3d>(), g));
         skips.push_back(g);
       }
       const int64_t cb = R << c.refine_levels;
       auto gb = bottom_film(lang_pooled).view({B, 2 * cb, 1, 1, 1}).chunk(2, 1);
-      g = torch::relu(bottom(g) * (1 + gb[0]) + gb[1]) + g;
+      g = torch::relu(Conv3dForward(*bottom, g) * (1 + gb[0]) + gb[1]) + g;
       for (int l = c.refine_levels - 1; l >= 0; --l) {
         g = torch::relu(up_convs[size_t(l)]->as<torch::nn::ConvTranspose3d>()->forward(g)) + skips[size_t(l)];
       }
       h = g;
     }
-    out.translation = refine2(h).view({B, N});
+    out.translation = Conv3dForward(*refine2, h).view({B, N});
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
     local = h.view({B, R, N}).gather(2, voxel.view({B, 1, 1}).expand({B, R, 1})).squeeze(2);
   } else {

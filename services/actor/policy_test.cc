@@ -10,6 +10,7 @@
 
 #include "behact/v1/actor.grpc.pb.h"
 #include "services/actor/actor_service.h"
+#include "services/actor/model_internal.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
 #include "services/wire/wire.h"
@@ -113,6 +114,35 @@ TEST_F(PolicyTest, RefinementUNetPredictsAndRoundTrips) {
   ActorConfig odd = c;
   odd.refine_levels = 3;  // tiny grid not divisible by 8
   if (odd.grid_dims % 8 != 0) EXPECT_FALSE(odd.Validate().ok());
+}
+
+// Inference (no gradient) sends every 3-D convolution to oneDNN; training keeps LibTorch's own
+// choice. Both must compute the same network, at batch 1 (where LibTorch picks another kernel)
+// and at batch 2.
+TEST_F(PolicyTest, InferenceConvolutionsMatchTheTrainingPath) {
+  ActorConfig c = TinyConfig();
+  c.refine_channels = 4;
+  c.refine_levels = 2;
+  c.film = true;
+  ASSERT_TRUE(c.Validate().ok());
+  torch::manual_seed(7);
+  ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
+  net->eval();
+  for (int64_t B : {1, 2}) {
+    const int64_t N = int64_t(c.grid_dims) * c.grid_dims * c.grid_dims;
+    auto voxels = torch::rand({B, N, 10});
+    auto suction = torch::rand({B, 1});
+    auto text = torch::randint(0, 10, {B, c.text.tokens}, torch::kInt64);
+    NetOutput with_grad = net->forward(voxels, suction, text, torch::Tensor());
+    NetOutput no_grad;
+    {
+      torch::NoGradGuard guard;
+      no_grad = net->forward(voxels, suction, text, torch::Tensor());
+    }
+    EXPECT_TRUE(torch::allclose(with_grad.translation.detach(), no_grad.translation, 1e-4, 1e-5)) << "batch " << B;
+    EXPECT_TRUE(torch::allclose(with_grad.rotation.detach(), no_grad.rotation, 1e-4, 1e-5)) << "batch " << B;
+    EXPECT_TRUE(torch::equal(with_grad.translation.argmax(1), no_grad.translation.argmax(1))) << "batch " << B;
+  }
 }
 
 TEST_F(PolicyTest, UnknownWordsMapToUnkWhenConfigured) {
