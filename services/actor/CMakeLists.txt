@@ -43,7 +43,7 @@ add_executable(bench_actor bench_actor.cc)
 target_link_libraries(bench_actor PRIVATE behact_actor_service behact_wire behact_actor_proto gRPC::grpc++)
 
 # The voxelizer's hot loops, at -O3 (bench_voxelizer).
-set_source_files_properties(voxelizer.cc PROPERTIES COMPILE_OPTIONS "-O3")
+set_source_files_properties(voxelizer.cc PROPERTIES COMPILE_OPTIONS "-O3;-falign-functions=64;-falign-loops=64")
 
 # Developer tool: op-level profile of Predict at batch 1 and 16 (Chrome traces).
 add_executable(profile_actor profile_actor.cc)

@@ -9,6 +9,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -61,7 +63,10 @@ std::pair<double, double> InterleavedMedianMs(A&& a, B&& b, int reps) {
   return {ta[ta.size() / 2], tb[tb.size() / 2]};
 }
 
-int main() {
+int main(int argc, char** argv) {
+  // --loop-ours N: only our voxelizer on the 128x128 frame, N times (for a profiler).
+  long loop_ours = 0;
+  if (argc == 3 && std::string(argv[1]) == "--loop-ours") loop_ours = std::atol(argv[2]);
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
   if (!cell.ok()) {
     std::fprintf(stderr, "%s\n", cell.status().ToString().c_str());
@@ -107,6 +112,11 @@ int main() {
     };
     const PointView raw_view = view_of(*raw);
     SparseVoxels sparse;
+    if (loop_ours > 0) {
+      for (long k = 0; k < loop_ours; ++k) vox.Voxelize(raw_view, &sparse);
+      std::printf("%zu voxels\n", sparse.size());
+      return 0;
+    }
     size_t ours_voxels = 0;
     const int reps = wh[0] > 200 ? 31 : 201;
     const PointView cropped_view = view_of(*cloud);

@@ -172,7 +172,7 @@ torch::Tensor Conv3dForward(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
     return m.forward(x);
   }
   const auto& pad = c10::get<torch::ExpandingArray<3>>(m.options.padding());
-  return at::mkldnn_convolution(x.contiguous(), m.weight, m.bias.defined() ? c10::optional<at::Tensor>(m.bias) : c10::nullopt,
+  return at::mkldnn_convolution(x.contiguous(x.suggest_memory_format()), m.weight, m.bias.defined() ? c10::optional<at::Tensor>(m.bias) : c10::nullopt,
                                 *pad, *m.options.stride(), *m.options.dilation(), m.options.groups());
 }
 
@@ -317,8 +317,8 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   if (c.refine_channels > 0) {
     const int64_t R = c.refine_channels;
     auto h = torch::relu(mix(torch::cat({u, s0}, -1)));  // [B, T, p^3, R], patch order
-    // Patch order -> [B, R, X, Y, Z] for the 3x3x3 convolutions.
-    h = h.view({B, t, t, t, p, p, p, R}).permute({0, 7, 1, 4, 2, 5, 3, 6}).reshape({B, R, D, D, D});
+    // Patch order -> [B, R, X, Y, Z] for the 3x3x3 convolutions, stored channels-last (X, Y, Z, R).
+    h = h.view({B, t, t, t, p, p, p, R}).permute({0, 1, 4, 2, 5, 3, 6, 7}).reshape({B, D, D, D, R}).permute({0, 4, 1, 2, 3});
     h = torch::relu(Conv3dForward(*refine1, h));
     if (c.refine_levels > 0) {
       // U-Net: each level halves the grid; the instruction modulates the coarsest features.
@@ -336,9 +336,9 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
       }
       h = g;
     }
-    out.translation = Conv3dForward(*refine2, h).view({B, N});
+    out.translation = Conv3dForward(*refine2, h).reshape({B, N});
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
-    local = h.view({B, R, N}).gather(2, voxel.view({B, 1, 1}).expand({B, R, 1})).squeeze(2);
+    local = h.permute({0, 2, 3, 4, 1}).reshape({B, N, R}).gather(1, voxel.view({B, 1, 1}).expand({B, 1, R})).squeeze(1);
   } else {
     auto q = (trans_up(u) + trans_skip(s0)).view({B, t, t, t, p, p, p});  // [B, T, p^3] in patch order
     out.translation = q.permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});

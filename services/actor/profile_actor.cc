@@ -12,6 +12,7 @@
 #include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/torch.h>
 
+#include "services/actor/model_internal.h"
 #include "services/actor/policy.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
@@ -49,6 +50,32 @@ int main(int argc, char** argv) {
     for (int r = 0; r < reps; ++r) (*policy)->Predict(in);
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
     std::printf("batch %2d: %.1f ms per Predict (%.2f ms per item)\n", batch, ms, ms / batch);
+  }
+  {
+    // One training step's forward and backward at the preset's batch size, timed and traced.
+    const int64_t B = cfg->training.batch_size, N = int64_t(cfg->grid_dims) * cfg->grid_dims * cfg->grid_dims;
+    torch::manual_seed(1);
+    ActorNet net(*cfg, cfg->text.tokens, cfg->text.dim, /*vocab=*/16, /*bins=*/72);
+    auto voxels = torch::rand({B, N, 10});
+    auto suction = torch::rand({B, 1});
+    auto text = torch::randint(0, 16, {B, cfg->text.tokens}, torch::kInt64);
+    auto target = torch::randint(0, N, {B}, torch::kInt64);
+    auto step = [&] {
+      NetOutput o = net->forward(voxels, suction, text, target);
+      auto loss = torch::nn::functional::cross_entropy(o.translation, target) + o.rotation.mean() + o.suction.mean();
+      net->zero_grad();
+      loss.backward();
+    };
+    if (std::getenv("PROFILE_NO_MKLDNN") != nullptr) at::globalContext().setUserEnabledMkldnn(false);
+    step();
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int r = 0; r < reps; ++r) step();
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
+    std::printf("training step (forward + backward), batch %lld: %.1f ms\n", static_cast<long long>(B), ms);
+    if (std::getenv("PROFILE_TRACE") != nullptr) {
+      torch::autograd::profiler::RecordProfile guard(out + "/trace_train.json");
+      for (int r = 0; r < reps; ++r) step();
+    }
   }
   if (std::getenv("PROFILE_TRACE") == nullptr) return 0;
   for (int batch : {1, 16}) {
