@@ -43,7 +43,6 @@ bool GetU64(const std::string& s, size_t* pos, uint64_t* v) {
   return true;
 }
 
-
 }  // namespace
 
 // ---------------------------------------------------------------- text encoders
@@ -172,8 +171,9 @@ torch::Tensor Conv3dForward(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
     return m.forward(x);
   }
   const auto& pad = c10::get<torch::ExpandingArray<3>>(m.options.padding());
-  return at::mkldnn_convolution(x.contiguous(x.suggest_memory_format()), m.weight, m.bias.defined() ? c10::optional<at::Tensor>(m.bias) : c10::nullopt,
-                                *pad, *m.options.stride(), *m.options.dilation(), m.options.groups());
+  const c10::optional<at::Tensor> bias = m.bias.defined() ? c10::optional<at::Tensor>(m.bias) : c10::nullopt;
+  return at::mkldnn_convolution(x.contiguous(x.suggest_memory_format()), m.weight, bias, *pad, *m.options.stride(),
+                                *m.options.dilation(), m.options.groups());
 }
 
 }  // namespace
@@ -318,7 +318,10 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     const int64_t R = c.refine_channels;
     auto h = torch::relu(mix(torch::cat({u, s0}, -1)));  // [B, T, p^3, R], patch order
     // Patch order -> [B, R, X, Y, Z] for the 3x3x3 convolutions, stored channels-last (X, Y, Z, R).
-    h = h.view({B, t, t, t, p, p, p, R}).permute({0, 1, 4, 2, 5, 3, 6, 7}).reshape({B, D, D, D, R}).permute({0, 4, 1, 2, 3});
+    h = h.view({B, t, t, t, p, p, p, R})
+            .permute({0, 1, 4, 2, 5, 3, 6, 7})
+            .reshape({B, D, D, D, R})
+            .permute({0, 4, 1, 2, 3});
     h = torch::relu(Conv3dForward(*refine1, h));
     if (c.refine_levels > 0) {
       // U-Net: each level halves the grid; the instruction modulates the coarsest features.
@@ -338,7 +341,10 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     }
     out.translation = Conv3dForward(*refine2, h).reshape({B, N});
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
-    local = h.permute({0, 2, 3, 4, 1}).reshape({B, N, R}).gather(1, voxel.view({B, 1, 1}).expand({B, 1, R})).squeeze(1);
+    local = h.permute({0, 2, 3, 4, 1})  // channels-last: a view
+                .reshape({B, N, R})
+                .gather(1, voxel.view({B, 1, 1}).expand({B, 1, R}))
+                .squeeze(1);
   } else {
     auto q = (trans_up(u) + trans_skip(s0)).view({B, t, t, t, p, p, p});  // [B, T, p^3] in patch order
     out.translation = q.permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
