@@ -45,6 +45,6 @@ target_link_libraries(bench_actor PRIVATE behact_actor_service behact_wire behac
 # The voxelizer's hot loops, at -O3 (bench_voxelizer).
 set_source_files_properties(voxelizer.cc PROPERTIES COMPILE_OPTIONS "-O3;-falign-functions=64;-falign-loops=64")
 
-# Developer tool: op-level profile of Predict at batch 1 and 16 (Chrome traces).
+# Developer tool: Predict by batch size and one training step, optionally as profiler traces.
 add_executable(profile_actor profile_actor.cc)
 target_link_libraries(profile_actor PRIVATE behact_actor behact_torch)

@@ -1,7 +1,14 @@
-// profile_actor (developer tool): the cpu preset's Predict at batch 1 and batch 16 under the
-// LibTorch profiler; writes one Chrome trace per batch size (chrome://tracing, or aggregate the
-// "dur" of each op name) so that batched and unbatched costs can be compared op by op.
-// Usage: profile_actor [--preset configs/actor_cpu.json] [--out DIR] [--threads N] [--reps N]
+// profile_actor (developer tool): where the actor's time goes, by batch size and op.
+//  1. Predict at batch 1, 2, 3, 4, 6, 8 and 16 (random weights, a synthetic 128x128 frame): time per
+//     call and per item.
+//  2. One training step (forward, loss, backward) of the network at the preset's batch size.
+//  With --trace DIR, both are also run under the LibTorch profiler and written as Chrome traces
+//  (DIR/trace_b1.json, trace_b16.json, trace_train.json; open in chrome://tracing, or sum each op
+//  name's "dur"). The profiler inflates some kernels (LibTorch's native convolution most), so
+//  compare traces with each other, and take times from the untraced lines.
+//  --no-onednn turns oneDNN off for the whole process (LibTorch's native kernels), for comparison.
+// Usage: profile_actor [--preset configs/actor_cpu.json] [--threads N] [--reps N] [--trace DIR]
+//                      [--no-onednn]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -20,14 +27,39 @@
 using namespace behact;
 using namespace behact::actor;
 
+namespace {
+
+template <typename F>
+double MeanMs(F&& f, int reps) {
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int r = 0; r < reps; ++r) f();
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
+}
+
+template <typename F>
+void Trace(const std::string& path, F&& f, int reps) {
+  torch::autograd::profiler::RecordProfile guard(path);
+  for (int r = 0; r < reps; ++r) f();
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
-  std::string preset = "configs/actor_cpu.json", out = ".";
+  std::string preset = "configs/actor_cpu.json", trace_dir;
   int threads = 1, reps = 5;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--preset")) preset = argv[i + 1];
-    else if (!std::strcmp(argv[i], "--out")) out = argv[i + 1];
-    else if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--reps")) reps = std::atoi(argv[i + 1]);
+  bool onednn = true;
+  for (int i = 1; i < argc; ++i) {
+    const bool has_value = i + 1 < argc;
+    if (!std::strcmp(argv[i], "--preset") && has_value) preset = argv[++i];
+    else if (!std::strcmp(argv[i], "--threads") && has_value) threads = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--reps") && has_value) reps = std::max(1, std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--trace") && has_value) trace_dir = argv[++i];
+    else if (!std::strcmp(argv[i], "--no-onednn")) onednn = false;
+    else {
+      std::fprintf(stderr,
+                   "usage: profile_actor [--preset PATH] [--threads N] [--reps N] [--trace DIR] [--no-onednn]\n");
+      return 2;
+    }
   }
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
   auto cfg = LoadActorConfig(ResolveProjectPath(preset));
@@ -36,60 +68,43 @@ int main(int argc, char** argv) {
     return 1;
   }
   Policy::SetThreads(threads);
+  if (!onednn) at::globalContext().setUserEnabledMkldnn(false);
   auto policy = Policy::Create(*cfg, *cell, {"get red box", "get green box", "get blue box"}, 1);
   if (!policy.ok()) {
     std::fprintf(stderr, "profile_actor: %s\n", policy.status().ToString().c_str());
     return 1;
   }
+  std::printf("preset %s, %d thread(s), oneDNN %s, %d reps\n", cfg->name.c_str(), threads, onednn ? "on" : "off", reps);
+
   std::vector<Eigen::Vector3d> tops;
   const Observation obs = RenderSyntheticScene(*cell, SyntheticOptions{}, 9, &tops);
   for (int batch : {1, 2, 3, 4, 6, 8, 16}) {
-    std::vector<PredictInput> in(static_cast<size_t>(batch), PredictInput{&obs, "get red box"});
-    (*policy)->Predict(in);
-    const auto t0 = std::chrono::steady_clock::now();
-    for (int r = 0; r < reps; ++r) (*policy)->Predict(in);
-    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
-    std::printf("batch %2d: %.1f ms per Predict (%.2f ms per item)\n", batch, ms, ms / batch);
-  }
-  {
-    // One training step's forward and backward at the preset's batch size, timed and traced.
-    const int64_t B = cfg->training.batch_size, N = int64_t(cfg->grid_dims) * cfg->grid_dims * cfg->grid_dims;
-    torch::manual_seed(1);
-    ActorNet net(*cfg, cfg->text.tokens, cfg->text.dim, /*vocab=*/16, /*bins=*/72);
-    auto voxels = torch::rand({B, N, 10});
-    auto suction = torch::rand({B, 1});
-    auto text = torch::randint(0, 16, {B, cfg->text.tokens}, torch::kInt64);
-    auto target = torch::randint(0, N, {B}, torch::kInt64);
-    auto step = [&] {
-      NetOutput o = net->forward(voxels, suction, text, target);
-      auto loss = torch::nn::functional::cross_entropy(o.translation, target) + o.rotation.mean() + o.suction.mean();
-      net->zero_grad();
-      loss.backward();
-    };
-    if (std::getenv("PROFILE_NO_MKLDNN") != nullptr) at::globalContext().setUserEnabledMkldnn(false);
-    step();
-    const auto t0 = std::chrono::steady_clock::now();
-    for (int r = 0; r < reps; ++r) step();
-    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
-    std::printf("training step (forward + backward), batch %lld: %.1f ms\n", static_cast<long long>(B), ms);
-    if (std::getenv("PROFILE_TRACE") != nullptr) {
-      torch::autograd::profiler::RecordProfile guard(out + "/trace_train.json");
-      for (int r = 0; r < reps; ++r) step();
+    const std::vector<PredictInput> in(static_cast<size_t>(batch), PredictInput{&obs, "get red box"});
+    const auto predict = [&] { (*policy)->Predict(in); };
+    predict();  // warm-up
+    const double ms = MeanMs(predict, reps);
+    std::printf("predict batch %2d: %.1f ms per call, %.2f ms per item\n", batch, ms, ms / batch);
+    if (!trace_dir.empty() && (batch == 1 || batch == 16)) {
+      Trace(trace_dir + "/trace_b" + std::to_string(batch) + ".json", predict, reps);
     }
   }
-  if (std::getenv("PROFILE_TRACE") == nullptr) return 0;
-  for (int batch : {1, 16}) {
-    std::vector<PredictInput> in(static_cast<size_t>(batch), PredictInput{&obs, "get red box"});
-    (*policy)->Predict(in);  // warm-up
-    const auto t0 = std::chrono::steady_clock::now();
-    for (int r = 0; r < reps; ++r) (*policy)->Predict(in);
-    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
-    std::printf("batch %d: %.1f ms per Predict untraced (%.2f ms per item)\n", batch, ms, ms / batch);
-    {
-      torch::autograd::profiler::RecordProfile guard(out + "/trace_b" + std::to_string(batch) + ".json");
-      for (int r = 0; r < reps; ++r) (*policy)->Predict(in);
-    }
-    std::printf("batch %d: %d reps traced\n", batch, reps);
-  }
+
+  const int64_t B = cfg->training.batch_size, N = int64_t(cfg->grid_dims) * cfg->grid_dims * cfg->grid_dims;
+  torch::manual_seed(1);
+  ActorNet net(*cfg, cfg->text.tokens, cfg->text.dim, /*vocab=*/16, /*bins=*/72);
+  const auto voxels = torch::rand({B, N, 10});
+  const auto suction = torch::rand({B, 1});
+  const auto text = torch::randint(0, 16, {B, cfg->text.tokens}, torch::kInt64);
+  const auto target = torch::randint(0, N, {B}, torch::kInt64);
+  const auto step = [&] {
+    NetOutput o = net->forward(voxels, suction, text, target);
+    auto loss = torch::nn::functional::cross_entropy(o.translation, target) + o.rotation.mean() + o.suction.mean();
+    net->zero_grad();
+    loss.backward();
+  };
+  step();  // warm-up
+  std::printf("training step (forward + backward), batch %lld: %.1f ms\n", static_cast<long long>(B),
+              MeanMs(step, reps));
+  if (!trace_dir.empty()) Trace(trace_dir + "/trace_train.json", step, reps);
   return 0;
 }
