@@ -37,6 +37,15 @@ ActorConfig TinyConfig() {
   return c;
 }
 
+// TinyConfig with FiLM and a 2-level refinement U-Net, as the shipped cpu preset has.
+ActorConfig TinyUNetConfig() {
+  ActorConfig c = TinyConfig();
+  c.refine_channels = 4;
+  c.refine_levels = 2;
+  c.film = true;
+  return c;
+}
+
 ActorConfig TinyC2farmConfig() {
   ActorConfig c = TinyConfig();
   c.name = "tiny_c2farm";
@@ -93,10 +102,7 @@ TEST_F(PolicyTest, PredictsOnTheCellGridAndFailsBadItemsAlone) {
 }
 
 TEST_F(PolicyTest, RefinementUNetPredictsAndRoundTrips) {
-  ActorConfig c = TinyConfig();
-  c.refine_channels = 4;
-  c.refine_levels = 2;
-  c.film = true;
+  const ActorConfig c = TinyUNetConfig();
   ASSERT_TRUE(c.Validate().ok());
   auto p = Make(c);
   ASSERT_TRUE(p);
@@ -120,10 +126,7 @@ TEST_F(PolicyTest, RefinementUNetPredictsAndRoundTrips) {
 // choice. Both must compute the same network, at batch 1 (where LibTorch picks another kernel)
 // and at batch 2.
 TEST_F(PolicyTest, InferenceConvolutionsMatchTheTrainingPath) {
-  ActorConfig c = TinyConfig();
-  c.refine_channels = 4;
-  c.refine_levels = 2;
-  c.film = true;
+  const ActorConfig c = TinyUNetConfig();
   ASSERT_TRUE(c.Validate().ok());
   torch::manual_seed(7);
   ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
