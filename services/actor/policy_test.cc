@@ -118,8 +118,9 @@ TEST_F(PolicyTest, RefinementUNetPredictsAndRoundTrips) {
   ASSERT_TRUE(r2[0].ok());
   EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
   ActorConfig odd = c;
-  odd.refine_levels = 3;  // tiny grid not divisible by 8
-  if (odd.grid_dims % 8 != 0) EXPECT_FALSE(odd.Validate().ok());
+  odd.refine_levels = 3;  // three halvings need a grid divisible by 8; the tiny grid (20) is not
+  ASSERT_NE(odd.grid_dims % 8, 0);
+  EXPECT_FALSE(odd.Validate().ok());
 }
 
 // Inference (no gradient) sends every 3-D convolution to oneDNN; training keeps LibTorch's own
