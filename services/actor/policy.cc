@@ -341,7 +341,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     }
     out.translation = Conv3dForward(*refine2, h).reshape({B, N});
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
-    local = h.permute({0, 2, 3, 4, 1})  // channels-last: a view
+    local = h.permute({0, 2, 3, 4, 1})  // (X, Y, Z, R): a view when h is channels-last
                 .reshape({B, N, R})
                 .gather(1, voxel.view({B, 1, 1}).expand({B, 1, R}))
                 .squeeze(1);
