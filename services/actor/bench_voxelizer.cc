@@ -6,6 +6,8 @@
 // alone on the uncropped cloud.
 // Ours and CropBox+VoxelGrid are timed in alternating blocks (the same load for both).
 // Last line: voxelizer_speedup_vs_pcl=<the smaller of the two frame sizes' ratios vs CropBox+VoxelGrid>.
+// Usage: bench_voxelizer, or bench_voxelizer --loop-ours N: only our voxelizer on the 128x128 cloud,
+// N times, for a profiler or a `time` comparison of two builds.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -67,6 +69,10 @@ int main(int argc, char** argv) {
   // --loop-ours N: only our voxelizer on the 128x128 frame, N times (for a profiler).
   long loop_ours = 0;
   if (argc == 3 && std::string(argv[1]) == "--loop-ours") loop_ours = std::atol(argv[2]);
+  if (argc != 1 && loop_ours <= 0) {
+    std::fprintf(stderr, "usage: bench_voxelizer [--loop-ours N]\n");
+    return 2;
+  }
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
   if (!cell.ok()) {
     std::fprintf(stderr, "%s\n", cell.status().ToString().c_str());
