@@ -42,7 +42,8 @@ behact_test(actor_train_test
 add_executable(bench_actor bench_actor.cc)
 target_link_libraries(bench_actor PRIVATE behact_actor_service behact_wire behact_actor_proto gRPC::grpc++)
 
-# The voxelizer's hot loops, at -O3 (bench_voxelizer).
+# The voxelizer's hot loops at -O3, loops aligned so that their speed does not depend on where the
+# linker puts them (bench_voxelizer; services/actor/README.md).
 set_source_files_properties(voxelizer.cc PROPERTIES COMPILE_OPTIONS "-O3;-falign-functions=64;-falign-loops=64")
 
 # Developer tool: Predict by batch size and one training step, optionally as profiler traces.

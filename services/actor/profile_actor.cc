@@ -9,6 +9,7 @@
 //  --no-onednn turns oneDNN off for the whole process (LibTorch's native kernels), for comparison.
 // Usage: profile_actor [--preset configs/actor_cpu.json] [--threads N] [--reps N] [--trace DIR]
 //                      [--no-onednn]
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
