@@ -206,7 +206,8 @@ class StackE2E : public ::testing::Test {
     ASSERT_TRUE(WaitReady(std::chrono::seconds(120))) << "not ready after the restart:\n" << stack_->Log();
   }
   /// SIGKILLs `pid_to_kill` (0: nothing to kill, it is dead already), then waits (bounded) for
-  /// job `id` to end; `took_ms` is the time from the kill to the terminal state.
+  /// job `id` to end; `took_ms` is the time from the kill (or, with 0, from this call, just after
+  /// the job was submitted) to the terminal state.
   json KillAndAwaitEnd(pid_t pid_to_kill, const std::string& id, std::chrono::seconds limit, double* took_ms) {
     if (pid_to_kill > 0) kill(pid_to_kill, SIGKILL);
     const auto killed_at = Clock::now();
