@@ -57,3 +57,6 @@ behact_benchmark(bench_gateway
 # `behact report` (Table I and Fig. 3 from `behact eval` CSVs; linked into the `behact` tool).
 add_library(behact_report_cli report_cli.cc)
 target_link_libraries(behact_report_cli PUBLIC behact_common PRIVATE ${OpenCV_LIBS})
+behact_test(gateway_report_cli_test
+  SOURCES report_cli_test.cc
+  LIBS behact_report_cli ${OpenCV_LIBS})

@@ -25,9 +25,11 @@ DIR/table1.md, DIR/table1.csv and DIR/table1.png.
 
   --dir DIR              folder with the episode CSVs (required)
   --policies LIST        comma-separated, in column order (default behact,peract,c2farm; missing ones skipped)
-  --curve FILE           also chart a success-versus-steps CSV (step,success[,episodes]) ...
+  --curve FILE           also chart a success CSV: x first (e.g. step), then one or more success
+                         columns in [0, 1] (columns named episodes or *_episodes are counts) ...
   --curve-out FILE       ... into this PNG (default DIR/fig3_put_in_curve.png)
   --curve-title TEXT     the chart's title
+  --curve-xlabel TEXT    the x axis label (default "training steps")
   --help                 this text
 )";
 
@@ -225,41 +227,69 @@ bool WriteChart(const fs::path& path, const std::vector<PolicyResult>& rs) {
   return cv::imwrite(path.string(), img);
 }
 
-/// Fig. 3: success rate against training steps.
-bool WriteCurve(const fs::path& csv, const fs::path& png, const std::string& title, std::string* error) {
+/// Fig. 3 (success rate against training steps) and the data-size chart: a CSV whose first
+/// column is x and whose other columns are success series (a column named `episodes` or ending
+/// in `_episodes` is a count, not a series). One line per series, with a legend when several.
+bool WriteCurve(const fs::path& csv, const fs::path& png, const std::string& title, const std::string& x_label,
+                std::string* error) {
   std::ifstream in(csv);
   if (!in) return *error = "cannot read " + csv.string(), false;
-  std::vector<std::string> row;
-  std::vector<std::pair<double, double>> pts;
-  ReadRecord(in, &row);  // header
+  std::vector<std::string> header, row;
+  if (!ReadRecord(in, &header) || header.size() < 2) return *error = csv.string() + ": no header with two columns", false;
+  const auto is_count = [](const std::string& name) {
+    return name == "episodes" || (name.size() > 9 && name.compare(name.size() - 9, 9, "_episodes") == 0);
+  };
+  std::vector<size_t> columns;
+  for (size_t c = 1; c < header.size(); ++c)
+    if (!is_count(header[c])) columns.push_back(c);
+  if (columns.empty()) return *error = csv.string() + ": no success column", false;
+  std::vector<std::vector<std::pair<double, double>>> series(columns.size());
+  double xmax = 1.0;
+  size_t points = 0;
   while (ReadRecord(in, &row)) {
-    if (row.size() < 2 || row[0].empty()) continue;
-    try {
-      pts.emplace_back(std::stod(row[0]), std::stod(row[1]));
-    } catch (const std::exception&) {
-      return *error = csv.string() + ": bad number in '" + row[0] + "," + row[1] + "'", false;
+    if (row.empty() || row[0].empty()) continue;
+    for (size_t k = 0; k < columns.size(); ++k) {
+      const size_t c = columns[k];
+      if (c >= row.size() || row[c].empty()) continue;  // this series has no value at this x
+      try {
+        const double x = std::stod(row[0]), y = std::stod(row[c]);
+        if (!(y >= 0.0 && y <= 1.0)) return *error = csv.string() + ": success '" + row[c] + "' is outside [0, 1]", false;
+        series[k].emplace_back(x, y);
+        xmax = std::max(xmax, x);
+        ++points;
+      } catch (const std::exception&) {
+        return *error = csv.string() + ": bad number in '" + row[0] + "," + row[c] + "'", false;
+      }
     }
   }
-  if (pts.empty()) return *error = csv.string() + ": no points", false;
-  std::sort(pts.begin(), pts.end());
+  if (points == 0) return *error = csv.string() + ": no points", false;
   const int W = 640, H = 400, l = 60, r = 20, t = 40, b = 50;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
-  const double xmax = std::max(1.0, pts.back().first);
   auto X = [&](double s) { return l + int((W - l - r) * s / xmax); };
   auto Y = [&](double v) { return H - b - int((H - t - b) * v); };
   for (int g = 0; g <= 4; ++g) {
     cv::line(img, {l, Y(g / 4.0)}, {W - r, Y(g / 4.0)}, cv::Scalar(225, 225, 225), 1);
     Text(img, std::to_string(25 * g) + "%", {8, Y(g / 4.0) + 4}, 0.4);
   }
-  for (size_t i = 1; i < pts.size(); ++i)
-    cv::line(img, {X(pts[i - 1].first), Y(pts[i - 1].second)}, {X(pts[i].first), Y(pts[i].second)},
-             kColours[0], 2, cv::LINE_AA);
-  for (auto& p : pts) {
-    cv::circle(img, {X(p.first), Y(p.second)}, 4, kColours[0], cv::FILLED);
-    Text(img, std::to_string(int(p.first)), {X(p.first) - 14, H - b + 18}, 0.38);
+  for (size_t k = 0; k < series.size(); ++k) {
+    auto& pts = series[k];
+    std::sort(pts.begin(), pts.end());
+    const cv::Scalar colour = kColours[k % 4];
+    for (size_t i = 1; i < pts.size(); ++i)
+      cv::line(img, {X(pts[i - 1].first), Y(pts[i - 1].second)}, {X(pts[i].first), Y(pts[i].second)}, colour, 2,
+               cv::LINE_AA);
+    for (auto& p : pts) {
+      cv::circle(img, {X(p.first), Y(p.second)}, 4, colour, cv::FILLED);
+      Text(img, std::to_string(int(p.first)), {X(p.first) - 14, H - b + 18}, 0.38);
+    }
+    if (series.size() > 1) {
+      const int ly = t + 8 + 18 * int(k);
+      cv::rectangle(img, {W - r - 150, ly - 9}, {W - r - 138, ly + 1}, colour, cv::FILLED);
+      Text(img, header[columns[k]], {W - r - 132, ly}, 0.4);
+    }
   }
   cv::line(img, {l, H - b}, {W - r, H - b}, cv::Scalar(0, 0, 0), 1);
-  Text(img, "training steps", {W / 2 - 50, H - 12}, 0.45);
+  Text(img, x_label, {W / 2 - 4 * int(x_label.size()), H - 12}, 0.45);
   Text(img, title, {l, 24}, 0.5);
   return cv::imwrite(png.string(), img) || (*error = "cannot write " + png.string(), false);
 }
@@ -276,6 +306,7 @@ std::vector<std::string> Split(const std::string& s) {
 
 int ReportMain(int argc, char** argv) {
   std::string dir, curve, curve_out, curve_title = "Put in: success vs training steps (BehAct)";
+  std::string curve_xlabel = "training steps";
   std::vector<std::string> policies = {"behact", "peract", "c2farm"};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -290,12 +321,14 @@ int ReportMain(int argc, char** argv) {
     if (a == "--help" || a == "-h") {
       std::fputs(kUsage, stdout);
       return 0;
-    } else if (a == "--dir" || a == "--policies" || a == "--curve" || a == "--curve-out" || a == "--curve-title") {
+    } else if (a == "--dir" || a == "--policies" || a == "--curve" || a == "--curve-out" || a == "--curve-title" ||
+               a == "--curve-xlabel") {
       if (!(v = value())) return 2;
       if (a == "--dir") dir = v;
       else if (a == "--policies") policies = Split(v);
       else if (a == "--curve") curve = v;
       else if (a == "--curve-out") curve_out = v;
+      else if (a == "--curve-xlabel") curve_xlabel = v;
       else curve_title = v;
     } else {
       std::fprintf(stderr, "behact report: unknown flag '%s'\n%s", a.c_str(), kUsage);
@@ -336,7 +369,7 @@ int ReportMain(int argc, char** argv) {
   if (!curve.empty()) {
     if (curve_out.empty()) curve_out = (fs::path(dir) / "fig3_put_in_curve.png").string();
     std::string err;
-    if (!WriteCurve(curve, curve_out, curve_title, &err)) {
+    if (!WriteCurve(curve, curve_out, curve_title, curve_xlabel, &err)) {
       std::fprintf(stderr, "behact report: %s\n", err.c_str());
       return 1;
     }

@@ -4,6 +4,7 @@
 //  (b) OMPL (RRTConnect) planning time for table-top motions between random reachable
 //      top-down tool poses in the workspace.
 // Usage: bench_bridge [--round-trips N] [--plans N]; the last lines are the figures.
+#include <dirent.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -14,6 +15,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <random>
 #include <string>
 #include <thread>
@@ -45,6 +47,25 @@ double Percentile(std::vector<double> v, double p) {
   return v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
 }
 
+// Times the threads of process `pid` were put on a CPU so far (the sum over /proc/PID/task/*/schedstat
+// of the third field: run periods), or -1 when unreadable. The difference over a phase, per round
+// trip, counts the context switches the round trip costs that process.
+long long RunPeriods(pid_t pid) {
+  const std::string dir = "/proc/" + std::to_string(pid) + "/task";
+  std::unique_ptr<DIR, int (*)(DIR*)> d(opendir(dir.c_str()), closedir);
+  if (!d) return -1;
+  long long total = 0;
+  while (const dirent* e = readdir(d.get())) {
+    if (e->d_name[0] == '.') continue;
+    FILE* f = std::fopen((dir + "/" + e->d_name + "/schedstat").c_str(), "r");
+    if (!f) continue;
+    unsigned long long on_cpu_ns = 0, wait_ns = 0, periods = 0;
+    if (std::fscanf(f, "%llu %llu %llu", &on_cpu_ns, &wait_ns, &periods) == 3) total += static_cast<long long>(periods);
+    std::fclose(f);
+  }
+  return total;
+}
+
 std::vector<std::string> JointNames() {
   return {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
           "wrist_3_joint"};
@@ -69,8 +90,10 @@ int EchoArmMain(uint32_t domain) {
   return 0;
 }
 
-// Median of the per-second "50%" figures of `ddsperf ping`, microseconds (0 on failure).
-double DdsperfMedianUs(uint32_t domain, int seconds) {
+// Median of the per-second "50%" figures of `ddsperf ping`, microseconds (0 on failure). Also the
+// ping process's context switches per round trip, from its per-second "vcsw:V ivcsw:I" and "cnt N"
+// figures (-1 when it prints none).
+double DdsperfMedianUs(uint32_t domain, int seconds, double* ping_switches_per_rt) {
   const std::string uri = dds::LoopbackConfigXml();
   const std::string d = std::to_string(domain), s = std::to_string(seconds);
   const std::string cmd = "command -v ddsperf >/dev/null || exit 3; export CYCLONEDDS_URI='" + uri +
@@ -79,14 +102,21 @@ double DdsperfMedianUs(uint32_t domain, int seconds) {
   FILE* p = popen(cmd.c_str(), "r");
   if (!p) return 0.0;
   std::vector<double> medians;
+  double samples = 0, switches = 0;
   char line[1024];
   while (std::fgets(line, sizeof(line), p)) {
+    if (const char* c = std::strstr(line, " cnt ")) samples += std::atof(c + 5);
+    if (const char* v = std::strstr(line, " vcsw:")) {
+      switches += std::atof(v + 6);
+      if (const char* iv = std::strstr(line, " ivcsw:")) switches += std::atof(iv + 7);
+    }
     const char* m = std::strstr(line, " 50% ");
     if (!m) continue;
     const double us = std::atof(m + 5);
     if (us > 0) medians.push_back(us);
   }
   pclose(p);
+  *ping_switches_per_rt = samples > 0 && switches > 0 ? switches / samples : -1.0;
   return Median(medians);
 }
 
@@ -95,6 +125,10 @@ struct RoundTrip {
   // sleeping_us: wait_spin_us = 0 (always sleeps on the condition variable);
   // yield_us: the default spin with sched_yield between polls.
   std::vector<double> default_us, sleeping_us, yield_us, trajectory_us, ddsperf_us, listener_us, write_us;
+  // Context switches per round trip, per waiting mode (default, sleeping, yielding), summed over
+  // the rounds: the bridge process's threads and the echo arm's; and ddsperf ping's per round.
+  long long bridge_periods[3] = {0, 0, 0}, arm_periods[3] = {0, 0, 0}, trips[3] = {0, 0, 0};
+  std::vector<double> ddsperf_switches;
 };
 
 // One command -> state round trip: a suction toggle answered by the echo arm.
@@ -172,8 +206,11 @@ StatusOr<RoundTrip> RoundTrips(uint32_t domain, int n, int rounds, int ddsperf_s
     const int per_round = std::max(1, n / rounds);
     const DdsArmClientOptions defaults;
     for (int r = 0; r < rounds; ++r) {
-      rt.ddsperf_us.push_back(DdsperfMedianUs(domain + 1, ddsperf_s));
+      double ddsperf_switches = -1;
+      rt.ddsperf_us.push_back(DdsperfMedianUs(domain + 1, ddsperf_s, &ddsperf_switches));
+      if (ddsperf_switches > 0) rt.ddsperf_switches.push_back(ddsperf_switches);
       for (int mode = 0; mode < 3; ++mode) {
+        const long long bridge0 = RunPeriods(getpid()), arm0 = RunPeriods(child);
         std::vector<double>* out = &rt.default_us;
         if (mode == 0) arm.set_wait_spin_us(defaults.wait_spin_us, defaults.wait_spin_yields);
         if (mode == 1) arm.set_wait_spin_us(0), out = &rt.sleeping_us;
@@ -190,6 +227,13 @@ StatusOr<RoundTrip> RoundTrips(uint32_t domain, int n, int rounds, int ddsperf_s
               rt.trajectory_us.push_back(us);
             }
           }
+        }
+        const long long bridge1 = RunPeriods(getpid()), arm1 = RunPeriods(child);
+        if (bridge0 >= 0 && bridge1 >= 0 && arm0 >= 0 && arm1 >= 0) {
+          rt.bridge_periods[mode] += bridge1 - bridge0;
+          rt.arm_periods[mode] += arm1 - arm0;
+          // Mode 0 also sends a trajectory every 10th round trip.
+          rt.trips[mode] += per_round + (mode == 0 ? (per_round + 9) / 10 : 0);
         }
       }
       arm.set_wait_spin_us(defaults.wait_spin_us, defaults.wait_spin_yields);
@@ -329,6 +373,17 @@ int main(int argc, char** argv) {
   std::printf("of which the command's write call: median %.1f us\n", Median(rt->write_us));
   std::printf("of which command -> state arrival in the client's DDS listener: median %.1f us\n",
               Median(rt->listener_us));
+  if (rt->trips[0] > 0) {
+    const char* names[3] = {"as configured", "sleeping", "yielding"};
+    std::printf("context switches per round trip (run periods from /proc schedstat), bridge process + echo arm:");
+    for (int m = 0; m < 3; ++m) {
+      std::printf(" %s %.2f + %.2f%s", names[m], double(rt->bridge_periods[m]) / double(rt->trips[m]),
+                  double(rt->arm_periods[m]) / double(rt->trips[m]), m < 2 ? ";" : "");
+    }
+    std::printf("; ddsperf ping process (its vcsw + ivcsw per sample):");
+    for (double d : rt->ddsperf_switches) std::printf(" %.2f", d);
+    std::printf("\n");
+  }
   std::printf("ddsperf ping/pong (12-byte samples, %d s per round) per-round medians:", ddsperf_s);
   for (double d : rt->ddsperf_us) std::printf(" %.1f", d);
   std::printf(" us\n");
