@@ -3,7 +3,8 @@
 //      answered by an echoing fake arm in another process) vs `ddsperf ping`/`pong`;
 //  (b) OMPL (RRTConnect) planning time for table-top motions between random reachable
 //      top-down tool poses in the workspace.
-// Usage: bench_bridge [--round-trips N] [--plans N]; the last lines are the figures.
+// Usage: bench_bridge [--round-trips N] [--plans N] [--ddsperf-s S]; the last lines are the figures.
+// Also printed: context switches per round trip (bridge process, echo arm, ddsperf ping).
 #include <dirent.h>
 #include <signal.h>
 #include <sys/prctl.h>
