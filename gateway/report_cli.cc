@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -244,25 +245,32 @@ bool WriteCurve(const fs::path& csv, const fs::path& png, const std::string& tit
     if (!is_count(header[c])) columns.push_back(c);
   if (columns.empty()) return *error = csv.string() + ": no success column", false;
   std::vector<std::vector<std::pair<double, double>>> series(columns.size());
-  double xmax = 1.0;
-  size_t points = 0;
+  std::set<double> xs;  // the x values that carry at least one point, labelled once each
+  const auto number = [&](const std::string& text, double* out) {
+    try {
+      size_t used = 0;
+      *out = std::stod(text, &used);
+      return used == text.size();
+    } catch (const std::exception&) {
+      return false;
+    }
+  };
   while (ReadRecord(in, &row)) {
     if (row.empty() || row[0].empty()) continue;
+    double x;
+    if (!number(row[0], &x)) return *error = csv.string() + ": bad number '" + row[0] + "'", false;
     for (size_t k = 0; k < columns.size(); ++k) {
       const size_t c = columns[k];
       if (c >= row.size() || row[c].empty()) continue;  // this series has no value at this x
-      try {
-        const double x = std::stod(row[0]), y = std::stod(row[c]);
-        if (!(y >= 0.0 && y <= 1.0)) return *error = csv.string() + ": success '" + row[c] + "' is outside [0, 1]", false;
-        series[k].emplace_back(x, y);
-        xmax = std::max(xmax, x);
-        ++points;
-      } catch (const std::exception&) {
-        return *error = csv.string() + ": bad number in '" + row[0] + "," + row[c] + "'", false;
-      }
+      double y;
+      if (!number(row[c], &y)) return *error = csv.string() + ": bad number '" + row[c] + "'", false;
+      if (!(y >= 0.0 && y <= 1.0)) return *error = csv.string() + ": success '" + row[c] + "' is outside [0, 1]", false;
+      series[k].emplace_back(x, y);
+      xs.insert(x);
     }
   }
-  if (points == 0) return *error = csv.string() + ": no points", false;
+  if (xs.empty()) return *error = csv.string() + ": no points", false;
+  const double xmax = std::max(1.0, *xs.rbegin());
   const int W = 640, H = 400, l = 60, r = 20, t = 40, b = 50;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
   auto X = [&](double s) { return l + int((W - l - r) * s / xmax); };
@@ -278,16 +286,14 @@ bool WriteCurve(const fs::path& csv, const fs::path& png, const std::string& tit
     for (size_t i = 1; i < pts.size(); ++i)
       cv::line(img, {X(pts[i - 1].first), Y(pts[i - 1].second)}, {X(pts[i].first), Y(pts[i].second)}, colour, 2,
                cv::LINE_AA);
-    for (auto& p : pts) {
-      cv::circle(img, {X(p.first), Y(p.second)}, 4, colour, cv::FILLED);
-      Text(img, std::to_string(int(p.first)), {X(p.first) - 14, H - b + 18}, 0.38);
-    }
+    for (auto& p : pts) cv::circle(img, {X(p.first), Y(p.second)}, 4, colour, cv::FILLED);
     if (series.size() > 1) {
       const int ly = t + 8 + 18 * int(k);
       cv::rectangle(img, {W - r - 150, ly - 9}, {W - r - 138, ly + 1}, colour, cv::FILLED);
       Text(img, header[columns[k]], {W - r - 132, ly}, 0.4);
     }
   }
+  for (double x : xs) Text(img, std::to_string(int(x)), {X(x) - 14, H - b + 18}, 0.38);
   cv::line(img, {l, H - b}, {W - r, H - b}, cv::Scalar(0, 0, 0), 1);
   Text(img, x_label, {W / 2 - 4 * int(x_label.size()), H - 12}, 0.45);
   Text(img, title, {l, 24}, 0.5);
