@@ -6,12 +6,13 @@ add_library(behact_actor
   c2farm.cc
   policy.cc
   synthetic_scene.cc
+  tool_state.cc
   trainer.cc
   voxelizer.cc
 )
 target_link_libraries(behact_actor
   PUBLIC behact_common nlohmann_json::nlohmann_json
-  PRIVATE behact_torch ${OpenCV_LIBS})
+  PRIVATE behact_kinematics behact_torch ${OpenCV_LIBS})
 
 add_library(behact_actor_cli train_cli.cc)
 target_link_libraries(behact_actor_cli PUBLIC behact_actor)

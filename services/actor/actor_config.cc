@@ -55,6 +55,7 @@ nlohmann::json ActorConfig::ToJson() const {
           {"refine_channels", refine_channels},
           {"refine_levels", refine_levels},
           {"film", film},
+          {"tool_state", tool_state},
           {"use_language", use_language},
           {"text_encoder",
            {{"type", text.type}, {"path", text.path}, {"tokens", text.tokens}, {"dim", text.dim},
@@ -98,6 +99,7 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   c.refine_channels = r.GetIntOr("refine_channels", 0, &e);  // absent in early checkpoints
   c.refine_levels = r.GetIntOr("refine_levels", 0, &e);
   c.film = r.GetBoolOr("film", false, &e);
+  c.tool_state = r.GetBoolOr("tool_state", false, &e);
   c.use_language = r.GetBoolOr("use_language", c.use_language, &e);
   c.text.type = r.GetStringOr("text_encoder.type", c.text.type, &e);
   c.text.path = r.GetStringOr("text_encoder.path", c.text.path, &e);

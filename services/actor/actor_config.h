@@ -54,7 +54,7 @@ struct ActorConfig {
   int patch = 5;            ///< patchify kernel = stride; must divide grid_dims
   int stem_channels = 32;   ///< 1x1x1 conv stem width
   int patch_dim = 64;       ///< voxel token width after patchify
-  int proprio_dim = 16;     ///< suction state through a dense layer, tiled over the tokens
+  int proprio_dim = 16;     ///< proprio vector (tool_state.h) through a dense layer, tiled over the tokens
   int num_latents = 128;
   int latent_dim = 128;
   int depth = 2;            ///< self-attention layers
@@ -73,6 +73,12 @@ struct ActorConfig {
   /// Language FiLM (scale and shift) on the per-voxel stem features, so that the full-
   /// resolution path can tell the instructed object from the others.
   bool film = true;
+  /// The tool's pose (forward kinematics of the observation's joint positions) as network input:
+  /// in the proprio vector (services/actor/tool_state.h) and, for the perceiver, as an extra voxel
+  /// channel marking the tool tip (a Gaussian of about 1.5 voxels around it), so that relative
+  /// behaviors ("pull up", "move left", "rotate") are offsets from something the network sees.
+  /// False (what checkpoints without the key hold): the suction state only.
+  bool tool_state = false;
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box
   /// centred on the chosen level-1 voxel).
   int c2f_grid = 32;
@@ -91,6 +97,8 @@ struct ActorConfig {
   int actor_grid_dims() const { return c2farm() ? c2f_grid : grid_dims; }
   int tokens_per_axis() const { return grid_dims / patch; }
   int token_dim() const { return patch_dim + proprio_dim; }
+  /// Floats of the proprio vector: 1 (suction) or 10 (suction and tool pose); tool_state.h.
+  int proprio_inputs() const { return tool_state ? 10 : 1; }
 
   Status Validate() const;
   nlohmann::json ToJson() const;

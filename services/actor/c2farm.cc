@@ -74,7 +74,7 @@ C2FNetImpl::C2FNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, int bi
     : c(cfg), text_tokens(tt), text_dim(td), rotation_bins(bins) {
   if (vocab > 0) lang_embed = register_module("lang_embed", torch::nn::Embedding(vocab, text_dim));
   const int C = c.c2f_channels;
-  const int cond1 = text_dim + 1, cond2 = cond1 + 3 + C;
+  const int cond1 = text_dim + c.proprio_inputs(), cond2 = cond1 + 3 + C;  // proprio: tool_state.h
   level1 = register_module("level1", C2FLevel(c.c2f_grid, C, cond1));
   level2 = register_module("level2", C2FLevel(c.c2f_grid, C, cond2));
   head1 = register_module("head1", torch::nn::Linear(4 * C + C + cond2, c.head_hidden));

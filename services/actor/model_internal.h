@@ -14,6 +14,7 @@
 
 #include "services/actor/actor_config.h"
 #include "services/actor/policy.h"
+#include "services/actor/tool_state.h"
 #include "services/actor/voxelizer.h"
 #include "services/common/cell_config.h"
 
@@ -109,15 +110,17 @@ struct NetOutput {
 /// and the features at the chosen voxel (its decoder token and its refined features).
 struct ActorNetImpl : torch::nn::Module {
   ActorNetImpl(const ActorConfig& c, int text_tokens, int text_dim, int vocab_size, int rotation_bins);
-  /// voxels [B, N, 10] channels last; suction [B, 1]; text int64 [B, L] or float [B, L, D].
+  /// voxels [B, N, 10] channels last; proprio [B, config.proprio_inputs()] (tool_state.h);
+  /// text int64 [B, L] or float [B, L, D].
   /// `at_voxel` (int64 [B], flat actor-grid index; training passes the labelled voxel) is where
   /// the rotation and suction heads read local features; undefined = the argmax of the
   /// translation Q (inference).
-  NetOutput forward(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text,
+  NetOutput forward(const torch::Tensor& voxels, const torch::Tensor& proprio, const torch::Tensor& text,
                     const torch::Tensor& at_voxel = {});
   double FlopsPerSample() const;
 
   ActorConfig c;
+  torch::Tensor voxel_centres;  ///< tool_state: [N, 3] normalised voxel centres
   int text_tokens, text_dim, rotation_bins;
   torch::nn::Linear stem{nullptr}, patch{nullptr}, proprio{nullptr}, lang_proj{nullptr}, lang_tile{nullptr}, up{nullptr};
   torch::nn::Linear trans_up{nullptr}, trans_skip{nullptr}, head1{nullptr}, head2{nullptr};
@@ -170,7 +173,7 @@ struct C2FNetImpl : torch::nn::Module {
     torch::Tensor q;      ///< [B, N1]
     torch::Tensor voxel;  ///< [B] int64 chosen level-1 voxel (label in training, else argmax)
     torch::Tensor cond2;  ///< [B, cond2] level 2's conditioning vector
-    torch::Tensor lang_suction;  ///< [B, text_dim + 1]
+    torch::Tensor lang_suction;  ///< [B, text_dim + proprio inputs]
   };
   /// `at_voxel` (int64 [B]): teacher forcing (training passes the label); undefined = argmax.
   Level1Out Level1(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text,
@@ -195,6 +198,7 @@ struct PolicyImpl {
   VoxelGrid cell_grid;
   RotationBinner binner;
   Voxelizer voxelizer;
+  std::unique_ptr<ToolStateEncoder> tool;  ///< the proprio vector's encoder (config.tool_state)
   std::unique_ptr<TextEncoder> text;
   ActorNet net{nullptr};  // architecture "perceiver"
   C2FNet c2f{nullptr};    // architecture "c2farm"

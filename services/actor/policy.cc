@@ -217,9 +217,17 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     : c(cfg), text_tokens(tt), text_dim(td), rotation_bins(bins) {
   const int p3 = c.patch * c.patch * c.patch;
   const int E = c.token_dim(), T = c.tokens_per_axis() * c.tokens_per_axis() * c.tokens_per_axis();
-  stem = register_module("stem", torch::nn::Linear(kVoxelFeatures, c.stem_channels));
+  stem = register_module("stem", torch::nn::Linear(kVoxelFeatures + (c.tool_state ? 1 : 0), c.stem_channels));
   patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
-  proprio = register_module("proprio", torch::nn::Linear(1, c.proprio_dim));
+  proprio = register_module("proprio", torch::nn::Linear(c.proprio_inputs(), c.proprio_dim));
+  if (c.tool_state) {
+    // Voxel centres in the proprio vector's normalised coordinates ([-1, 1] over the bounds),
+    // flat order (x slowest), for the tool-tip channel. Not a parameter: rebuilt on load.
+    const int64_t D = c.grid_dims;
+    auto idx = (torch::arange(D, torch::kFloat) + 0.5) * (2.0 / double(D)) - 1.0;
+    auto g = torch::meshgrid({idx, idx, idx}, "ij");
+    voxel_centres = torch::stack({g[0], g[1], g[2]}, -1).reshape({D * D * D, 3});
+  }
   if (vocab > 0) {
     lang_embed = register_module("lang_embed", torch::nn::Embedding(vocab, text_dim));
     lang_pos = register_parameter("lang_pos", torch::randn({text_tokens, text_dim}) * 0.02);
@@ -240,7 +248,7 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
   up = register_module("up", torch::nn::Linear(E, p3 * c.up_channels));
   if (c.film) film = register_module("film", torch::nn::Linear(E, 2 * c.stem_channels));
   const int R = c.refine_channels;
-  int head_in = E + c.latent_dim;
+  int head_in = E + c.latent_dim + (c.tool_state ? c.proprio_dim : 0);
   if (R > 0) {
     mix = register_module("mix", torch::nn::Linear(c.up_channels + c.stem_channels, R));
     refine1 = register_module("refine1", torch::nn::Conv3d(torch::nn::Conv3dOptions(R, R, 3).padding(1)));
@@ -266,17 +274,23 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
   head2 = register_module("head2", torch::nn::Linear(c.head_hidden, 3 * bins + 2));
 }
 
-NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor& suction, const torch::Tensor& text,
+NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor& proprio_in, const torch::Tensor& text,
                                 const torch::Tensor& at_voxel) {
   const int64_t B = voxels.size(0), D = c.grid_dims, p = c.patch, t = c.tokens_per_axis(), T = t * t * t;
   const int64_t N = D * D * D, p3 = p * p * p;
+  torch::Tensor in = voxels;
+  if (c.tool_state) {
+    // The tool-tip channel: a Gaussian (sigma 1.5 voxels) around the tool position.
+    const double sigma = 1.5 * 2.0 / double(D);
+    auto d2 = (voxel_centres.unsqueeze(0) - proprio_in.narrow(1, 1, 3).unsqueeze(1)).square().sum(-1, true);
+    in = torch::cat({voxels, torch::exp(d2 * (-0.5 / (sigma * sigma)))}, -1);  // [B, N, 11]
+  }
+  const int64_t F = in.size(2);
   // Everything per voxel runs in patch order ([B, T, p^3, C]), so that patchify is a plain reshape
-  // and the transposed-conv upsampling needs no copy back; only the 10 input channels and the
+  // and the transposed-conv upsampling needs no copy back; only the input channels and the
   // narrow refinement features are permuted. Per-voxel tensors are the memory-bound part of this
   // network on a CPU, so each is touched as few times as possible.
-  auto x = voxels.view({B, t, p, t, p, t, p, kVoxelFeatures})
-               .permute({0, 1, 3, 5, 2, 4, 6, 7})
-               .reshape({B, T, p3, kVoxelFeatures});
+  auto x = in.view({B, t, p, t, p, t, p, F}).permute({0, 1, 3, 5, 2, 4, 6, 7}).reshape({B, T, p3, F});
   torch::Tensor lang;
   if (text.scalar_type() == torch::kInt64) {
     lang = lang_embed(text) + lang_pos;
@@ -296,7 +310,8 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   s0 = torch::relu(s0);
   auto patches = s0.view({B, T, p3 * c.stem_channels});
   auto vox_tokens = torch::relu(patch(patches));                                   // [B, T, Pd]
-  auto prop = torch::relu(proprio(suction)).unsqueeze(1).expand({B, T, c.proprio_dim});  // tiled
+  const auto prop_vec = torch::relu(proprio(proprio_in));                       // [B, Pd]
+  auto prop = prop_vec.unsqueeze(1).expand({B, T, c.proprio_dim});               // tiled
   auto tokens = torch::cat({vox_tokens, prop}, -1);                                 // [B, T, E]
   // Besides the prepended tokens, the pooled instruction is tiled over the voxel tokens like the
   // suction state: with a few dozen demonstrations, attention alone takes thousands of steps to
@@ -352,6 +367,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   // Pooled over tokens, not voxels: a max over every voxel costs more in backward than the whole
   // transformer on this CPU.
   std::vector<torch::Tensor> feats = {dec.amax(1), lat.mean(1)};
+  if (c.tool_state) feats.push_back(prop_vec);  // the rotation head reads the tool's pose directly
   if (local.defined()) {
     // The decoder token that holds the chosen voxel: x, y, z voxel -> token (x/p, y/p, z/p).
     auto vx = voxel.div(D * D, "floor"), vy = voxel.div(D, "floor").remainder(D), vz = voxel.remainder(D);
@@ -370,7 +386,7 @@ double ActorNetImpl::FlopsPerSample() const {
   const double N = double(c.grid_dims) * c.grid_dims * c.grid_dims, E = c.token_dim(), L = text_tokens;
   const double M = c.num_latents, Dl = c.latent_dim, S = L + T;
   double mac = 0;
-  mac += N * kVoxelFeatures * c.stem_channels;                     // stem
+  mac += N * (kVoxelFeatures + (c.tool_state ? 1 : 0)) * c.stem_channels;  // stem
   mac += T * p3 * c.stem_channels * c.patch_dim;                   // patchify
   mac += L * text_dim * E + E * E;                                 // language projection, tiling
   mac += M * Dl * Dl + 2 * S * E * Dl + 2 * M * S * Dl + M * Dl * Dl;  // encoder cross-attention
@@ -395,7 +411,7 @@ double ActorNetImpl::FlopsPerSample() const {
   } else {
     mac += N * (c.up_channels + c.stem_channels);                    // translation head
   }
-  const double head_in = E + Dl + (R > 0 ? E + R : 0);
+  const double head_in = E + Dl + (R > 0 ? E + R : 0) + (c.tool_state ? c.proprio_dim : 0);
   mac += head_in * c.head_hidden + c.head_hidden * (3.0 * rotation_bins + 2);
   return 2 * mac;
 }
@@ -583,6 +599,7 @@ StatusOr<std::unique_ptr<Policy>> Policy::Create(const ActorConfig& config, cons
   BEHACT_RETURN_IF_ERROR(cell.bounds.Validate());
   try {
     auto impl = std::make_unique<PolicyImpl>(config, cell);
+    BEHACT_ASSIGN_OR_RETURN(impl->tool, ToolStateEncoder::Create(cell, config.tool_state));
     BEHACT_ASSIGN_OR_RETURN(impl->text, MakeTextEncoder(config, TokenTextEncoder::BuildVocab(instructions)));
     torch::manual_seed(seed);
     impl->BuildNet(impl->text->tokens(), impl->text->dim(), impl->text->vocab_size());
@@ -600,6 +617,7 @@ StatusOr<std::unique_ptr<Policy>> Policy::Load(const std::string& path_in, const
     if (ck.meta.value("format", "") != "behact-actor/1") return DataLossError(path + ": unknown checkpoint format");
     BEHACT_ASSIGN_OR_RETURN(ActorConfig config, ActorConfigFromJson(ck.meta.at("config"), path + ": config"));
     auto impl = std::make_unique<PolicyImpl>(config, cell);
+    BEHACT_ASSIGN_OR_RETURN(impl->tool, ToolStateEncoder::Create(cell, config.tool_state));
     const auto& te = ck.meta.at("text_encoder");
     std::vector<std::string> vocab;
     if (te.value("type", "token") == "token") vocab = te.at("vocab").get<std::vector<std::string>>();
@@ -624,7 +642,8 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
   try {
     torch::NoGradGuard no_grad;
     auto voxels = torch::empty({int64_t(inputs.size()), N, kVoxelFeatures});
-    std::vector<float> suction;
+    const int P = m.tool->inputs();
+    std::vector<float> proprio;  // [rows, P]
     std::vector<torch::Tensor> texts;
     std::vector<size_t> ok_items;
     // c2farm: each item's point cloud (the level-2 box is voxelized from it after level 1),
@@ -640,6 +659,11 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
         continue;
       }
       const int64_t row = int64_t(ok_items.size());
+      auto tool_pose = m.tool->ToolPose(*inputs[i].observation);
+      if (!tool_pose.ok()) {
+        results[i] = tool_pose.status();
+        continue;
+      }
       Status s;
       if (c2farm) {
         PointCloud& cloud = clouds[size_t(row)];
@@ -667,7 +691,8 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
         continue;
       }
       texts.push_back(*text);
-      suction.push_back(inputs[i].observation->suction_on ? 1.f : 0.f);
+      proprio.resize(proprio.size() + size_t(P));
+      m.tool->Features(inputs[i].observation->suction_on, *tool_pose, proprio.data() + proprio.size() - size_t(P));
       ok_items.push_back(i);
     }
     if (timing) timing->preprocess_ms = MsSince(t0), timing->batch = int(ok_items.size());
@@ -680,7 +705,7 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
       for (int64_t r = 0; r < B; ++r) cl.push_back(&clouds[size_t(r)]);
       std::vector<Eigen::Vector3d> centres;
       torch::Tensor q1;
-      auto out = m.C2FInfer(voxels.narrow(0, 0, B), cl, torch::tensor(suction).view({B, 1}), torch::stack(texts),
+      auto out = m.C2FInfer(voxels.narrow(0, 0, B), cl, torch::from_blob(proprio.data(), {B, P}).clone(), torch::stack(texts),
                             &centres, &q1);
       const double model_ms = MsSince(t1);  // includes the level-2 voxelization (about 1%)
       if (timing) timing->model_ms = model_ms;
@@ -688,7 +713,7 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
       for (int64_t r = 0; r < B; ++r) results[ok_items[size_t(r)]] = m.DecodeC2F(out, q1, centres[size_t(r)], r);
       return results;
     }
-    auto out = m.net->forward(voxels.narrow(0, 0, B), torch::tensor(suction).view({B, 1}), torch::stack(texts));
+    auto out = m.net->forward(voxels.narrow(0, 0, B), torch::from_blob(proprio.data(), {B, P}).clone(), torch::stack(texts));
     const double model_ms = MsSince(t1);
     if (timing) timing->model_ms = model_ms;
     m.stats.items += B, m.stats.batches += 1, m.stats.model_ms += model_ms;

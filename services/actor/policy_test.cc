@@ -1,5 +1,6 @@
 #include "services/actor/policy.h"
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -121,6 +122,70 @@ TEST_F(PolicyTest, RefinementUNetPredictsAndRoundTrips) {
   odd.refine_levels = 3;  // three halvings need a grid divisible by 8; the tiny grid (20) is not
   ASSERT_NE(odd.grid_dims % 8, 0);
   EXPECT_FALSE(odd.Validate().ok());
+}
+
+// The tool-state preset reads the tool pose from the joint positions: an observation without
+// them (or with a non-finite one) fails alone with a clear reason; moving the arm changes the
+// input, so the prediction's scores change; the flag survives a checkpoint.
+TEST_F(PolicyTest, ToolStateNeedsJointPositionsAndReadsThem) {
+  ActorConfig c = TinyUNetConfig();
+  c.tool_state = true;
+  ASSERT_EQ(c.proprio_inputs(), kToolStateInputs);
+  auto p = Make(c);
+  ASSERT_TRUE(p);
+  Observation no_joints = obs_;
+  no_joints.joint_positions_rad.clear();
+  Observation nan_joint = obs_;
+  nan_joint.joint_positions_rad[2] = std::nan("");
+  Observation moved = obs_;
+  moved.joint_positions_rad[0] += 0.6;
+  auto r = p->Predict({{&obs_, "get red box"}, {&no_joints, "get red box"}, {&nan_joint, "get red box"},
+                       {&moved, "get red box"}});
+  ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
+  EXPECT_EQ(r[1].status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(r[1].status().message().find("0 joint positions"), std::string::npos) << r[1].status().message();
+  EXPECT_EQ(r[2].status().code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(r[3].ok());
+  EXPECT_NE(r[0]->translation_confidence, r[3]->translation_confidence);
+  const std::string path = dir_ + "/tool_state.pt";
+  ASSERT_TRUE(p->Save(path).ok());
+  auto q = Policy::Load(path, cell_);
+  ASSERT_TRUE(q.ok()) << q.status().ToString();
+  EXPECT_TRUE((*q)->config().tool_state);
+  auto r2 = (*q)->Predict({{&moved, "get red box"}});
+  ASSERT_TRUE(r2[0].ok());
+  EXPECT_EQ(r2[0]->action.voxel, r[3]->action.voxel);
+  EXPECT_FLOAT_EQ(r2[0]->translation_confidence, r[3]->translation_confidence);
+  // Suction-only presets ignore the joint positions.
+  auto plain = Make(TinyUNetConfig());
+  ASSERT_TRUE(plain);
+  EXPECT_TRUE(plain->Predict({{&no_joints, "get red box"}})[0].ok());
+}
+
+// The tool-state features: the position normalised over the bounds, the rotation's first two
+// columns, the suction state first.
+TEST(ToolStateTest, FeaturesCodeThePoseOverTheBounds) {
+  auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+  ASSERT_TRUE(cell.ok());
+  auto enc = ToolStateEncoder::Create(*cell, true);
+  ASSERT_TRUE(enc.ok()) << enc.status().ToString();
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = cell->bounds.min_m;
+  T.linear() = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  float f[kToolStateInputs];
+  (*enc)->Features(true, T, f);
+  EXPECT_EQ(f[0], 1.f);
+  for (int a = 0; a < 3; ++a) EXPECT_FLOAT_EQ(f[1 + a], -1.f);
+  EXPECT_NEAR(f[4], 0.f, 1e-6);  // x axis -> +y
+  EXPECT_NEAR(f[5], 1.f, 1e-6);
+  EXPECT_NEAR(f[7], -1.f, 1e-6);  // y axis -> -x
+  T.translation() = cell->bounds.max_m;
+  (*enc)->Features(false, T, f);
+  EXPECT_EQ(f[0], 0.f);
+  for (int a = 0; a < 3; ++a) EXPECT_FLOAT_EQ(f[1 + a], 1.f);
+  auto off = ToolStateEncoder::Create(*cell, false);
+  ASSERT_TRUE(off.ok());
+  EXPECT_EQ((*off)->inputs(), kSuctionOnlyInputs);
 }
 
 // Inference (no gradient) sends every 3-D convolution to oneDNN; training keeps LibTorch's own

@@ -94,7 +94,7 @@ int main(int argc, char** argv) {
   torch::manual_seed(1);
   ActorNet net(*cfg, cfg->text.tokens, cfg->text.dim, /*vocab=*/16, /*bins=*/72);
   const auto voxels = torch::rand({B, N, 10});
-  const auto suction = torch::rand({B, 1});
+  const auto suction = torch::rand({B, cfg->proprio_inputs()});  // proprio vector (tool_state.h)
   const auto text = torch::randint(0, 16, {B, cfg->text.tokens}, torch::kInt64);
   const auto target = torch::randint(0, N, {B}, torch::kInt64);
   const auto step = [&] {

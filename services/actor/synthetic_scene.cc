@@ -118,6 +118,9 @@ Observation RenderSyntheticScene(const CellConfig& cell, const SyntheticOptions&
     }
   Observation obs;
   obs.frames.push_back(std::move(f));
+  // The arm parked at one fixed configuration (elbow up, tool down; it is not drawn), for
+  // presets that read the tool pose from the joint positions.
+  obs.joint_positions_rad = {0.0, -1.9, 1.9, -1.57, -1.57, 0.0};
   return obs;
 }
 

@@ -24,6 +24,7 @@ const char kUsage[] =
     "  --condition behavior|command  instruction = keyframe behavior (default) or episode command\n"
     "  --no-augment              no SE(3) augmentation\n"
     "  --no-language             zero the language tokens (ablation)\n"
+    "  --tool-state on|off       the tool pose (from the joint positions) as input (default: the preset's)\n"
     "  --append-corrections P    HG-DAgger: add corrected keyframes (dataset or episode dir), continue\n"
     "  --extra-steps N           steps to add with --append-corrections (default preset steps / 4)\n"
     "  --batch N                 batch size (default: the preset's)\n"
@@ -120,6 +121,14 @@ int TrainMain(int argc, char** argv) {
       o.augment = false;
     } else if (a == "--no-language") {
       o.language = false;
+    } else if (a == "--tool-state") {
+      const char* v = value("--tool-state");
+      if (!v) return 2;
+      o.tool_state = v;
+      if (o.tool_state != "on" && o.tool_state != "off") {
+        std::fprintf(stderr, "behact train: --tool-state must be on or off, got '%s'\n", v);
+        return 2;
+      }
     } else if (a == "--validate-on-train") {
       o.validate_on_train = true;
     } else if (a == "--append-corrections") {

@@ -37,6 +37,7 @@ struct Sample {
   Eigen::Quaterniond target_q;
   bool suction_target = false;
   bool suction_state = false;
+  Eigen::Isometry3d tool_pose = Eigen::Isometry3d::Identity();  // at the observation (tool_state)
   std::string instruction;
   torch::Tensor text;          // encoded instruction
   int episode = 0;
@@ -51,7 +52,7 @@ struct Labels {
 };
 
 struct Batch {
-  torch::Tensor voxels, suction, text, trans, rot, suc;
+  torch::Tensor voxels, proprio, text, trans, rot, suc;
   torch::Tensor voxels2, trans2;  // c2farm: the teacher-forced level-2 boxes and their labels
   std::vector<Labels> labels;
 };
@@ -147,6 +148,7 @@ class TrainerImpl {
   std::ostream& log_;
   CellConfig cell_;
   ActorConfig cfg_;
+  std::unique_ptr<ToolStateEncoder> tool_;
   std::unique_ptr<Policy> policy_;
   PolicyImpl* m_ = nullptr;
   std::vector<Sample> samples_;
@@ -201,6 +203,12 @@ Status TrainerImpl::LoadSamples(const std::vector<std::string>& dirs) {
         s.target_q = Eigen::Quaterniond(k.target.T_base_tool.linear());
         s.suction_target = k.target.suction_on;
         s.suction_state = k.observation.suction_on;
+        auto tool = tool_->ToolPose(k.observation);
+        if (!tool.ok()) {
+          return tool.status().WithContext(dir + "/" + e.name + " keyframe " + std::to_string(k.index) +
+                                           " (the tool-state preset needs recorded joint positions)");
+        }
+        s.tool_pose = *tool;
         s.instruction = o_.condition == "command" ? e.command : k.behavior;
         s.episode = episode_counter;
         samples_.push_back(std::move(s));
@@ -215,7 +223,7 @@ Status TrainerImpl::LoadSamples(const std::vector<std::string>& dirs) {
 void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt19937_64& rng, Batch* b) {
   const int64_t B = int64_t(idx.size()), N = m_->actor_grid.num_voxels();
   b->voxels = torch::empty({B, N, kVoxelFeatures});
-  b->suction = torch::empty({B, 1});
+  b->proprio = torch::empty({B, tool_->inputs()});
   b->trans = torch::empty({B}, torch::kInt64);
   b->rot = torch::empty({B, 3}, torch::kInt64);
   b->suc = torch::empty({B}, torch::kInt64);
@@ -239,7 +247,7 @@ void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt1
     m_->voxelizer.Voxelize(ViewOf(scratch_), &sparse_);
     m_->voxelizer.ToDense(sparse_, b->voxels[r].data_ptr<float>());
     const Labels l = MakeLabels(T * s.target_m, Eigen::Quaterniond(T.linear()) * s.target_q, s.suction_target);
-    b->suction[r][0] = s.suction_state ? 1.f : 0.f;
+    tool_->Features(s.suction_state, T * s.tool_pose, b->proprio[r].data_ptr<float>());
     b->trans[r] = l.flat;
     if (c2farm) {
       // Teacher forcing: the level-2 box is centred on the label's level-1 voxel.
@@ -271,9 +279,9 @@ std::array<double, 3> TrainerImpl::Validate() {
       // As at inference: the level-1 argmax chooses the box (validation is never augmented).
       std::vector<const PointCloud*> clouds;
       for (int k : idx) clouds.push_back(&samples_[size_t(k)].cloud);
-      out = m_->C2FInfer(b.voxels, clouds, b.suction, b.text, &centres, nullptr);
+      out = m_->C2FInfer(b.voxels, clouds, b.proprio, b.text, &centres, nullptr);
     } else {
-      out = m_->net->forward(b.voxels, b.suction, b.text);
+      out = m_->net->forward(b.voxels, b.proprio, b.text);
     }
     auto tr = out.translation.argmax(1);
     auto rot = out.rotation.argmax(2);
@@ -364,6 +372,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     if (!o_.language) cfg_.use_language = false;
     if (!o_.augment) cfg_.training.augment = false;
     if (o_.batch_size > 0) cfg_.training.batch_size = o_.batch_size;
+    if (!o_.tool_state.empty()) cfg_.tool_state = o_.tool_state == "on";
   }
   if (o_.snapshot_every >= 0) cfg_.training.snapshot_every = o_.snapshot_every;
   if (target_steps < 0) target_steps = cfg_.training.steps;
@@ -373,6 +382,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   run_json_["preset"] = o_.preset;
   run_json_["seed"] = o_.seed;
 
+  BEHACT_ASSIGN_OR_RETURN(tool_, ToolStateEncoder::Create(cell_, cfg_.tool_state));
   // Instructions first: a fresh policy's vocabulary comes from them.
   BEHACT_RETURN_IF_ERROR(LoadSamples(dirs));
   if (!policy_) {
@@ -445,12 +455,12 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     torch::Tensor lt;
     if (cfg_.c2farm()) {
       // Level 1 over the cell bounds, level 2 over the box around the label's level-1 voxel.
-      auto l1 = m_->c2f->Level1(b.voxels, b.suction, b.text, b.trans);
+      auto l1 = m_->c2f->Level1(b.voxels, b.proprio, b.text, b.trans);
       out = m_->c2f->Level2(b.voxels2, l1, b.trans2);
       lt = torch::nn::functional::cross_entropy(l1.q, b.trans) +
            torch::nn::functional::cross_entropy(out.translation, b.trans2);
     } else {
-      out = m_->net->forward(b.voxels, b.suction, b.text, b.trans);
+      out = m_->net->forward(b.voxels, b.proprio, b.text, b.trans);
       lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
     }
     auto lr = torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;

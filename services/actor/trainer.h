@@ -32,6 +32,8 @@ struct TrainOptions {
   std::string condition = "behavior";  ///< or "command" (PerAct-style baseline)
   bool augment = true;
   bool language = true;
+  /// "on" / "off": override the preset's tool_state (the tool pose as input); "": the preset's.
+  std::string tool_state;
   /// HG-DAgger: a dataset dir (index.json) or an episode dir (episode.json) of corrected
   /// keyframes; copied into RUN_DIR/corrections/ and training resumes from RUN_DIR/model.pt.
   std::string append_corrections;
