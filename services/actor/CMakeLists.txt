@@ -50,3 +50,7 @@ set_source_files_properties(voxelizer.cc PROPERTIES COMPILE_OPTIONS "-O3;-falign
 # Developer tool: Predict by batch size and one training step, optionally as profiler traces.
 add_executable(profile_actor profile_actor.cc)
 target_link_libraries(profile_actor PRIVATE behact_actor behact_torch)
+
+# A model's predictions next to the recorded targets, per keyframe (a diagnostic).
+add_executable(inspect_actor inspect_actor.cc)
+target_link_libraries(inspect_actor PRIVATE behact_actor behact_kinematics)

@@ -79,6 +79,11 @@ struct ActorConfig {
   /// behaviors ("pull up", "move left", "rotate") are offsets from something the network sees.
   /// False (what checkpoints without the key hold): the suction state only.
   bool tool_state = false;
+  /// With tool_state: four more voxel channels, each voxel's offset from the tool tip (x, y, z in
+  /// the proprio vector's normalised coordinates) and a Gaussian of its horizontal distance (the
+  /// vertical line through the tool), so that targets far from the tip along a fixed direction
+  /// ("drop down" is 27 voxels below it) are a per-voxel feature. False in checkpoints without the key.
+  bool tool_offsets = false;
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box
   /// centred on the chosen level-1 voxel).
   int c2f_grid = 32;
@@ -99,6 +104,8 @@ struct ActorConfig {
   int token_dim() const { return patch_dim + proprio_dim; }
   /// Floats of the proprio vector: 1 (suction) or 10 (suction and tool pose); tool_state.h.
   int proprio_inputs() const { return tool_state ? 10 : 1; }
+  /// Voxel channels the perceiver adds to the voxelizer's 10: 0, 1 (tool tip) or 5 (and offsets).
+  int tool_channels() const { return tool_state ? (tool_offsets ? 5 : 1) : 0; }
 
   Status Validate() const;
   nlohmann::json ToJson() const;

@@ -217,7 +217,7 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     : c(cfg), text_tokens(tt), text_dim(td), rotation_bins(bins) {
   const int p3 = c.patch * c.patch * c.patch;
   const int E = c.token_dim(), T = c.tokens_per_axis() * c.tokens_per_axis() * c.tokens_per_axis();
-  stem = register_module("stem", torch::nn::Linear(kVoxelFeatures + (c.tool_state ? 1 : 0), c.stem_channels));
+  stem = register_module("stem", torch::nn::Linear(kVoxelFeatures + c.tool_channels(), c.stem_channels));
   patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
   proprio = register_module("proprio", torch::nn::Linear(c.proprio_inputs(), c.proprio_dim));
   if (c.tool_state) {
@@ -280,10 +280,16 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   const int64_t N = D * D * D, p3 = p * p * p;
   torch::Tensor in = voxels;
   if (c.tool_state) {
-    // The tool-tip channel: a Gaussian (sigma 1.5 voxels) around the tool position.
-    const double sigma = 1.5 * 2.0 / double(D);
-    auto d2 = (voxel_centres.unsqueeze(0) - proprio_in.narrow(1, 1, 3).unsqueeze(1)).square().sum(-1, true);
-    in = torch::cat({voxels, torch::exp(d2 * (-0.5 / (sigma * sigma)))}, -1);  // [B, N, 11]
+    // The tool-tip channel: a Gaussian (sigma 1.5 voxels) around the tool position; with
+    // tool_offsets also each voxel's offset from it and the vertical line through it.
+    const double sigma = 1.5 * 2.0 / double(D), k = -0.5 / (sigma * sigma);
+    auto rel = voxel_centres.unsqueeze(0) - proprio_in.narrow(1, 1, 3).unsqueeze(1);  // [B, N, 3]
+    std::vector<torch::Tensor> parts = {voxels, torch::exp(rel.square().sum(-1, true) * k)};
+    if (c.tool_offsets) {
+      parts.push_back(rel);
+      parts.push_back(torch::exp(rel.narrow(2, 0, 2).square().sum(-1, true) * k));
+    }
+    in = torch::cat(parts, -1);  // [B, N, 10 + tool_channels]
   }
   const int64_t F = in.size(2);
   // Everything per voxel runs in patch order ([B, T, p^3, C]), so that patchify is a plain reshape
@@ -386,7 +392,7 @@ double ActorNetImpl::FlopsPerSample() const {
   const double N = double(c.grid_dims) * c.grid_dims * c.grid_dims, E = c.token_dim(), L = text_tokens;
   const double M = c.num_latents, Dl = c.latent_dim, S = L + T;
   double mac = 0;
-  mac += N * (kVoxelFeatures + (c.tool_state ? 1 : 0)) * c.stem_channels;  // stem
+  mac += N * (kVoxelFeatures + c.tool_channels()) * c.stem_channels;  // stem
   mac += T * p3 * c.stem_channels * c.patch_dim;                   // patchify
   mac += L * text_dim * E + E * E;                                 // language projection, tiling
   mac += M * Dl * Dl + 2 * S * E * Dl + 2 * M * S * Dl + M * Dl * Dl;  // encoder cross-attention

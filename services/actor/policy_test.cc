@@ -162,6 +162,28 @@ TEST_F(PolicyTest, ToolStateNeedsJointPositionsAndReadsThem) {
   EXPECT_TRUE(plain->Predict({{&no_joints, "get red box"}})[0].ok());
 }
 
+// tool_offsets adds the four offset channels to the stem; it needs tool_state.
+TEST_F(PolicyTest, ToolOffsetsPredictAndRoundTrip) {
+  ActorConfig c = TinyUNetConfig();
+  c.tool_offsets = true;
+  EXPECT_FALSE(c.Validate().ok());
+  c.tool_state = true;
+  ASSERT_TRUE(c.Validate().ok());
+  EXPECT_EQ(c.tool_channels(), 5);
+  auto p = Make(c);
+  ASSERT_TRUE(p);
+  auto r = p->Predict({{&obs_, "get blue box"}});
+  ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
+  const std::string path = dir_ + "/tool_offsets.pt";
+  ASSERT_TRUE(p->Save(path).ok());
+  auto q = Policy::Load(path, cell_);
+  ASSERT_TRUE(q.ok()) << q.status().ToString();
+  EXPECT_TRUE((*q)->config().tool_offsets);
+  auto r2 = (*q)->Predict({{&obs_, "get blue box"}});
+  ASSERT_TRUE(r2[0].ok());
+  EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
+}
+
 // The tool-state features: the position normalised over the bounds, the rotation's first two
 // columns, the suction state first.
 TEST(ToolStateTest, FeaturesCodeThePoseOverTheBounds) {

@@ -1,0 +1,86 @@
+// inspect_actor: a model's prediction on every keyframe of recorded demonstrations, next to the
+// recorded target and the tool's pose at the observation, one line per keyframe. For finding
+// where a trained actor goes wrong (e.g. which direction "move right" takes).
+//
+//   inspect_actor --model runs/x/model.pt --data data/demos_seen15 [--behaviors "move left,move right"]
+//                 [--condition behavior|command] [--every-episode N]
+//
+// Columns: episode, behavior, target xyz (m), predicted xyz, tool xyz at the observation (forward
+// kinematics of the recorded joint positions), the error in cm, target and predicted rotation bins.
+#include <cstdio>
+#include <cstring>
+#include <set>
+#include <sstream>
+#include <string>
+
+#include "services/actor/dataset.h"
+#include "services/actor/policy.h"
+#include "services/common/config.h"
+#include "services/kinematics/arm_model.h"
+
+using namespace behact;
+using namespace behact::actor;
+
+int main(int argc, char** argv) {
+  std::string model, data, behaviors, condition = "behavior";
+  int every = 1;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
+    const char* v = nullptr;
+    if (a == "--model" && (v = value())) model = v;
+    else if (a == "--data" && (v = value())) data = v;
+    else if (a == "--behaviors" && (v = value())) behaviors = v;
+    else if (a == "--condition" && (v = value())) condition = v;
+    else if (a == "--every-episode" && (v = value())) every = std::max(1, std::atoi(v));
+    else {
+      std::fprintf(stderr, "usage: inspect_actor --model PATH --data DIR [--behaviors LIST] [--condition behavior|command] "
+                           "[--every-episode N]\n");
+      return 2;
+    }
+  }
+  if (model.empty() || data.empty()) {
+    std::fprintf(stderr, "inspect_actor: --model and --data are required\n");
+    return 2;
+  }
+  std::set<std::string> only;
+  std::stringstream ss(behaviors);
+  for (std::string b; std::getline(ss, b, ',');) only.insert(b);
+  auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+  auto arm = cell.ok() ? ArmModel::FromUrdfFile(ResolveProjectPath(cell->urdf_path), cell->base_link, cell->tool_link)
+                       : StatusOr<ArmModel>(cell.status());
+  if (!arm.ok()) {
+    std::fprintf(stderr, "inspect_actor: %s\n", arm.status().ToString().c_str());
+    return 1;
+  }
+  Policy::SetThreads(1);
+  auto policy = Policy::Load(model, *cell);
+  auto episodes = LoadDataset(data);
+  if (!policy.ok() || !episodes.ok()) {
+    std::fprintf(stderr, "inspect_actor: %s\n", (!policy.ok() ? policy.status() : episodes.status()).ToString().c_str());
+    return 1;
+  }
+  std::printf("episode behavior target_xyz predicted_xyz tool_xyz error_cm target_bins predicted_bins\n");
+  for (size_t e = 0; e < episodes->size(); e += size_t(every)) {
+    const Episode& ep = (*episodes)[e];
+    for (const Keyframe& k : ep.keyframes) {
+      if (!only.empty() && !only.count(k.behavior)) continue;
+      const std::string instruction = condition == "command" ? ep.command : k.behavior;
+      auto r = (*policy)->Predict({{&k.observation, instruction}});
+      if (!r[0].ok()) {
+        std::printf("%s %s error: %s\n", ep.name.c_str(), k.behavior.c_str(), r[0].status().ToString().c_str());
+        continue;
+      }
+      Eigen::Vector3d tool = Eigen::Vector3d::Constant(std::nan(""));
+      if (k.observation.joint_positions_rad.size() == size_t(kArmDof)) {
+        tool = arm->ForwardKinematics(JointVector(k.observation.joint_positions_rad.data())).translation();
+      }
+      const Eigen::Vector3d t = k.target.T_base_tool.translation(), p = r[0]->position_m;
+      const Eigen::Vector3i tb = k.action.rotation_bins, pb = r[0]->action.rotation_bins;
+      std::printf("%s \"%s\" %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.1f %d,%d,%d %d,%d,%d\n", ep.name.c_str(),
+                  k.behavior.c_str(), t.x(), t.y(), t.z(), p.x(), p.y(), p.z(), tool.x(), tool.y(), tool.z(),
+                  100 * (p - t).norm(), tb.x(), tb.y(), tb.z(), pb.x(), pb.y(), pb.z());
+    }
+  }
+  return 0;
+}
