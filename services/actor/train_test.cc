@@ -83,9 +83,11 @@ TEST_F(TrainTest, CpuPresetOverfitsThreeBehaviors) {
 }
 
 // The C2FARM-BC-style baseline through the same trainer: both levels and the heads overfit the
-// same 6 keyframes; validation runs the level-1 argmax -> level-2 box path of inference.
+// same 6 keyframes; validation runs the level-1 argmax -> level-2 box path of inference. With the
+// tool pose in its conditioning vector (the preset's tool_state) it got there at step 600 here,
+// against 300 without: the budget is 800 (the run stops once it is there).
 TEST_F(TrainTest, C2farmPresetOverfitsThreeBehaviors) {
-  TrainOptions o = Overfit("overfit_c2farm", "configs/actor_c2farm.json", 400);
+  TrainOptions o = Overfit("overfit_c2farm", "configs/actor_c2farm.json", 800);
   std::ostringstream log;
   auto r = Train(o, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
