@@ -7,8 +7,10 @@
 //
 // Columns: episode, behavior, target xyz (m), predicted xyz, tool xyz at the observation (forward
 // kinematics of the recorded joint positions), the error in cm, target and predicted rotation bins.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
-#include <cstring>
+#include <cstdlib>
 #include <set>
 #include <sstream>
 #include <string>
