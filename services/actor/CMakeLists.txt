@@ -53,4 +53,4 @@ target_link_libraries(profile_actor PRIVATE behact_actor behact_torch)
 
 # A model's predictions next to the recorded targets, per keyframe (a diagnostic).
 add_executable(inspect_actor inspect_actor.cc)
-target_link_libraries(inspect_actor PRIVATE behact_actor behact_kinematics)
+target_link_libraries(inspect_actor PRIVATE behact_actor)

@@ -11,6 +11,11 @@
 
 namespace behact::actor {
 
+/// Floats of the proprio vector (services/actor/tool_state.h): [suction] or, with tool_state,
+/// [suction, x, y, z, r00, r10, r20, r01, r11, r21].
+inline constexpr int kSuctionOnlyInputs = 1;
+inline constexpr int kToolStateInputs = 10;
+
 struct TextEncoderConfig {
   /// "token": a word-token encoder trained from scratch with the actor (vocabulary built from
   /// the training instructions). "torchscript": a frozen TorchScript module (e.g. CLIP's text
@@ -102,8 +107,7 @@ struct ActorConfig {
   int actor_grid_dims() const { return c2farm() ? c2f_grid : grid_dims; }
   int tokens_per_axis() const { return grid_dims / patch; }
   int token_dim() const { return patch_dim + proprio_dim; }
-  /// Floats of the proprio vector: 1 (suction) or 10 (suction and tool pose); tool_state.h.
-  int proprio_inputs() const { return tool_state ? 10 : 1; }
+  int proprio_inputs() const { return tool_state ? kToolStateInputs : kSuctionOnlyInputs; }
   /// Voxel channels the perceiver adds to the voxelizer's 10: 0, 1 (tool tip) or 5 (and offsets).
   int tool_channels() const { return tool_state ? (tool_offsets ? 5 : 1) : 0; }
 

@@ -17,8 +17,8 @@
 
 #include "services/actor/dataset.h"
 #include "services/actor/policy.h"
+#include "services/actor/tool_state.h"
 #include "services/common/config.h"
-#include "services/kinematics/arm_model.h"
 
 using namespace behact;
 using namespace behact::actor;
@@ -49,10 +49,10 @@ int main(int argc, char** argv) {
   std::stringstream ss(behaviors);
   for (std::string b; std::getline(ss, b, ',');) only.insert(b);
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
-  auto arm = cell.ok() ? ArmModel::FromUrdfFile(ResolveProjectPath(cell->urdf_path), cell->base_link, cell->tool_link)
-                       : StatusOr<ArmModel>(cell.status());
-  if (!arm.ok()) {
-    std::fprintf(stderr, "inspect_actor: %s\n", arm.status().ToString().c_str());
+  auto tool_state = cell.ok() ? ToolStateEncoder::Create(*cell, true)
+                              : StatusOr<std::unique_ptr<ToolStateEncoder>>(cell.status());
+  if (!tool_state.ok()) {
+    std::fprintf(stderr, "inspect_actor: %s\n", tool_state.status().ToString().c_str());
     return 1;
   }
   Policy::SetThreads(1);
@@ -73,10 +73,8 @@ int main(int argc, char** argv) {
         std::printf("%s %s error: %s\n", ep.name.c_str(), k.behavior.c_str(), r[0].status().ToString().c_str());
         continue;
       }
-      Eigen::Vector3d tool = Eigen::Vector3d::Constant(std::nan(""));
-      if (k.observation.joint_positions_rad.size() == size_t(kArmDof)) {
-        tool = arm->ForwardKinematics(JointVector(k.observation.joint_positions_rad.data())).translation();
-      }
+      const auto pose = (*tool_state)->ToolPose(k.observation);
+      const Eigen::Vector3d tool = pose.ok() ? Eigen::Vector3d(pose->translation()) : Eigen::Vector3d::Constant(std::nan(""));
       const Eigen::Vector3d t = k.target.T_base_tool.translation(), p = r[0]->position_m;
       const Eigen::Vector3i tb = k.action.rotation_bins, pb = r[0]->action.rotation_bins;
       std::printf("%s \"%s\" %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.1f %d,%d,%d %d,%d,%d\n", ep.name.c_str(),

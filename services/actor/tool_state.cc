@@ -8,8 +8,6 @@
 
 namespace behact::actor {
 
-static_assert(kSuctionOnlyInputs == 1 && kToolStateInputs == 10, "ActorConfig::proprio_inputs() mirrors these");
-
 StatusOr<std::unique_ptr<ToolStateEncoder>> ToolStateEncoder::Create(const CellConfig& cell, bool tool_state) {
   std::unique_ptr<ArmModel> arm;
   if (tool_state) {

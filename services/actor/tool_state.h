@@ -14,6 +14,7 @@
 
 #include <Eigen/Geometry>
 
+#include "services/actor/actor_config.h"
 #include "services/common/cell_config.h"
 #include "services/common/status.h"
 #include "services/common/types.h"
@@ -23,10 +24,6 @@ class ArmModel;
 }
 
 namespace behact::actor {
-
-/// Inputs of the proprio vector: [suction] or [suction, x, y, z, r00, r10, r20, r01, r11, r21].
-inline constexpr int kSuctionOnlyInputs = 1;
-inline constexpr int kToolStateInputs = 10;
 
 class ToolStateEncoder {
  public:
