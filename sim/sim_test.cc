@@ -199,6 +199,26 @@ TEST(SuccessTest, StackNeedsTheBlockOnTop) {
   EXPECT_TRUE(CheckSuccess(v, stacked).success) << CheckSuccess(v, stacked).reason;
 }
 
+// Rotate needs a 45-degree turn; a turn of exactly 45 degrees (nine 5-degree bins) passes even with
+// the settled yaw's numerical noise, 40 degrees does not.
+TEST(SuccessTest, RotateNeedsAQuarterOfAHalfTurn) {
+  TaskVariation v;
+  v.id = "rotate/poker";
+  v.family_key = "rotate";
+  v.args = {"poker"};
+  auto turned = [&](double deg) {
+    World w({At("poker", 0.0, -0.5, 0.3)});  // records the initial pose
+    SceneObject& o = w.mutable_objects()[0];
+    o.T_world_object = UprightPose(o.initial_position_m, 0.3 + deg * M_PI / 180);
+    return CheckSuccess(v, w);
+  };
+  EXPECT_FALSE(turned(0.0).success);
+  EXPECT_FALSE(turned(40.0).success) << turned(40.0).reason;
+  EXPECT_TRUE(turned(45.0 - 4e-4).success) << turned(45.0 - 4e-4).reason;
+  EXPECT_TRUE(turned(-90.0).success);
+  EXPECT_FALSE(turned(175.0).success);  // the yaw counts modulo a half turn
+}
+
 TEST(DynamicsTest, TracksATrajectoryUnderGravity) {
   CellConfig cell = Cell();
   auto core = SimCore::Create(cell, Variations());

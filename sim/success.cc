@@ -9,6 +9,7 @@ namespace behact::sim {
 namespace {
 
 constexpr double kRestTol = 0.004;
+constexpr double kYawTol = 1e-3;  // rad, about 0.06 degrees
 
 SuccessResult Fail(const std::string& why) { return {false, why}; }
 SuccessResult Pass(const std::string& what) { return {true, what}; }
@@ -17,6 +18,13 @@ std::string Cm(double m) {
   std::ostringstream s;
   s.precision(3);
   s << m * 100 << " cm";
+  return s.str();
+}
+
+std::string Deg(double rad) {
+  std::ostringstream s;
+  s.precision(3);
+  s << rad * 180 / M_PI << " deg";
   return s.str();
 }
 
@@ -104,8 +112,10 @@ SuccessResult CheckSuccess(const TaskVariation& v, const World& w) {
     if (o->bottom_z() > kRestTol) return Fail(o->name + " is not back on the table");
     double dyaw = std::fmod(std::abs(WrapPi(o->yaw_rad() - o->initial_yaw_rad)), M_PI);
     dyaw = std::min(dyaw, M_PI - dyaw);
-    if (dyaw < M_PI / 4) return Fail(o->name + " turned only " + std::to_string(dyaw * 180 / M_PI) + " deg");
-    return Pass(o->name + " turned " + std::to_string(dyaw * 180 / M_PI) + " deg");
+    // Turns are commanded in 5-degree bins, so a policy that turns by exactly 45 degrees lands on the
+    // threshold; the settled yaw carries about 1e-5 rad of numerical noise, which must not decide.
+    if (dyaw < M_PI / 4 - kYawTol) return Fail(o->name + " turned only " + Deg(dyaw));
+    return Pass(o->name + " turned " + Deg(dyaw));
   }
   if (k == "bring" && a.size() >= 2) {
     const SceneObject* o = get(a[0]);
