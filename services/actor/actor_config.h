@@ -89,6 +89,13 @@ struct ActorConfig {
   /// vertical line through the tool), so that targets far from the tip along a fixed direction
   /// ("drop down" is 27 voxels below it) are a per-voxel feature. False in checkpoints without the key.
   bool tool_offsets = false;
+  /// With tool_offsets: the four offset channels get a stem layer of their own, whose output the
+  /// pooled instruction gates per channel (a sigmoid of a linear map), before it joins the other
+  /// stem features. A behavior whose target is tool-relative ("drop down", "move left") can use
+  /// the offsets and one whose target is an object ("above button") can shut them out, which
+  /// the shared stem of plain tool_offsets could not (session 6: it fixed "drop down" and cost
+  /// Stack, Press and Push). False in checkpoints without the key.
+  bool tool_offsets_gate = false;
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box
   /// centred on the chosen level-1 voxel).
   int c2f_grid = 32;

@@ -217,7 +217,13 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     : c(cfg), text_tokens(tt), text_dim(td), rotation_bins(bins) {
   const int p3 = c.patch * c.patch * c.patch;
   const int E = c.token_dim(), T = c.tokens_per_axis() * c.tokens_per_axis() * c.tokens_per_axis();
-  stem = register_module("stem", torch::nn::Linear(kVoxelFeatures + c.tool_channels(), c.stem_channels));
+  constexpr int kOffsetChannels = 4;
+  const int gated = c.tool_offsets_gate ? kOffsetChannels : 0;
+  stem = register_module("stem", torch::nn::Linear(kVoxelFeatures + c.tool_channels() - gated, c.stem_channels));
+  if (c.tool_offsets_gate) {
+    stem_offsets = register_module("stem_offsets", torch::nn::Linear(kOffsetChannels, c.stem_channels));
+    offsets_gate = register_module("offsets_gate", torch::nn::Linear(E, c.stem_channels));
+  }
   patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
   proprio = register_module("proprio", torch::nn::Linear(c.proprio_inputs(), c.proprio_dim));
   if (c.tool_state) {
@@ -278,7 +284,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
                                 const torch::Tensor& at_voxel) {
   const int64_t B = voxels.size(0), D = c.grid_dims, p = c.patch, t = c.tokens_per_axis(), T = t * t * t;
   const int64_t N = D * D * D, p3 = p * p * p;
-  torch::Tensor in = voxels;
+  torch::Tensor in = voxels, offsets;  // offsets: [B, N, 4] for tool_offsets_gate
   if (c.tool_state) {
     // The tool-tip channel: a Gaussian (sigma 1.5 voxels) around the tool position; with
     // tool_offsets also each voxel's offset from it and the vertical line through it.
@@ -286,17 +292,25 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     auto rel = voxel_centres.unsqueeze(0) - proprio_in.narrow(1, 1, 3).unsqueeze(1);  // [B, N, 3]
     std::vector<torch::Tensor> parts = {voxels, torch::exp(rel.square().sum(-1, true) * k)};
     if (c.tool_offsets) {
-      parts.push_back(rel);
-      parts.push_back(torch::exp(rel.narrow(2, 0, 2).square().sum(-1, true) * k));
+      auto line = torch::exp(rel.narrow(2, 0, 2).square().sum(-1, true) * k);
+      if (c.tool_offsets_gate) {
+        offsets = torch::cat({rel, line}, -1);
+      } else {
+        parts.push_back(rel);
+        parts.push_back(line);
+      }
     }
-    in = torch::cat(parts, -1);  // [B, N, 10 + tool_channels]
+    in = torch::cat(parts, -1);  // [B, N, 10 + tool_channels (less the gated offsets)]
   }
-  const int64_t F = in.size(2);
+  auto to_patch_order = [&](const torch::Tensor& v) {
+    const int64_t C = v.size(2);
+    return v.view({B, t, p, t, p, t, p, C}).permute({0, 1, 3, 5, 2, 4, 6, 7}).reshape({B, T, p3, C});
+  };
   // Everything per voxel runs in patch order ([B, T, p^3, C]), so that patchify is a plain reshape
   // and the transposed-conv upsampling needs no copy back; only the input channels and the
   // narrow refinement features are permuted. Per-voxel tensors are the memory-bound part of this
   // network on a CPU, so each is touched as few times as possible.
-  auto x = in.view({B, t, p, t, p, t, p, F}).permute({0, 1, 3, 5, 2, 4, 6, 7}).reshape({B, T, p3, F});
+  auto x = to_patch_order(in);
   torch::Tensor lang;
   if (text.scalar_type() == torch::kInt64) {
     lang = lang_embed(text) + lang_pos;
@@ -307,6 +321,10 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   if (!c.use_language) lang = torch::zeros_like(lang);
   const auto lang_pooled = lang.mean(1);  // [B, E]
   auto s0 = stem(x);                      // [B, T, p^3, Cs]
+  if (offsets.defined()) {
+    auto gate = torch::sigmoid(offsets_gate(lang_pooled)).view({B, 1, 1, c.stem_channels});
+    s0 = s0 + gate * stem_offsets(to_patch_order(offsets));
+  }
   if (film) {
     // FiLM: the instruction scales and shifts every voxel's stem features, so that the
     // full-resolution path sees "is this the instructed object" directly.

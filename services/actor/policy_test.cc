@@ -184,6 +184,30 @@ TEST_F(PolicyTest, ToolOffsetsPredictAndRoundTrip) {
   EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
 }
 
+// tool_offsets_gate moves the offsets into a stem layer of their own, gated by the instruction;
+// it needs tool_offsets, and its checkpoints load with the gate.
+TEST_F(PolicyTest, GatedToolOffsetsPredictAndRoundTrip) {
+  ActorConfig c = TinyUNetConfig();
+  c.tool_state = true;
+  c.tool_offsets_gate = true;
+  EXPECT_FALSE(c.Validate().ok());
+  c.tool_offsets = true;
+  ASSERT_TRUE(c.Validate().ok());
+  auto p = Make(c);
+  ASSERT_TRUE(p);
+  auto r = p->Predict({{&obs_, "get blue box"}, {&obs_, "get red box"}});
+  ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
+  ASSERT_TRUE(r[1].ok());
+  const std::string path = dir_ + "/tool_offsets_gate.pt";
+  ASSERT_TRUE(p->Save(path).ok());
+  auto q = Policy::Load(path, cell_);
+  ASSERT_TRUE(q.ok()) << q.status().ToString();
+  EXPECT_TRUE((*q)->config().tool_offsets_gate);
+  auto r2 = (*q)->Predict({{&obs_, "get blue box"}});
+  ASSERT_TRUE(r2[0].ok());
+  EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
+}
+
 // The tool-state features: the position normalised over the bounds, the rotation's first two
 // columns, the suction state first.
 TEST(ToolStateTest, FeaturesCodeThePoseOverTheBounds) {
