@@ -26,6 +26,9 @@ Status ActorConfig::Validate() const {
   if (refine_channels < 0) return bad("refine_channels must be >= 0");
   if (tool_offsets && !tool_state) return bad("tool_offsets needs tool_state");
   if (tool_offsets_gate && !tool_offsets) return bad("tool_offsets_gate needs tool_offsets");
+  if (tool_offsets_q && (!tool_offsets || tool_offsets_gate || refine_channels < 1)) {
+    return bad("tool_offsets_q needs tool_offsets and refine_channels > 0, and excludes tool_offsets_gate");
+  }
   if (refine_levels < 0 || refine_levels > 4 || (refine_levels > 0 && grid_dims % (1 << refine_levels) != 0)) {
     return bad("refine_levels must be 0..4 with grid_dims divisible by 2^refine_levels");
   }
@@ -60,6 +63,7 @@ nlohmann::json ActorConfig::ToJson() const {
           {"tool_state", tool_state},
           {"tool_offsets", tool_offsets},
           {"tool_offsets_gate", tool_offsets_gate},
+          {"tool_offsets_q", tool_offsets_q},
           {"use_language", use_language},
           {"text_encoder",
            {{"type", text.type}, {"path", text.path}, {"tokens", text.tokens}, {"dim", text.dim},
@@ -106,6 +110,7 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   c.tool_state = r.GetBoolOr("tool_state", false, &e);
   c.tool_offsets = r.GetBoolOr("tool_offsets", false, &e);
   c.tool_offsets_gate = r.GetBoolOr("tool_offsets_gate", false, &e);
+  c.tool_offsets_q = r.GetBoolOr("tool_offsets_q", false, &e);
   c.use_language = r.GetBoolOr("use_language", c.use_language, &e);
   c.text.type = r.GetStringOr("text_encoder.type", c.text.type, &e);
   c.text.path = r.GetStringOr("text_encoder.path", c.text.path, &e);

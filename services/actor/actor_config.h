@@ -96,6 +96,14 @@ struct ActorConfig {
   /// the shared stem of plain tool_offsets could not (session 6: it fixed "drop down" and cost
   /// Stack, Press and Push). False in checkpoints without the key.
   bool tool_offsets_gate = false;
+  /// With tool_offsets (instead of tool_offsets_gate): the four offset channels bypass the stem and
+  /// feed a second translation Q map only, a per-voxel MLP over them and the refined features; the
+  /// instruction mixes the two maps with one weight per item, so that an object target ("drop box")
+  /// can keep the map without offsets while "drop down" takes the other. Needs refine_channels > 0.
+  /// False in checkpoints without the key.
+  bool tool_offsets_q = false;
+  /// Offset channels the stem does not see (they go to the gated stem layer or the second Q map).
+  bool offsets_outside_stem() const { return tool_offsets_gate || tool_offsets_q; }
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box
   /// centred on the chosen level-1 voxel).
   int c2f_grid = 32;

@@ -126,6 +126,7 @@ struct ActorNetImpl : torch::nn::Module {
   torch::nn::Linear trans_up{nullptr}, trans_skip{nullptr}, head1{nullptr}, head2{nullptr};
   torch::nn::Linear film{nullptr}, mix{nullptr};            // refine_channels > 0 / film
   torch::nn::Linear stem_offsets{nullptr}, offsets_gate{nullptr};  // tool_offsets_gate
+  torch::nn::Linear q_rel1{nullptr}, q_rel2{nullptr}, q_mix{nullptr};  // tool_offsets_q
   torch::nn::Conv3d refine1{nullptr}, refine2{nullptr};
   torch::nn::ModuleList down, up_convs;  // refine_levels > 0: the refinement U-Net
   torch::nn::Conv3d bottom{nullptr};

@@ -218,11 +218,17 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
   const int p3 = c.patch * c.patch * c.patch;
   const int E = c.token_dim(), T = c.tokens_per_axis() * c.tokens_per_axis() * c.tokens_per_axis();
   constexpr int kOffsetChannels = 4;
-  const int gated = c.tool_offsets_gate ? kOffsetChannels : 0;
+  const int gated = c.offsets_outside_stem() ? kOffsetChannels : 0;
   stem = register_module("stem", torch::nn::Linear(kVoxelFeatures + c.tool_channels() - gated, c.stem_channels));
   if (c.tool_offsets_gate) {
     stem_offsets = register_module("stem_offsets", torch::nn::Linear(kOffsetChannels, c.stem_channels));
     offsets_gate = register_module("offsets_gate", torch::nn::Linear(E, c.stem_channels));
+  }
+  if (c.tool_offsets_q) {
+    constexpr int kHidden = 16;
+    q_rel1 = register_module("q_rel1", torch::nn::Linear(kOffsetChannels + c.refine_channels, kHidden));
+    q_rel2 = register_module("q_rel2", torch::nn::Linear(kHidden, 1));
+    q_mix = register_module("q_mix", torch::nn::Linear(E, 1));
   }
   patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
   proprio = register_module("proprio", torch::nn::Linear(c.proprio_inputs(), c.proprio_dim));
@@ -284,7 +290,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
                                 const torch::Tensor& at_voxel) {
   const int64_t B = voxels.size(0), D = c.grid_dims, p = c.patch, t = c.tokens_per_axis(), T = t * t * t;
   const int64_t N = D * D * D, p3 = p * p * p;
-  torch::Tensor in = voxels, offsets;  // offsets: [B, N, 4] for tool_offsets_gate
+  torch::Tensor in = voxels, offsets;  // offsets: [B, N, 4] when outside the stem
   if (c.tool_state) {
     // The tool-tip channel: a Gaussian (sigma 1.5 voxels) around the tool position; with
     // tool_offsets also each voxel's offset from it and the vertical line through it.
@@ -293,7 +299,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     std::vector<torch::Tensor> parts = {voxels, torch::exp(rel.square().sum(-1, true) * k)};
     if (c.tool_offsets) {
       auto line = torch::exp(rel.narrow(2, 0, 2).square().sum(-1, true) * k);
-      if (c.tool_offsets_gate) {
+      if (c.offsets_outside_stem()) {
         offsets = torch::cat({rel, line}, -1);
       } else {
         parts.push_back(rel);
@@ -321,7 +327,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   if (!c.use_language) lang = torch::zeros_like(lang);
   const auto lang_pooled = lang.mean(1);  // [B, E]
   auto s0 = stem(x);                      // [B, T, p^3, Cs]
-  if (offsets.defined()) {
+  if (offsets.defined() && c.tool_offsets_gate) {
     auto gate = torch::sigmoid(offsets_gate(lang_pooled)).view({B, 1, 1, c.stem_channels});
     s0 = s0 + gate * stem_offsets(to_patch_order(offsets));
   }
@@ -379,6 +385,14 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
       h = g;
     }
     out.translation = Conv3dForward(*refine2, h).reshape({B, N});
+    if (c.tool_offsets_q) {
+      // The second Q map reads each voxel's offsets from the tool and its refined features; the
+      // instruction weighs the two maps (one weight per item).
+      auto hv = h.permute({0, 2, 3, 4, 1}).reshape({B, N, R});
+      auto q_rel = q_rel2(torch::relu(q_rel1(torch::cat({offsets, hv}, -1)))).reshape({B, N});
+      auto a = torch::sigmoid(q_mix(lang_pooled));  // [B, 1]
+      out.translation = (1 - a) * out.translation + a * q_rel;
+    }
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
     local = h.permute({0, 2, 3, 4, 1})  // (X, Y, Z, R): a view when h is channels-last
                 .reshape({B, N, R})
@@ -432,6 +446,7 @@ double ActorNetImpl::FlopsPerSample() const {
       const double cb = R * (1 << c.refine_levels), nb = N / double(1 << (3 * c.refine_levels));
       mac += nb * 27 * cb * cb + E * 2 * cb;
     }
+    if (c.tool_offsets_q) mac += N * ((4 + R) * 16 + 16);           // the offsets' Q map
   } else {
     mac += N * (c.up_channels + c.stem_channels);                    // translation head
   }

@@ -208,6 +208,33 @@ TEST_F(PolicyTest, GatedToolOffsetsPredictAndRoundTrip) {
   EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
 }
 
+// tool_offsets_q feeds the offsets to a second translation Q map mixed per instruction; it needs
+// tool_offsets and the refinement, and excludes the gated stem.
+TEST_F(PolicyTest, ToolOffsetsQMapPredictsAndRoundTrips) {
+  ActorConfig c = TinyUNetConfig();
+  c.tool_state = true;
+  c.tool_offsets_q = true;
+  EXPECT_FALSE(c.Validate().ok());
+  c.tool_offsets = true;
+  c.tool_offsets_gate = true;
+  EXPECT_FALSE(c.Validate().ok());
+  c.tool_offsets_gate = false;
+  ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
+  auto p = Make(c);
+  ASSERT_TRUE(p);
+  auto r = p->Predict({{&obs_, "get blue box"}, {&obs_, "get red box"}});
+  ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
+  ASSERT_TRUE(r[1].ok());
+  const std::string path = dir_ + "/tool_offsets_q.pt";
+  ASSERT_TRUE(p->Save(path).ok());
+  auto q = Policy::Load(path, cell_);
+  ASSERT_TRUE(q.ok()) << q.status().ToString();
+  EXPECT_TRUE((*q)->config().tool_offsets_q);
+  auto r2 = (*q)->Predict({{&obs_, "get blue box"}});
+  ASSERT_TRUE(r2[0].ok());
+  EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
+}
+
 // The tool-state features: the position normalised over the bounds, the rotation's first two
 // columns, the suction state first.
 TEST(ToolStateTest, FeaturesCodeThePoseOverTheBounds) {
