@@ -26,6 +26,9 @@ using Clock = std::chrono::steady_clock;
 double MsSince(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
 constexpr char kMagic[] = "BEHACT-ACTOR-CKPT/1\n";
+// tool_offsets: each voxel's offset from the tool tip (x, y, z) and the vertical line through it.
+constexpr int kOffsetChannels = 4;
+constexpr int kOffsetQHidden = 16;  // tool_offsets_q: the second Q map's per-voxel MLP width
 
 uint64_t Fnv1a(const std::string& s, uint64_t h = 1469598103934665603ull) {
   for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
@@ -217,7 +220,6 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     : c(cfg), text_tokens(tt), text_dim(td), rotation_bins(bins) {
   const int p3 = c.patch * c.patch * c.patch;
   const int E = c.token_dim(), T = c.tokens_per_axis() * c.tokens_per_axis() * c.tokens_per_axis();
-  constexpr int kOffsetChannels = 4;
   const int gated = c.offsets_outside_stem() ? kOffsetChannels : 0;
   stem = register_module("stem", torch::nn::Linear(kVoxelFeatures + c.tool_channels() - gated, c.stem_channels));
   if (c.tool_offsets_gate) {
@@ -225,9 +227,8 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     offsets_gate = register_module("offsets_gate", torch::nn::Linear(E, c.stem_channels));
   }
   if (c.tool_offsets_q) {
-    constexpr int kHidden = 16;
-    q_rel1 = register_module("q_rel1", torch::nn::Linear(kOffsetChannels + c.refine_channels, kHidden));
-    q_rel2 = register_module("q_rel2", torch::nn::Linear(kHidden, 1));
+    q_rel1 = register_module("q_rel1", torch::nn::Linear(kOffsetChannels + c.refine_channels, kOffsetQHidden));
+    q_rel2 = register_module("q_rel2", torch::nn::Linear(kOffsetQHidden, 1));
     q_mix = register_module("q_mix", torch::nn::Linear(E, 1));
   }
   patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
@@ -306,7 +307,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
         parts.push_back(line);
       }
     }
-    in = torch::cat(parts, -1);  // [B, N, 10 + tool_channels (less the gated offsets)]
+    in = torch::cat(parts, -1);  // [B, N, 10 + tool_channels], less the offsets when outside the stem
   }
   auto to_patch_order = [&](const torch::Tensor& v) {
     const int64_t C = v.size(2);
@@ -424,7 +425,8 @@ double ActorNetImpl::FlopsPerSample() const {
   const double N = double(c.grid_dims) * c.grid_dims * c.grid_dims, E = c.token_dim(), L = text_tokens;
   const double M = c.num_latents, Dl = c.latent_dim, S = L + T;
   double mac = 0;
-  mac += N * (kVoxelFeatures + c.tool_channels()) * c.stem_channels;  // stem
+  mac += N * (kVoxelFeatures + c.tool_channels()) * c.stem_channels;  // stem (with the gated offsets' layer)
+  if (c.tool_offsets_q) mac -= N * kOffsetChannels * c.stem_channels;  // the offsets bypass it
   mac += T * p3 * c.stem_channels * c.patch_dim;                   // patchify
   mac += L * text_dim * E + E * E;                                 // language projection, tiling
   mac += M * Dl * Dl + 2 * S * E * Dl + 2 * M * S * Dl + M * Dl * Dl;  // encoder cross-attention
@@ -446,7 +448,7 @@ double ActorNetImpl::FlopsPerSample() const {
       const double cb = R * (1 << c.refine_levels), nb = N / double(1 << (3 * c.refine_levels));
       mac += nb * 27 * cb * cb + E * 2 * cb;
     }
-    if (c.tool_offsets_q) mac += N * ((4 + R) * 16 + 16);           // the offsets' Q map
+    if (c.tool_offsets_q) mac += N * ((kOffsetChannels + R) * kOffsetQHidden + kOffsetQHidden);  // offsets' Q map
   } else {
     mac += N * (c.up_channels + c.stem_channels);                    // translation head
   }
