@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 
 #include <grpcpp/grpcpp.h>
@@ -72,6 +73,24 @@ class PolicyTest : public ::testing::Test {
     auto p = Policy::Create(c, cell_, {"get red box", "get blue box"}, 3);
     EXPECT_TRUE(p.ok()) << p.status().ToString();
     return p.ok() ? std::move(*p) : nullptr;
+  }
+  /// A policy of config `c` predicts a batch, saves to `name`, loads back with `c` (checked by
+  /// `same_config`) and predicts the same voxel.
+  void ExpectPredictsAndRoundTrips(const ActorConfig& c, const std::string& name,
+                                   const std::function<bool(const ActorConfig&)>& same_config) {
+    auto p = Make(c);
+    ASSERT_TRUE(p);
+    auto r = p->Predict({{&obs_, "get blue box"}, {&obs_, "get red box"}});
+    ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
+    ASSERT_TRUE(r[1].ok()) << r[1].status().ToString();
+    const std::string path = dir_ + "/" + name;
+    ASSERT_TRUE(p->Save(path).ok());
+    auto q = Policy::Load(path, cell_);
+    ASSERT_TRUE(q.ok()) << q.status().ToString();
+    EXPECT_TRUE(same_config((*q)->config()));
+    auto r2 = (*q)->Predict({{&obs_, "get blue box"}});
+    ASSERT_TRUE(r2[0].ok());
+    EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
   }
   CellConfig cell_;
   Observation obs_;
@@ -170,18 +189,7 @@ TEST_F(PolicyTest, ToolOffsetsPredictAndRoundTrip) {
   c.tool_state = true;
   ASSERT_TRUE(c.Validate().ok());
   EXPECT_EQ(c.tool_channels(), 5);
-  auto p = Make(c);
-  ASSERT_TRUE(p);
-  auto r = p->Predict({{&obs_, "get blue box"}});
-  ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
-  const std::string path = dir_ + "/tool_offsets.pt";
-  ASSERT_TRUE(p->Save(path).ok());
-  auto q = Policy::Load(path, cell_);
-  ASSERT_TRUE(q.ok()) << q.status().ToString();
-  EXPECT_TRUE((*q)->config().tool_offsets);
-  auto r2 = (*q)->Predict({{&obs_, "get blue box"}});
-  ASSERT_TRUE(r2[0].ok());
-  EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
+  ExpectPredictsAndRoundTrips(c, "tool_offsets.pt", [](const ActorConfig& l) { return l.tool_offsets; });
 }
 
 // tool_offsets_gate moves the offsets into a stem layer of their own, gated by the instruction;
@@ -193,19 +201,7 @@ TEST_F(PolicyTest, GatedToolOffsetsPredictAndRoundTrip) {
   EXPECT_FALSE(c.Validate().ok());
   c.tool_offsets = true;
   ASSERT_TRUE(c.Validate().ok());
-  auto p = Make(c);
-  ASSERT_TRUE(p);
-  auto r = p->Predict({{&obs_, "get blue box"}, {&obs_, "get red box"}});
-  ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
-  ASSERT_TRUE(r[1].ok());
-  const std::string path = dir_ + "/tool_offsets_gate.pt";
-  ASSERT_TRUE(p->Save(path).ok());
-  auto q = Policy::Load(path, cell_);
-  ASSERT_TRUE(q.ok()) << q.status().ToString();
-  EXPECT_TRUE((*q)->config().tool_offsets_gate);
-  auto r2 = (*q)->Predict({{&obs_, "get blue box"}});
-  ASSERT_TRUE(r2[0].ok());
-  EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
+  ExpectPredictsAndRoundTrips(c, "tool_offsets_gate.pt", [](const ActorConfig& l) { return l.tool_offsets_gate; });
 }
 
 // tool_offsets_q feeds the offsets to a second translation Q map mixed per instruction; it needs
@@ -220,19 +216,8 @@ TEST_F(PolicyTest, ToolOffsetsQMapPredictsAndRoundTrips) {
   EXPECT_FALSE(c.Validate().ok());
   c.tool_offsets_gate = false;
   ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
-  auto p = Make(c);
-  ASSERT_TRUE(p);
-  auto r = p->Predict({{&obs_, "get blue box"}, {&obs_, "get red box"}});
-  ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
-  ASSERT_TRUE(r[1].ok());
-  const std::string path = dir_ + "/tool_offsets_q.pt";
-  ASSERT_TRUE(p->Save(path).ok());
-  auto q = Policy::Load(path, cell_);
-  ASSERT_TRUE(q.ok()) << q.status().ToString();
-  EXPECT_TRUE((*q)->config().tool_offsets_q);
-  auto r2 = (*q)->Predict({{&obs_, "get blue box"}});
-  ASSERT_TRUE(r2[0].ok());
-  EXPECT_EQ(r2[0]->action.voxel, r[0]->action.voxel);
+  ExpectPredictsAndRoundTrips(c, "tool_offsets_q.pt",
+                              [](const ActorConfig& l) { return l.tool_offsets_q && !l.tool_offsets_gate; });
 }
 
 // The tool-state features: the position normalised over the bounds, the rotation's first two
