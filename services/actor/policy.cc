@@ -386,19 +386,16 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
       h = g;
     }
     out.translation = Conv3dForward(*refine2, h).reshape({B, N});
+    const auto h_flat = h.permute({0, 2, 3, 4, 1}).reshape({B, N, R});  // (X, Y, Z, R): a view when h is channels-last
     if (c.tool_offsets_q) {
       // The second Q map reads each voxel's offsets from the tool and its refined features; the
       // instruction weighs the two maps (one weight per item).
-      auto hv = h.permute({0, 2, 3, 4, 1}).reshape({B, N, R});
-      auto q_rel = q_rel2(torch::relu(q_rel1(torch::cat({offsets, hv}, -1)))).reshape({B, N});
+      auto q_rel = q_rel2(torch::relu(q_rel1(torch::cat({offsets, h_flat}, -1)))).reshape({B, N});
       auto a = torch::sigmoid(q_mix(lang_pooled));  // [B, 1]
       out.translation = (1 - a) * out.translation + a * q_rel;
     }
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
-    local = h.permute({0, 2, 3, 4, 1})  // (X, Y, Z, R): a view when h is channels-last
-                .reshape({B, N, R})
-                .gather(1, voxel.view({B, 1, 1}).expand({B, 1, R}))
-                .squeeze(1);
+    local = h_flat.gather(1, voxel.view({B, 1, 1}).expand({B, 1, R})).squeeze(1);
   } else {
     auto q = (trans_up(u) + trans_skip(s0)).view({B, t, t, t, p, p, p});  // [B, T, p^3] in patch order
     out.translation = q.permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
