@@ -102,6 +102,13 @@ struct ActorConfig {
   /// can keep the map without offsets while "drop down" takes the other. Needs refine_channels > 0.
   /// False in checkpoints without the key.
   bool tool_offsets_q = false;
+  /// With tool_state: a Gaussian over each voxel's offset from the tool tip whose mean and per-axis
+  /// width come from the pooled instruction (a linear map), its log-density added to the
+  /// translation Q. It sees no scene, so it can only say "about this far from the tool along this
+  /// axis": all three axes for "move left", x and y for "pull up" and "drop down", none for an
+  /// object target ("above oil"), where it stays flat and the Q map of the scene decides. Starts
+  /// flat (ten times the bounds wide). False in checkpoints without the key.
+  bool tool_prior = false;
   /// Offset channels the stem does not see (they go to the gated stem layer or the second Q map).
   bool offsets_outside_stem() const { return tool_offsets_gate || tool_offsets_q; }
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box

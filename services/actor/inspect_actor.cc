@@ -3,10 +3,14 @@
 // where a trained actor goes wrong (e.g. which direction "move right" takes).
 //
 //   inspect_actor --model runs/x/model.pt --data data/demos_seen15 [--behaviors "move left,move right"]
-//                 [--condition behavior|command] [--every-episode N]
+//                 [--condition behavior|command] [--every-episode N] [--prior]
 //
 // Columns: episode, behavior, target xyz (m), predicted xyz, tool xyz at the observation (forward
 // kinematics of the recorded joint positions), the error in cm, target and predicted rotation bins.
+//
+// With --prior (a model trained with tool_prior), instead one line per instruction in the data:
+// the mean of its Gaussian over the target's offset from the tool tip and its per-axis width, in
+// metres (a width near or beyond the bounds' half-extent means the prior is flat along that axis).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -16,6 +20,7 @@
 #include <string>
 
 #include "services/actor/dataset.h"
+#include "services/actor/model_internal.h"
 #include "services/actor/policy.h"
 #include "services/actor/tool_state.h"
 #include "services/common/config.h"
@@ -23,9 +28,48 @@
 using namespace behact;
 using namespace behact::actor;
 
+namespace {
+
+int PrintToolPrior(Policy& policy, const std::vector<Episode>& episodes, const std::set<std::string>& only,
+                   bool by_command, const CellConfig& cell) {
+  PolicyImpl& m = *policy.impl();
+  if (!m.net || !m.config.tool_prior) {
+    std::fprintf(stderr, "inspect_actor: --prior needs a model trained with tool_prior\n");
+    return 1;
+  }
+  std::set<std::string> instructions;
+  for (const Episode& ep : episodes) {
+    for (const Keyframe& k : ep.keyframes) {
+      if (only.empty() || only.count(k.behavior)) instructions.insert(by_command ? ep.command : k.behavior);
+    }
+  }
+  // Normalised coordinates span [-1, 1] over the bounds: one unit is half the extent.
+  const Eigen::Vector3d half = 0.5 * cell.bounds.extent_m();
+  torch::NoGradGuard no_grad;
+  std::printf("instruction mean_xyz_m sigma_xyz_m\n");
+  for (const std::string& s : instructions) {
+    auto text = m.EncodeTexts({s});
+    if (!text.ok()) {
+      std::printf("\"%s\" error: %s\n", s.c_str(), text.status().ToString().c_str());
+      continue;
+    }
+    const auto [mean, sharpness] = m.net->ToolPriorGaussian(m.net->Instruction(*text).mean(1));
+    double mu[3], sigma[3];
+    for (int a = 0; a < 3; ++a) {
+      mu[a] = mean[0][a].item<double>() * half[a];
+      sigma[a] = half[a] / sharpness[0][a].item<double>();
+    }
+    std::printf("\"%s\" %.3f,%.3f,%.3f %.3f,%.3f,%.3f\n", s.c_str(), mu[0], mu[1], mu[2], sigma[0], sigma[1], sigma[2]);
+  }
+  return 0;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   std::string model, data, behaviors, condition = "behavior";
   int every = 1;
+  bool prior = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
@@ -35,9 +79,10 @@ int main(int argc, char** argv) {
     else if (a == "--behaviors" && (v = value())) behaviors = v;
     else if (a == "--condition" && (v = value())) condition = v;
     else if (a == "--every-episode" && (v = value())) every = std::max(1, std::atoi(v));
+    else if (a == "--prior") prior = true;
     else {
       std::fprintf(stderr, "usage: inspect_actor --model PATH --data DIR [--behaviors LIST] [--condition behavior|command] "
-                           "[--every-episode N]\n");
+                           "[--every-episode N] [--prior]\n");
       return 2;
     }
   }
@@ -62,6 +107,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "inspect_actor: %s\n", (!policy.ok() ? policy.status() : episodes.status()).ToString().c_str());
     return 1;
   }
+  if (prior) return PrintToolPrior(**policy, *episodes, only, condition == "command", *cell);
   std::printf("episode behavior target_xyz predicted_xyz tool_xyz error_cm target_bins predicted_bins\n");
   for (size_t e = 0; e < episodes->size(); e += size_t(every)) {
     const Episode& ep = (*episodes)[e];

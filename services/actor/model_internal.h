@@ -6,6 +6,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -118,6 +119,15 @@ struct ActorNetImpl : torch::nn::Module {
   NetOutput forward(const torch::Tensor& voxels, const torch::Tensor& proprio, const torch::Tensor& text,
                     const torch::Tensor& at_voxel = {});
   double FlopsPerSample() const;
+  /// The instruction's tokens projected to the token width [B, L, E] (zeros without language).
+  torch::Tensor Instruction(const torch::Tensor& text);
+  /// tool_prior: the instruction's Gaussian over a voxel's offset from the tool, as its mean and
+  /// per-axis sharpness (inverse width), each [B, 3] in the normalised coordinates ([-1, 1] over
+  /// the bounds). lang_pooled [B, E] is Instruction(...).mean(1).
+  std::pair<torch::Tensor, torch::Tensor> ToolPriorGaussian(const torch::Tensor& lang_pooled);
+  /// tool_prior: that Gaussian's log-density up to a constant at each voxel. rel [B, N, 3] (voxel
+  /// centre minus tool tip, normalised coordinates) -> [B, N].
+  torch::Tensor ToolPrior(const torch::Tensor& rel, const torch::Tensor& lang_pooled);
 
   ActorConfig c;
   torch::Tensor voxel_centres;  ///< tool_state: [N, 3] normalised voxel centres
@@ -127,6 +137,7 @@ struct ActorNetImpl : torch::nn::Module {
   torch::nn::Linear film{nullptr}, mix{nullptr};            // refine_channels > 0 / film
   torch::nn::Linear stem_offsets{nullptr}, offsets_gate{nullptr};  // tool_offsets_gate
   torch::nn::Linear q_rel1{nullptr}, q_rel2{nullptr}, q_mix{nullptr};  // tool_offsets_q
+  torch::nn::Linear tool_prior{nullptr};  // tool_prior: [mean x y z, log sharpness x y z]
   torch::nn::Conv3d refine1{nullptr}, refine2{nullptr};
   torch::nn::ModuleList down, up_convs;  // refine_levels > 0: the refinement U-Net
   torch::nn::Conv3d bottom{nullptr};
@@ -184,6 +195,15 @@ struct C2FNetImpl : torch::nn::Module {
   /// Returns translation = level-2 Q, rotation, suction.
   NetOutput Level2(const torch::Tensor& voxels2, const Level1Out& l1, const torch::Tensor& at_voxel = {});
   double FlopsPerSample() const;
+  /// The instruction's tokens projected to the token width [B, L, E] (zeros without language).
+  torch::Tensor Instruction(const torch::Tensor& text);
+  /// tool_prior: the instruction's Gaussian over a voxel's offset from the tool, as its mean and
+  /// per-axis sharpness (inverse width), each [B, 3] in the normalised coordinates ([-1, 1] over
+  /// the bounds). lang_pooled [B, E] is Instruction(...).mean(1).
+  std::pair<torch::Tensor, torch::Tensor> ToolPriorGaussian(const torch::Tensor& lang_pooled);
+  /// tool_prior: that Gaussian's log-density up to a constant at each voxel. rel [B, N, 3] (voxel
+  /// centre minus tool tip, normalised coordinates) -> [B, N].
+  torch::Tensor ToolPrior(const torch::Tensor& rel, const torch::Tensor& lang_pooled);
 
   ActorConfig c;
   int text_tokens, text_dim, rotation_bins;

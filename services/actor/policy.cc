@@ -29,6 +29,16 @@ constexpr char kMagic[] = "BEHACT-ACTOR-CKPT/1\n";
 // tool_offsets: each voxel's offset from the tool tip (x, y, z) and the vertical line through it.
 constexpr int kOffsetChannels = 4;
 constexpr int kOffsetQHidden = 16;  // tool_offsets_q: the second Q map's per-voxel MLP width
+// tool_prior: the head's six outputs, times kPriorGain, are the Gaussian's mean and the log of its
+// per-axis sharpness (inverse width, per normalised unit; a voxel of the 40^3 grid is 0.05) less
+// kPriorInitLogSharpness. The sharpness starts at 0.1 (ten times the bounds: flat) and is capped at
+// about 1/7 voxel. The gain lets Adam's steps of about the learning rate carry the mean across the
+// bounds and the width down to a voxel within a few thousand steps. One gain for both: with the
+// mean's at 1 (a first run, session 8) the widths of "move left / right" grew flat before their
+// means had moved.
+constexpr double kPriorGain = 4.0;
+constexpr double kPriorInitLogSharpness = -2.3;
+constexpr double kPriorMaxLogSharpness = 5.0;
 
 uint64_t Fnv1a(const std::string& s, uint64_t h = 1469598103934665603ull) {
   for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
@@ -231,6 +241,12 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     q_rel2 = register_module("q_rel2", torch::nn::Linear(kOffsetQHidden, 1));
     q_mix = register_module("q_mix", torch::nn::Linear(E, 1));
   }
+  if (c.tool_prior) {
+    tool_prior = register_module("tool_prior", torch::nn::Linear(E, 6));
+    torch::NoGradGuard no_grad;
+    tool_prior->weight.zero_();
+    tool_prior->bias.zero_();
+  }
   patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
   proprio = register_module("proprio", torch::nn::Linear(c.proprio_inputs(), c.proprio_dim));
   if (c.tool_state) {
@@ -292,11 +308,12 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   const int64_t B = voxels.size(0), D = c.grid_dims, p = c.patch, t = c.tokens_per_axis(), T = t * t * t;
   const int64_t N = D * D * D, p3 = p * p * p;
   torch::Tensor in = voxels, offsets;  // offsets: [B, N, 4] when outside the stem
+  torch::Tensor rel;                   // tool_state: [B, N, 3] each voxel centre minus the tool tip
   if (c.tool_state) {
     // The tool-tip channel: a Gaussian (sigma 1.5 voxels) around the tool position; with
     // tool_offsets also each voxel's offset from it and the vertical line through it.
     const double sigma = 1.5 * 2.0 / double(D), k = -0.5 / (sigma * sigma);
-    auto rel = voxel_centres.unsqueeze(0) - proprio_in.narrow(1, 1, 3).unsqueeze(1);  // [B, N, 3]
+    rel = voxel_centres.unsqueeze(0) - proprio_in.narrow(1, 1, 3).unsqueeze(1);
     std::vector<torch::Tensor> parts = {voxels, torch::exp(rel.square().sum(-1, true) * k)};
     if (c.tool_offsets) {
       auto line = torch::exp(rel.narrow(2, 0, 2).square().sum(-1, true) * k);
@@ -318,14 +335,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   // narrow refinement features are permuted. Per-voxel tensors are the memory-bound part of this
   // network on a CPU, so each is touched as few times as possible.
   auto x = to_patch_order(in);
-  torch::Tensor lang;
-  if (text.scalar_type() == torch::kInt64) {
-    lang = lang_embed(text) + lang_pos;
-  } else {
-    lang = text;
-  }
-  lang = lang_proj(lang);
-  if (!c.use_language) lang = torch::zeros_like(lang);
+  const auto lang = Instruction(text);   // [B, L, E]
   const auto lang_pooled = lang.mean(1);  // [B, E]
   auto s0 = stem(x);                      // [B, T, p^3, Cs]
   if (offsets.defined() && c.tool_offsets_gate) {
@@ -394,11 +404,13 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
       auto a = torch::sigmoid(q_mix(lang_pooled));  // [B, 1]
       out.translation = (1 - a) * out.translation + a * q_rel;
     }
+    if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, lang_pooled);
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
     local = h_flat.gather(1, voxel.view({B, 1, 1}).expand({B, 1, R})).squeeze(1);
   } else {
     auto q = (trans_up(u) + trans_skip(s0)).view({B, t, t, t, p, p, p});  // [B, T, p^3] in patch order
     out.translation = q.permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
+    if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, lang_pooled);
   }
   // Pooled over tokens, not voxels: a max over every voxel costs more in backward than the whole
   // transformer on this CPU.
@@ -415,6 +427,22 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   out.rotation = hd.narrow(1, 0, 3 * rotation_bins).view({B, 3, rotation_bins});
   out.suction = hd.narrow(1, 3 * rotation_bins, 2);
   return out;
+}
+
+torch::Tensor ActorNetImpl::Instruction(const torch::Tensor& text) {
+  auto lang = lang_proj(text.scalar_type() == torch::kInt64 ? lang_embed(text) + lang_pos : text);
+  return c.use_language ? lang : torch::zeros_like(lang);
+}
+
+std::pair<torch::Tensor, torch::Tensor> ActorNetImpl::ToolPriorGaussian(const torch::Tensor& lang_pooled) {
+  const auto p = tool_prior(lang_pooled) * kPriorGain;  // [B, 6]
+  auto sharpness = torch::exp((p.narrow(1, 3, 3) + kPriorInitLogSharpness).clamp_max(kPriorMaxLogSharpness));
+  return {p.narrow(1, 0, 3), sharpness};
+}
+
+torch::Tensor ActorNetImpl::ToolPrior(const torch::Tensor& rel, const torch::Tensor& lang_pooled) {
+  const auto [mean, sharpness] = ToolPriorGaussian(lang_pooled);
+  return ((rel - mean.unsqueeze(1)) * sharpness.unsqueeze(1)).square().sum(-1) * -0.5;  // [B, N]
 }
 
 double ActorNetImpl::FlopsPerSample() const {
@@ -449,6 +477,7 @@ double ActorNetImpl::FlopsPerSample() const {
   } else {
     mac += N * (c.up_channels + c.stem_channels);                    // translation head
   }
+  if (c.tool_prior) mac += N * 3 * 2 + E * 6;  // tool prior: per axis subtract, scale, square-add
   const double head_in = E + Dl + (R > 0 ? E + R : 0) + (c.tool_state ? c.proprio_dim : 0);
   mac += head_in * c.head_hidden + c.head_hidden * (3.0 * rotation_bins + 2);
   return 2 * mac;

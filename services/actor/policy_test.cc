@@ -220,6 +220,42 @@ TEST_F(PolicyTest, ToolOffsetsQMapPredictsAndRoundTrips) {
                               [](const ActorConfig& l) { return l.tool_offsets_q && !l.tool_offsets_gate; });
 }
 
+// tool_prior needs tool_state and starts flat; made sharp, it puts the translation argmax at the
+// tool tip plus its mean, whatever the scene's Q map says.
+TEST_F(PolicyTest, ToolPriorPeaksAtTheToolPlusItsMean) {
+  ActorConfig c = TinyUNetConfig();
+  c.tool_prior = true;
+  EXPECT_FALSE(c.Validate().ok());
+  c.tool_state = true;
+  ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
+  ExpectPredictsAndRoundTrips(c, "tool_prior.pt", [](const ActorConfig& l) { return l.tool_prior; });
+
+  auto p = Make(c);
+  ASSERT_TRUE(p);
+  auto& head = p->impl()->net->tool_prior;
+  ASSERT_TRUE(head);
+  EXPECT_EQ(head->weight.abs().sum().item<float>(), 0.f);
+  // A recorded pose with the tool at (0.11, -0.62, 0.09) m, inside the bounds.
+  Observation o = obs_;
+  o.joint_positions_rad = {1.5305, -1.0936, 1.7200, -2.1972, -1.5708, 3.1013};
+  auto voxel_for_mean = [&](double mean_x, double mean_z) {
+    {
+      torch::NoGradGuard no_grad;
+      head->bias.zero_();
+      head->bias[0] = mean_x / 4;  // the head's outputs are scaled by 4 (kPriorGain)
+      head->bias[2] = mean_z / 4;
+      head->bias.narrow(0, 3, 3).fill_(10.0);  // sharpness at its cap
+    }
+    auto r = p->Predict({{&o, "get red box"}});
+    EXPECT_TRUE(r[0].ok()) << r[0].status().ToString();
+    return r[0].ok() ? r[0]->actor_voxel : Eigen::Vector3i(-1, -1, -1);
+  };
+  // The tiny grid has 20 voxels per axis: a voxel is 0.1 in the normalised coordinates.
+  const Eigen::Vector3i at_tool = voxel_for_mean(0.0, 0.0);
+  EXPECT_EQ(voxel_for_mean(0.2, 0.0), at_tool + Eigen::Vector3i(2, 0, 0));
+  EXPECT_EQ(voxel_for_mean(0.0, 0.3), at_tool + Eigen::Vector3i(0, 0, 3));
+}
+
 // The tool-state features: the position normalised over the bounds, the rotation's first two
 // columns, the suction state first.
 TEST(ToolStateTest, FeaturesCodeThePoseOverTheBounds) {
