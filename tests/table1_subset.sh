@@ -9,7 +9,7 @@
 set -uo pipefail
 root="${BEHACT_ROOT:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)}"
 bin="${BEHACT_BIN:-$root/build/bin}"
-floor="${BEHACT_SUBSET_FLOOR:-0.36}"
+floor="${BEHACT_SUBSET_FLOOR:-0.50}"
 cd "$root"
 for b in behact behact-sim behact-bridge behact-actor behact-brain behact-gateway; do
   [ -x "$bin/$b" ] || { echo "skip: $bin/$b not built"; exit 77; }
