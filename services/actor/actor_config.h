@@ -107,7 +107,7 @@ struct ActorConfig {
   /// translation Q. It sees no scene, so it can only say "about this far from the tool along this
   /// axis": all three axes for "move left", x and y for "pull up" and "drop down", none for an
   /// object target ("above oil"), where it stays flat and the Q map of the scene decides. Starts
-  /// flat (ten times the bounds wide). False in checkpoints without the key.
+  /// flat (five times the bounds wide). False in checkpoints without the key.
   bool tool_prior = false;
   /// Offset channels the stem does not see (they go to the gated stem layer or the second Q map).
   bool offsets_outside_stem() const { return tool_offsets_gate || tool_offsets_q; }

@@ -195,15 +195,6 @@ struct C2FNetImpl : torch::nn::Module {
   /// Returns translation = level-2 Q, rotation, suction.
   NetOutput Level2(const torch::Tensor& voxels2, const Level1Out& l1, const torch::Tensor& at_voxel = {});
   double FlopsPerSample() const;
-  /// The instruction's tokens projected to the token width [B, L, E] (zeros without language).
-  torch::Tensor Instruction(const torch::Tensor& text);
-  /// tool_prior: the instruction's Gaussian over a voxel's offset from the tool, as its mean and
-  /// per-axis sharpness (inverse width), each [B, 3] in the normalised coordinates ([-1, 1] over
-  /// the bounds). lang_pooled [B, E] is Instruction(...).mean(1).
-  std::pair<torch::Tensor, torch::Tensor> ToolPriorGaussian(const torch::Tensor& lang_pooled);
-  /// tool_prior: that Gaussian's log-density up to a constant at each voxel. rel [B, N, 3] (voxel
-  /// centre minus tool tip, normalised coordinates) -> [B, N].
-  torch::Tensor ToolPrior(const torch::Tensor& rel, const torch::Tensor& lang_pooled);
 
   ActorConfig c;
   int text_tokens, text_dim, rotation_bins;

@@ -31,11 +31,11 @@ constexpr int kOffsetChannels = 4;
 constexpr int kOffsetQHidden = 16;  // tool_offsets_q: the second Q map's per-voxel MLP width
 // tool_prior: the head's six outputs, times kPriorGain, are the Gaussian's mean and the log of its
 // per-axis sharpness (inverse width, per normalised unit; a voxel of the 40^3 grid is 0.05) less
-// kPriorInitLogSharpness. The sharpness starts at 0.1 (ten times the bounds: flat) and is capped at
-// about 1/7 voxel. The gain lets Adam's steps of about the learning rate carry the mean across the
-// bounds and the width down to a voxel within a few thousand steps. One gain for both: with the
-// mean's at 1 (a first run, session 8) the widths of "move left / right" grew flat before their
-// means had moved.
+// kPriorInitLogSharpness. The sharpness starts at 0.1 (a width of five times the bounds: flat)
+// and is capped at about 1/7 voxel. The gain lets Adam's steps of about the learning rate carry
+// the mean across the bounds and the width down to a voxel within a few thousand steps. One gain
+// for both: with the means' gain at 1 (a first run, session 8) the widths of "move left / right"
+// grew flat before their means had moved.
 constexpr double kPriorGain = 4.0;
 constexpr double kPriorInitLogSharpness = -2.3;
 constexpr double kPriorMaxLogSharpness = 5.0;
