@@ -109,6 +109,15 @@ struct ActorConfig {
   /// object target ("above oil"), where it stays flat and the Q map of the scene decides. Starts
   /// flat (five times the bounds wide). False in checkpoints without the key.
   bool tool_prior = false;
+  /// With refine_channels > 0: a second Gaussian, over each voxel's offset from an object the
+  /// network locates itself: the anchor is a soft-argmax over the occupied voxels of a map read
+  /// from the refined features (one linear map per voxel; the instruction reaches it through FiLM and
+  /// the U-Net), and the mean and per-axis width of the offset come from the pooled instruction,
+  /// as for tool_prior. It is for targets fixed relative to another object ("above oil": over it;
+  /// "right of blue block": beside it), which the Q map of one voxel's neighbourhood finds in
+  /// empty space only after many demonstrations. The anchor map starts at zero (the anchor is the
+  /// centroid of what is seen) and the Gaussian flat. False in checkpoints without the key.
+  bool object_prior = false;
   /// Offset channels the stem does not see (they go to the gated stem layer or the second Q map).
   bool offsets_outside_stem() const { return tool_offsets_gate || tool_offsets_q; }
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box

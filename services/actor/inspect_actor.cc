@@ -8,9 +8,10 @@
 // Columns: episode, behavior, target xyz (m), predicted xyz, tool xyz at the observation (forward
 // kinematics of the recorded joint positions), the error in cm, target and predicted rotation bins.
 //
-// With --prior (a model trained with tool_prior), instead one line per instruction in the data:
-// the mean of its Gaussian over the target's offset from the tool tip and its per-axis width, in
-// metres (a width near or beyond the bounds' half-extent means the prior is flat along that axis).
+// With --prior (a model trained with tool_prior and/or object_prior), instead one line per
+// instruction in the data: the mean of each Gaussian over the target's offset (from the tool tip;
+// from the located object) and its per-axis width, in metres (a width near or beyond the bounds'
+// half-extent means the prior is flat along that axis).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -30,11 +31,11 @@ using namespace behact::actor;
 
 namespace {
 
-int PrintToolPrior(Policy& policy, const std::vector<Episode>& episodes, const std::set<std::string>& only,
+int PrintPriors(Policy& policy, const std::vector<Episode>& episodes, const std::set<std::string>& only,
                    bool by_command, const CellConfig& cell) {
   PolicyImpl& m = *policy.impl();
-  if (!m.net || !m.config.tool_prior) {
-    std::fprintf(stderr, "inspect_actor: --prior needs a model trained with tool_prior\n");
+  if (!m.net || !(m.config.tool_prior || m.config.object_prior)) {
+    std::fprintf(stderr, "inspect_actor: --prior needs a model trained with tool_prior or object_prior\n");
     return 1;
   }
   std::set<std::string> instructions;
@@ -46,20 +47,27 @@ int PrintToolPrior(Policy& policy, const std::vector<Episode>& episodes, const s
   // Normalised coordinates span [-1, 1] over the bounds: one unit is half the extent.
   const Eigen::Vector3d half = 0.5 * cell.bounds.extent_m();
   torch::NoGradGuard no_grad;
-  std::printf("instruction mean_xyz_m sigma_xyz_m\n");
+  std::printf("instruction%s%s\n", m.config.tool_prior ? " tool_mean_xyz_m tool_sigma_xyz_m" : "",
+              m.config.object_prior ? " object_mean_xyz_m object_sigma_xyz_m" : "");
+  auto print = [&](const std::pair<torch::Tensor, torch::Tensor>& g) {
+    double mu[3], sigma[3];
+    for (int a = 0; a < 3; ++a) {
+      mu[a] = g.first[0][a].item<double>() * half[a];
+      sigma[a] = half[a] / g.second[0][a].item<double>();
+    }
+    std::printf(" %.3f,%.3f,%.3f %.3f,%.3f,%.3f", mu[0], mu[1], mu[2], sigma[0], sigma[1], sigma[2]);
+  };
   for (const std::string& s : instructions) {
     auto text = m.EncodeTexts({s});
     if (!text.ok()) {
       std::printf("\"%s\" error: %s\n", s.c_str(), text.status().ToString().c_str());
       continue;
     }
-    const auto [mean, sharpness] = m.net->ToolPriorGaussian(m.net->Instruction(*text).mean(1));
-    double mu[3], sigma[3];
-    for (int a = 0; a < 3; ++a) {
-      mu[a] = mean[0][a].item<double>() * half[a];
-      sigma[a] = half[a] / sharpness[0][a].item<double>();
-    }
-    std::printf("\"%s\" %.3f,%.3f,%.3f %.3f,%.3f,%.3f\n", s.c_str(), mu[0], mu[1], mu[2], sigma[0], sigma[1], sigma[2]);
+    const auto pooled = m.net->Instruction(*text).mean(1);
+    std::printf("\"%s\"", s.c_str());
+    if (m.config.tool_prior) print(m.net->ToolPriorGaussian(pooled));
+    if (m.config.object_prior) print(m.net->ObjectPriorGaussian(pooled));
+    std::printf("\n");
   }
   return 0;
 }
@@ -107,7 +115,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "inspect_actor: %s\n", (!policy.ok() ? policy.status() : episodes.status()).ToString().c_str());
     return 1;
   }
-  if (prior) return PrintToolPrior(**policy, *episodes, only, condition == "command", *cell);
+  if (prior) return PrintPriors(**policy, *episodes, only, condition == "command", *cell);
   std::printf("episode behavior target_xyz predicted_xyz tool_xyz error_cm target_bins predicted_bins\n");
   for (size_t e = 0; e < episodes->size(); e += size_t(every)) {
     const Episode& ep = (*episodes)[e];

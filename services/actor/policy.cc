@@ -39,6 +39,19 @@ constexpr int kOffsetQHidden = 16;  // tool_offsets_q: the second Q map's per-vo
 constexpr double kPriorGain = 4.0;
 constexpr double kPriorInitLogSharpness = -2.3;
 constexpr double kPriorMaxLogSharpness = 5.0;
+// object_prior: logits of unoccupied voxels, so that the anchor is a soft-argmax over what is seen.
+constexpr double kEmptyVoxelLogit = -1e4;
+// The mean and sharpness of a prior head's outputs (tool_prior, object_prior).
+std::pair<torch::Tensor, torch::Tensor> PriorGaussian(torch::nn::Linear& head, const torch::Tensor& lang_pooled) {
+  const auto p = head(lang_pooled) * kPriorGain;  // [B, 6]
+  auto sharpness = torch::exp((p.narrow(1, 3, 3) + kPriorInitLogSharpness).clamp_max(kPriorMaxLogSharpness));
+  return {p.narrow(1, 0, 3), sharpness};
+}
+// Log-density up to a constant at each voxel of a Gaussian with per-axis sharpness: rel [B, N, 3],
+// mean and sharpness [B, 3] -> [B, N].
+torch::Tensor GaussianLogDensity(const torch::Tensor& rel, const torch::Tensor& mean, const torch::Tensor& sharpness) {
+  return ((rel - mean.unsqueeze(1)) * sharpness.unsqueeze(1)).square().sum(-1) * -0.5;
+}
 
 uint64_t Fnv1a(const std::string& s, uint64_t h = 1469598103934665603ull) {
   for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
@@ -247,9 +260,16 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     tool_prior->weight.zero_();
     tool_prior->bias.zero_();
   }
+  if (c.object_prior) {
+    object_prior = register_module("object_prior", torch::nn::Linear(E, 6));
+    const int R = c.refine_channels;
+    object_map = register_module("object_map", torch::nn::Linear(R, 1));
+    torch::NoGradGuard no_grad;
+    for (auto* t : {&object_prior->weight, &object_prior->bias, &object_map->weight, &object_map->bias}) t->zero_();
+  }
   patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
   proprio = register_module("proprio", torch::nn::Linear(c.proprio_inputs(), c.proprio_dim));
-  if (c.tool_state) {
+  if (c.tool_state || c.object_prior) {
     // Voxel centres in the proprio vector's normalised coordinates ([-1, 1] over the bounds),
     // flat order (x slowest), for the tool-tip channel. Not a parameter: rebuilt on load.
     const int64_t D = c.grid_dims;
@@ -405,6 +425,11 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
       out.translation = (1 - a) * out.translation + a * q_rel;
     }
     if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, lang_pooled);
+    if (c.object_prior) {
+      const auto [mean, sharpness] = ObjectPriorGaussian(lang_pooled);
+      const auto from_anchor = voxel_centres.unsqueeze(0) - ObjectAnchor(h_flat, voxels).unsqueeze(1);  // [B, N, 3]
+      out.translation = out.translation + GaussianLogDensity(from_anchor, mean, sharpness);
+    }
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
     local = h_flat.gather(1, voxel.view({B, 1, 1}).expand({B, 1, R})).squeeze(1);
   } else {
@@ -435,14 +460,22 @@ torch::Tensor ActorNetImpl::Instruction(const torch::Tensor& text) {
 }
 
 std::pair<torch::Tensor, torch::Tensor> ActorNetImpl::ToolPriorGaussian(const torch::Tensor& lang_pooled) {
-  const auto p = tool_prior(lang_pooled) * kPriorGain;  // [B, 6]
-  auto sharpness = torch::exp((p.narrow(1, 3, 3) + kPriorInitLogSharpness).clamp_max(kPriorMaxLogSharpness));
-  return {p.narrow(1, 0, 3), sharpness};
+  return PriorGaussian(tool_prior, lang_pooled);
 }
 
 torch::Tensor ActorNetImpl::ToolPrior(const torch::Tensor& rel, const torch::Tensor& lang_pooled) {
   const auto [mean, sharpness] = ToolPriorGaussian(lang_pooled);
-  return ((rel - mean.unsqueeze(1)) * sharpness.unsqueeze(1)).square().sum(-1) * -0.5;  // [B, N]
+  return GaussianLogDensity(rel, mean, sharpness);
+}
+
+std::pair<torch::Tensor, torch::Tensor> ActorNetImpl::ObjectPriorGaussian(const torch::Tensor& lang_pooled) {
+  return PriorGaussian(object_prior, lang_pooled);
+}
+
+torch::Tensor ActorNetImpl::ObjectAnchor(const torch::Tensor& h_flat, const torch::Tensor& voxels) {
+  const auto empty = 1.0 - voxels.select(2, kVoxelFeatures - 1);  // occupancy is the last feature
+  const auto logits = object_map(h_flat).squeeze(2) + empty * kEmptyVoxelLogit;  // [B, N]
+  return torch::matmul(torch::softmax(logits, 1), voxel_centres);                                 // [B, 3]
 }
 
 double ActorNetImpl::FlopsPerSample() const {
@@ -478,6 +511,7 @@ double ActorNetImpl::FlopsPerSample() const {
     mac += N * (c.up_channels + c.stem_channels);                    // translation head
   }
   if (c.tool_prior) mac += N * 3 * 2 + E * 6;  // tool prior: per axis subtract, scale, square-add
+  if (c.object_prior) mac += N * R + N * 3 + N * 3 * 2 + E * 6;  // anchor map, soft-argmax, prior
   const double head_in = E + Dl + (R > 0 ? E + R : 0) + (c.tool_state ? c.proprio_dim : 0);
   mac += head_in * c.head_hidden + c.head_hidden * (3.0 * rotation_bins + 2);
   return 2 * mac;
