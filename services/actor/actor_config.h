@@ -118,6 +118,13 @@ struct ActorConfig {
   /// empty space only after many demonstrations. The anchor map starts at zero (the anchor is the
   /// centroid of what is seen) and the Gaussian flat. False in checkpoints without the key.
   bool object_prior = false;
+  /// object_prior: what the anchor map reads. "refined" (session 9's first run): one linear map,
+  /// the same for every instruction, of the refined features; "stem": the full-resolution stem
+  /// features (colour and position after the instruction's FiLM) weighed by a per-instruction
+  /// vector (a linear map of the pooled instruction, zero at the start), so that "above oil" can
+  /// select the oil's voxels directly. "refined" in checkpoints without the key.
+  std::string object_prior_map = "refined";
+  bool object_map_from_stem() const { return object_prior_map == "stem"; }
   /// Offset channels the stem does not see (they go to the gated stem layer or the second Q map).
   bool offsets_outside_stem() const { return tool_offsets_gate || tool_offsets_q; }
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box

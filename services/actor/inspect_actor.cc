@@ -6,7 +6,8 @@
 //                 [--condition behavior|command] [--every-episode N] [--prior]
 //
 // Columns: episode, behavior, target xyz (m), predicted xyz, tool xyz at the observation (forward
-// kinematics of the recorded joint positions), the error in cm, target and predicted rotation bins.
+// kinematics of the recorded joint positions), the error in cm, target and predicted rotation bins;
+// for a model with object_prior also the object it located (the anchor, m).
 //
 // With --prior (a model trained with tool_prior and/or object_prior), instead one line per
 // instruction in the data: the mean of each Gaussian over the target's offset (from the tool tip;
@@ -116,7 +117,12 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (prior) return PrintPriors(**policy, *episodes, only, condition == "command", *cell);
-  std::printf("episode behavior target_xyz predicted_xyz tool_xyz error_cm target_bins predicted_bins\n");
+  PolicyImpl& impl = *(*policy)->impl();
+  const bool anchors = impl.net && impl.config.object_prior;
+  if (anchors) impl.net->keep_anchor = true;
+  const Eigen::Vector3d half = 0.5 * cell->bounds.extent_m(), centre = 0.5 * (cell->bounds.min_m + cell->bounds.max_m);
+  std::printf("episode behavior target_xyz predicted_xyz tool_xyz error_cm target_bins predicted_bins%s\n",
+              anchors ? " anchor_xyz" : "");
   for (size_t e = 0; e < episodes->size(); e += size_t(every)) {
     const Episode& ep = (*episodes)[e];
     for (const Keyframe& k : ep.keyframes) {
@@ -131,9 +137,15 @@ int main(int argc, char** argv) {
       const Eigen::Vector3d tool = pose.ok() ? Eigen::Vector3d(pose->translation()) : Eigen::Vector3d::Constant(std::nan(""));
       const Eigen::Vector3d t = k.target.T_base_tool.translation(), p = r[0]->position_m;
       const Eigen::Vector3i tb = k.action.rotation_bins, pb = r[0]->action.rotation_bins;
-      std::printf("%s \"%s\" %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.1f %d,%d,%d %d,%d,%d\n", ep.name.c_str(),
+      std::printf("%s \"%s\" %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.1f %d,%d,%d %d,%d,%d", ep.name.c_str(),
                   k.behavior.c_str(), t.x(), t.y(), t.z(), p.x(), p.y(), p.z(), tool.x(), tool.y(), tool.z(),
                   100 * (p - t).norm(), tb.x(), tb.y(), tb.z(), pb.x(), pb.y(), pb.z());
+      if (anchors && impl.net->last_anchor.defined()) {
+        const auto a = impl.net->last_anchor;  // normalised: [-1, 1] over the bounds
+        std::printf(" %.3f,%.3f,%.3f", centre.x() + a[0][0].item<double>() * half.x(),
+                    centre.y() + a[0][1].item<double>() * half.y(), centre.z() + a[0][2].item<double>() * half.z());
+      }
+      std::printf("\n");
     }
   }
   return 0;

@@ -128,10 +128,10 @@ struct ActorNetImpl : torch::nn::Module {
   /// tool_prior: that Gaussian's log-density up to a constant at each voxel. rel [B, N, 3] (voxel
   /// centre minus tool tip, normalised coordinates) -> [B, N].
   torch::Tensor ToolPrior(const torch::Tensor& rel, const torch::Tensor& lang_pooled);
-  /// object_prior: the located object, a soft-argmax over the occupied voxels (occupancy
-  /// channel of `voxels` [B, N, 10]) of a linear map of the refined features `h_flat` [B, N, R]
-  /// -> [B, 3] normalised coordinates (the grid centre when nothing is occupied).
-  torch::Tensor ObjectAnchor(const torch::Tensor& h_flat, const torch::Tensor& voxels);
+  /// object_prior: the located object, a soft-argmax of the anchor map `logits` [B, N] (grid
+  /// order) over the occupied voxels (occupancy channel of `voxels` [B, N, 10]) -> [B, 3]
+  /// normalised coordinates (the grid centre when nothing is occupied).
+  torch::Tensor ObjectAnchor(const torch::Tensor& logits, const torch::Tensor& voxels);
   /// object_prior: the instruction's Gaussian over a voxel's offset from the anchor, as for
   /// ToolPriorGaussian.
   std::pair<torch::Tensor, torch::Tensor> ObjectPriorGaussian(const torch::Tensor& lang_pooled);
@@ -146,7 +146,11 @@ struct ActorNetImpl : torch::nn::Module {
   torch::nn::Linear q_rel1{nullptr}, q_rel2{nullptr}, q_mix{nullptr};  // tool_offsets_q
   torch::nn::Linear tool_prior{nullptr};  // tool_prior: [mean x y z, log sharpness x y z]
   torch::nn::Linear object_prior{nullptr};  // object_prior: as tool_prior, about the anchor
-  torch::nn::Linear object_map{nullptr};    // object_prior: refined features -> anchor logits
+  torch::nn::Linear object_map{nullptr};    // object_prior "refined": refined features -> anchor logits
+  torch::nn::Linear object_readout{nullptr};  // object_prior "stem": instruction -> weights of the stem features
+  /// object_prior, for inspection: when set, forward keeps its anchors [B, 3] in `last_anchor`.
+  bool keep_anchor = false;
+  torch::Tensor last_anchor;
   torch::nn::Conv3d refine1{nullptr}, refine2{nullptr};
   torch::nn::ModuleList down, up_convs;  // refine_levels > 0: the refinement U-Net
   torch::nn::Conv3d bottom{nullptr};

@@ -263,15 +263,18 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
   if (c.object_prior) {
     object_prior = register_module("object_prior", torch::nn::Linear(E, 6));
     const int R = c.refine_channels;
-    object_map = register_module("object_map", torch::nn::Linear(R, 1));
+    torch::nn::Linear map = c.object_map_from_stem() ? torch::nn::Linear(E, c.stem_channels) : torch::nn::Linear(R, 1);
+    (c.object_map_from_stem() ? object_readout : object_map) =
+        register_module(c.object_map_from_stem() ? "object_readout" : "object_map", map);
     torch::NoGradGuard no_grad;
-    for (auto* t : {&object_prior->weight, &object_prior->bias, &object_map->weight, &object_map->bias}) t->zero_();
+    for (auto* t : {&object_prior->weight, &object_prior->bias, &map->weight, &map->bias}) t->zero_();
   }
   patch = register_module("patch", torch::nn::Linear(p3 * c.stem_channels, c.patch_dim));
   proprio = register_module("proprio", torch::nn::Linear(c.proprio_inputs(), c.proprio_dim));
   if (c.tool_state || c.object_prior) {
     // Voxel centres in the proprio vector's normalised coordinates ([-1, 1] over the bounds),
-    // flat order (x slowest), for the tool-tip channel. Not a parameter: rebuilt on load.
+    // flat order (x slowest), for the tool-tip channel and the object prior's anchor. Not a
+    // parameter: rebuilt on load.
     const int64_t D = c.grid_dims;
     auto idx = (torch::arange(D, torch::kFloat) + 0.5) * (2.0 / double(D)) - 1.0;
     auto g = torch::meshgrid({idx, idx, idx}, "ij");
@@ -369,6 +372,11 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     s0 = s0 * (1 + gb[0]) + gb[1];
   }
   s0 = torch::relu(s0);
+  torch::Tensor anchor_logits;  // object_prior: [B, N] grid order
+  if (c.object_prior && c.object_map_from_stem()) {
+    auto w = object_readout(lang_pooled).view({B, 1, 1, c.stem_channels}) * kPriorGain;
+    anchor_logits = (s0 * w).sum(-1).view({B, t, t, t, p, p, p}).permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
+  }
   auto patches = s0.view({B, T, p3 * c.stem_channels});
   auto vox_tokens = torch::relu(patch(patches));                                   // [B, T, Pd]
   const auto prop_vec = torch::relu(proprio(proprio_in));                       // [B, Pd]
@@ -427,7 +435,10 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, lang_pooled);
     if (c.object_prior) {
       const auto [mean, sharpness] = ObjectPriorGaussian(lang_pooled);
-      const auto from_anchor = voxel_centres.unsqueeze(0) - ObjectAnchor(h_flat, voxels).unsqueeze(1);  // [B, N, 3]
+      if (!anchor_logits.defined()) anchor_logits = object_map(h_flat).squeeze(2);
+      const auto anchor = ObjectAnchor(anchor_logits, voxels);  // [B, 3]
+      if (keep_anchor) last_anchor = anchor.detach();
+      const auto from_anchor = voxel_centres.unsqueeze(0) - anchor.unsqueeze(1);  // [B, N, 3]
       out.translation = out.translation + GaussianLogDensity(from_anchor, mean, sharpness);
     }
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
@@ -472,10 +483,9 @@ std::pair<torch::Tensor, torch::Tensor> ActorNetImpl::ObjectPriorGaussian(const 
   return PriorGaussian(object_prior, lang_pooled);
 }
 
-torch::Tensor ActorNetImpl::ObjectAnchor(const torch::Tensor& h_flat, const torch::Tensor& voxels) {
+torch::Tensor ActorNetImpl::ObjectAnchor(const torch::Tensor& logits, const torch::Tensor& voxels) {
   const auto empty = 1.0 - voxels.select(2, kVoxelFeatures - 1);  // occupancy is the last feature
-  const auto logits = object_map(h_flat).squeeze(2) + empty * kEmptyVoxelLogit;  // [B, N]
-  return torch::matmul(torch::softmax(logits, 1), voxel_centres);                                 // [B, 3]
+  return torch::matmul(torch::softmax(logits + empty * kEmptyVoxelLogit, 1), voxel_centres);  // [B, 3]
 }
 
 double ActorNetImpl::FlopsPerSample() const {
@@ -511,7 +521,9 @@ double ActorNetImpl::FlopsPerSample() const {
     mac += N * (c.up_channels + c.stem_channels);                    // translation head
   }
   if (c.tool_prior) mac += N * 3 * 2 + E * 6;  // tool prior: per axis subtract, scale, square-add
-  if (c.object_prior) mac += N * R + N * 3 + N * 3 * 2 + E * 6;  // anchor map, soft-argmax, prior
+  if (c.object_prior) {  // anchor map, soft-argmax, prior
+    mac += (c.object_map_from_stem() ? N * c.stem_channels + E * c.stem_channels : N * R) + N * 3 + N * 3 * 2 + E * 6;
+  }
   const double head_in = E + Dl + (R > 0 ? E + R : 0) + (c.tool_state ? c.proprio_dim : 0);
   mac += head_in * c.head_hidden + c.head_hidden * (3.0 * rotation_bins + 2);
   return 2 * mac;

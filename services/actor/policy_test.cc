@@ -256,57 +256,62 @@ TEST_F(PolicyTest, ToolPriorPeaksAtTheToolPlusItsMean) {
   EXPECT_EQ(voxel_for_mean(0.0, 0.3), at_tool + Eigen::Vector3i(0, 0, 3));
 }
 
-// object_prior needs the refinement features and starts flat, its anchor map at zero; made sharp,
-// it puts the translation argmax at the anchor plus its mean. With a zero map the anchor is the
-// centroid of the occupied voxels, here a single one; then a map that favours one of two occupied
-// voxels moves the anchor (and so the argmax) there.
+// object_prior needs the refinement features and starts flat, its anchor map at zero (either
+// map); made sharp, it puts the translation argmax at the anchor plus its mean. With a zero map the
+// anchor is the centroid of the occupied voxels, here a single one, then two; anchor logits that
+// favour one of the two move the anchor there.
 TEST_F(PolicyTest, ObjectPriorPeaksAtTheLocatedObjectPlusItsMean) {
   ActorConfig c = TinyConfig();
   c.refine_channels = 0;
   c.object_prior = true;
   EXPECT_FALSE(c.Validate().ok());
-  c = TinyUNetConfig();
-  c.object_prior = true;
-  ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
-  ExpectPredictsAndRoundTrips(c, "object_prior.pt", [](const ActorConfig& l) { return l.object_prior; });
+  for (const std::string map : {"refined", "stem"}) {
+    SCOPED_TRACE(map);
+    c = TinyUNetConfig();
+    c.object_prior = true;
+    c.object_prior_map = "other";
+    EXPECT_FALSE(c.Validate().ok());
+    c.object_prior_map = map;
+    ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
+    ExpectPredictsAndRoundTrips(c, "object_prior_" + map + ".pt", [&](const ActorConfig& l) {
+      return l.object_prior && l.object_prior_map == map;
+    });
 
-  torch::manual_seed(3);
-  ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
-  net->eval();
-  ASSERT_TRUE(net->object_prior && net->object_map);
-  EXPECT_EQ(net->object_prior->weight.abs().sum().item<float>() + net->object_map->weight.abs().sum().item<float>(), 0.f);
-  const int64_t D = c.grid_dims, N = D * D * D;
-  auto flat = [&](int x, int y, int z) { return (int64_t(x) * D + y) * D + z; };
-  auto voxels = torch::zeros({1, N, 10});
-  voxels[0][flat(6, 7, 3)][9] = 1.f;  // one occupied voxel
-  const auto suction = torch::zeros({1, c.proprio_inputs()});
-  const auto text = torch::ones({1, c.text.tokens}, torch::kInt64);
-  torch::NoGradGuard no_grad;
-  auto argmax_for_mean = [&](double mean_x, double mean_z) {
-    net->object_prior->bias.zero_();
-    net->object_prior->bias[0] = mean_x / 4;  // scaled by 4 (kPriorGain), as tool_prior
-    net->object_prior->bias[2] = mean_z / 4;
-    net->object_prior->bias.narrow(0, 3, 3).fill_(10.0);  // sharpness at its cap
-    return net->forward(voxels, suction, text).translation.argmax(1).item<int64_t>();
-  };
-  // A voxel of the 20^3 grid is 0.1 in the normalised coordinates.
-  EXPECT_EQ(argmax_for_mean(0.0, 0.0), flat(6, 7, 3));
-  EXPECT_EQ(argmax_for_mean(0.2, 0.3), flat(8, 7, 6));
-  // A second occupied voxel: the zero map puts the anchor between the two; a map that scores the
-  // second one higher (its occupancy is the only nonzero feature, but the refined features differ
-  // there) moves it to that voxel.
-  voxels[0][flat(12, 7, 3)][9] = 1.f;
-  EXPECT_EQ(argmax_for_mean(0.0, 0.0), flat(9, 7, 3));
-  const auto anchor = net->ObjectAnchor(torch::zeros({1, N, c.refine_channels}), voxels);
-  EXPECT_NEAR(anchor[0][0].item<float>(), 0.5f * ((6.5f + 12.5f) * 0.1f - 2.f), 1e-5);  // centre of the two x
-  net->object_map->bias.fill_(0.f);
-  auto h = torch::zeros({1, N, c.refine_channels});
-  h[0][flat(12, 7, 3)][0] = 1.f;
-  net->object_map->weight.zero_();
-  net->object_map->weight[0][0] = 50.f;
-  const auto moved = net->ObjectAnchor(h, voxels);
-  EXPECT_NEAR(moved[0][0].item<float>(), 12.5f * 0.1f - 1.f, 1e-4);
-  EXPECT_NEAR(moved[0][2].item<float>(), 3.5f * 0.1f - 1.f, 1e-4);
+    torch::manual_seed(3);
+    ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
+    net->eval();
+    ASSERT_TRUE(net->object_prior);
+    torch::nn::Linear& m = map == "stem" ? net->object_readout : net->object_map;
+    ASSERT_TRUE(m);
+    EXPECT_EQ(net->object_prior->weight.abs().sum().item<float>() + m->weight.abs().sum().item<float>(), 0.f);
+    const int64_t D = c.grid_dims, N = D * D * D;
+    auto flat = [&](int x, int y, int z) { return (int64_t(x) * D + y) * D + z; };
+    auto voxels = torch::zeros({1, N, 10});
+    voxels[0][flat(6, 7, 3)][9] = 1.f;  // one occupied voxel
+    const auto suction = torch::zeros({1, c.proprio_inputs()});
+    const auto text = torch::ones({1, c.text.tokens}, torch::kInt64);
+    torch::NoGradGuard no_grad;
+    auto argmax_for_mean = [&](double mean_x, double mean_z) {
+      net->object_prior->bias.zero_();
+      net->object_prior->bias[0] = mean_x / 4;  // scaled by 4 (kPriorGain), as tool_prior
+      net->object_prior->bias[2] = mean_z / 4;
+      net->object_prior->bias.narrow(0, 3, 3).fill_(10.0);  // sharpness at its cap
+      return net->forward(voxels, suction, text).translation.argmax(1).item<int64_t>();
+    };
+    // A voxel of the 20^3 grid is 0.1 in the normalised coordinates.
+    EXPECT_EQ(argmax_for_mean(0.0, 0.0), flat(6, 7, 3));
+    EXPECT_EQ(argmax_for_mean(0.2, 0.3), flat(8, 7, 6));
+    // A second occupied voxel: the zero map puts the anchor half way between the two.
+    voxels[0][flat(12, 7, 3)][9] = 1.f;
+    EXPECT_EQ(argmax_for_mean(0.0, 0.0), flat(9, 7, 3));
+    const auto anchor = net->ObjectAnchor(torch::zeros({1, N}), voxels);
+    EXPECT_NEAR(anchor[0][0].item<float>(), 0.5f * ((6.5f + 12.5f) * 0.1f - 2.f), 1e-5);
+    auto logits = torch::zeros({1, N});
+    logits[0][flat(12, 7, 3)] = 50.f;
+    const auto moved = net->ObjectAnchor(logits, voxels);
+    EXPECT_NEAR(moved[0][0].item<float>(), 12.5f * 0.1f - 1.f, 1e-4);
+    EXPECT_NEAR(moved[0][2].item<float>(), 3.5f * 0.1f - 1.f, 1e-4);
+  }
 }
 
 // The tool-state features: the position normalised over the bounds, the rotation's first two
