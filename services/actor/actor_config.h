@@ -109,14 +109,14 @@ struct ActorConfig {
   /// object target ("above oil"), where it stays flat and the Q map of the scene decides. Starts
   /// flat (five times the bounds wide). False in checkpoints without the key.
   bool tool_prior = false;
-  /// With refine_channels > 0: a second Gaussian, over each voxel's offset from an object the
-  /// network locates itself: the anchor is a soft-argmax over the occupied voxels of a map read
-  /// from the refined features (one linear map per voxel; the instruction reaches it through FiLM and
-  /// the U-Net), and the mean and per-axis width of the offset come from the pooled instruction,
-  /// as for tool_prior. It is for targets fixed relative to another object ("above oil": over it;
-  /// "right of blue block": beside it), which the Q map of one voxel's neighbourhood finds in
-  /// empty space only after many demonstrations. The anchor map starts at zero (the anchor is the
-  /// centroid of what is seen) and the Gaussian flat. False in checkpoints without the key.
+  /// Experimental (session 9; it scored lower, docs/results/README.md). With refine_channels > 0:
+  /// a second Gaussian, over each voxel's offset from an object the network locates itself: the
+  /// anchor is a soft-argmax over the occupied voxels of an anchor map (object_prior_map), and the
+  /// mean and per-axis width of the offset come from the pooled instruction, as for tool_prior. It
+  /// is meant for targets fixed relative to another object ("above oil": over it; "right of blue
+  /// block": beside it), which the shipped network misses. The anchor map starts at zero (the
+  /// anchor is the centroid of what is seen) and the Gaussian flat. False in checkpoints without
+  /// the key.
   bool object_prior = false;
   /// object_prior: what the anchor map reads. "refined" (session 9's first run): one linear map,
   /// the same for every instruction, of the refined features; "stem": the full-resolution stem
