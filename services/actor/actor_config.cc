@@ -32,6 +32,7 @@ Status ActorConfig::Validate() const {
   if (tool_prior && !tool_state) return bad("tool_prior needs tool_state");
   if (object_prior && refine_channels < 1) return bad("object_prior needs refine_channels > 0");
   if (object_prior_map != "refined" && object_prior_map != "stem") return bad("object_prior_map must be refined or stem");
+  if (!(object_prior_get_loss >= 0)) return bad("object_prior_get_loss must be >= 0");
   if (refine_levels < 0 || refine_levels > 4 || (refine_levels > 0 && grid_dims % (1 << refine_levels) != 0)) {
     return bad("refine_levels must be 0..4 with grid_dims divisible by 2^refine_levels");
   }
@@ -70,6 +71,7 @@ nlohmann::json ActorConfig::ToJson() const {
           {"tool_prior", tool_prior},
           {"object_prior", object_prior},
           {"object_prior_map", object_prior_map},
+          {"object_prior_get_loss", object_prior_get_loss},
           {"use_language", use_language},
           {"text_encoder",
            {{"type", text.type}, {"path", text.path}, {"tokens", text.tokens}, {"dim", text.dim},
@@ -120,6 +122,7 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   c.tool_prior = r.GetBoolOr("tool_prior", false, &e);
   c.object_prior = r.GetBoolOr("object_prior", false, &e);
   c.object_prior_map = r.GetStringOr("object_prior_map", "refined", &e);
+  c.object_prior_get_loss = r.GetDoubleOr("object_prior_get_loss", 0.0, &e);
   c.use_language = r.GetBoolOr("use_language", c.use_language, &e);
   c.text.type = r.GetStringOr("text_encoder.type", c.text.type, &e);
   c.text.path = r.GetStringOr("text_encoder.path", c.text.path, &e);

@@ -125,6 +125,11 @@ struct ActorConfig {
   /// select the oil's voxels directly. "refined" in checkpoints without the key.
   std::string object_prior_map = "refined";
   bool object_map_from_stem() const { return object_prior_map == "stem"; }
+  /// object_prior: weight of an auxiliary training loss that gives the anchor a signal of its own:
+  /// on keyframes whose instruction is "get X" (behavior conditioning) the target lies on X's top,
+  /// so the anchor map's cross-entropy over the occupied voxels (and the target's voxel) toward the
+  /// target is added to the loss. 0 (none) in checkpoints without the key.
+  double object_prior_get_loss = 0.0;
   /// Offset channels the stem does not see (they go to the gated stem layer or the second Q map).
   bool offsets_outside_stem() const { return tool_offsets_gate || tool_offsets_q; }
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box

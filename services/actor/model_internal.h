@@ -96,10 +96,15 @@ struct FeedForwardImpl : torch::nn::Module {
 };
 TORCH_MODULE(FeedForward);
 
+/// object_prior: the anchor map's logit offset for unoccupied voxels, so that the anchor is a
+/// soft-argmax over what is seen.
+inline constexpr double kEmptyVoxelLogit = -1e4;
+
 struct NetOutput {
   torch::Tensor translation;  ///< [B, N] logits over the actor grid (flat order)
   torch::Tensor rotation;     ///< [B, 3, bins]
   torch::Tensor suction;      ///< [B, 2]
+  torch::Tensor anchor_logits;  ///< object_prior: [B, N] the anchor map (grid order), unmasked
 };
 
 /// PerAct-style network: 1x1x1 conv stem (optionally FiLM-modulated by the instruction),

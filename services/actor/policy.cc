@@ -39,8 +39,6 @@ constexpr int kOffsetQHidden = 16;  // tool_offsets_q: the second Q map's per-vo
 constexpr double kPriorGain = 4.0;
 constexpr double kPriorInitLogSharpness = -2.3;
 constexpr double kPriorMaxLogSharpness = 5.0;
-// object_prior: logits of unoccupied voxels, so that the anchor is a soft-argmax over what is seen.
-constexpr double kEmptyVoxelLogit = -1e4;
 // The mean and sharpness of a prior head's outputs (tool_prior, object_prior).
 std::pair<torch::Tensor, torch::Tensor> PriorGaussian(torch::nn::Linear& head, const torch::Tensor& lang_pooled) {
   const auto p = head(lang_pooled) * kPriorGain;  // [B, 6]
@@ -436,6 +434,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     if (c.object_prior) {
       const auto [mean, sharpness] = ObjectPriorGaussian(lang_pooled);
       if (!anchor_logits.defined()) anchor_logits = object_map(h_flat).squeeze(2);
+      out.anchor_logits = anchor_logits;
       const auto anchor = ObjectAnchor(anchor_logits, voxels);  // [B, 3]
       if (keep_anchor) last_anchor = anchor.detach();
       const auto from_anchor = voxel_centres.unsqueeze(0) - anchor.unsqueeze(1);  // [B, N, 3]

@@ -142,6 +142,8 @@ class TrainerImpl {
   Labels MakeLabels(const Eigen::Vector3d& p, const Eigen::Quaterniond& q, bool suction) const;
   void BuildBatch(const std::vector<int>& idx, bool augment, std::mt19937_64& rng, Batch* b);
   std::array<double, 3> Validate();
+  /// object_prior_get_loss: the weighted anchor-map loss of the batch's "get X" items (0 without any).
+  torch::Tensor AnchorLoss(const std::vector<int>& idx, const Batch& b, const NetOutput& out) const;
   Status Checkpoint(torch::optim::Optimizer& opt, int64_t step);
 
   TrainOptions o_;
@@ -260,6 +262,21 @@ void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt1
     texts.push_back(s.text);
   }
   b->text = torch::stack(texts);
+}
+
+torch::Tensor TrainerImpl::AnchorLoss(const std::vector<int>& idx, const Batch& b, const NetOutput& out) const {
+  std::vector<int64_t> rows;
+  for (size_t r = 0; r < idx.size(); ++r) {
+    if (samples_[size_t(idx[r])].instruction.rfind("get ", 0) == 0) rows.push_back(int64_t(r));
+  }
+  if (rows.empty() || !out.anchor_logits.defined()) return torch::zeros({});
+  const auto sel = torch::tensor(rows, torch::kInt64);
+  const auto target = b.trans.index_select(0, sel);
+  // The target's voxel stays eligible: "get X" puts the tool 2 mm over X's top, often in the empty
+  // voxel above the surface.
+  const auto seen = b.voxels.index_select(0, sel).select(2, kVoxelFeatures - 1).scatter(1, target.unsqueeze(1), 1.0);
+  const auto logits = out.anchor_logits.index_select(0, sel) + (1.0 - seen) * kEmptyVoxelLogit;
+  return torch::nn::functional::cross_entropy(logits, target) * cfg_.object_prior_get_loss;
 }
 
 std::array<double, 3> TrainerImpl::Validate() {
@@ -462,6 +479,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     } else {
       out = m_->net->forward(b.voxels, b.proprio, b.text, b.trans);
       lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
+      if (cfg_.object_prior && cfg_.object_prior_get_loss > 0) lt = lt + AnchorLoss(idx, b, out);
     }
     auto lr = torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;
     auto ls = torch::nn::functional::cross_entropy(out.suction, b.suc);
