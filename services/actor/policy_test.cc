@@ -272,9 +272,12 @@ TEST_F(PolicyTest, ObjectPriorPeaksAtTheLocatedObjectPlusItsMean) {
     c.object_prior_map = "other";
     EXPECT_FALSE(c.Validate().ok());
     c.object_prior_map = map;
+    c.object_prior_get_loss = -1;
+    EXPECT_FALSE(c.Validate().ok());
+    c.object_prior_get_loss = map == "stem" ? 0.5 : 0.0;  // a training weight, kept in the checkpoint
     ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
     ExpectPredictsAndRoundTrips(c, "object_prior_" + map + ".pt", [&](const ActorConfig& l) {
-      return l.object_prior && l.object_prior_map == map;
+      return l.object_prior && l.object_prior_map == map && l.object_prior_get_loss == c.object_prior_get_loss;
     });
 
     torch::manual_seed(3);
