@@ -51,7 +51,7 @@ set_source_files_properties(voxelizer.cc PROPERTIES COMPILE_OPTIONS "-O3;-falign
 add_executable(profile_actor profile_actor.cc)
 target_link_libraries(profile_actor PRIVATE behact_actor behact_torch)
 
-# A model's predictions next to the recorded targets, per keyframe, or its tool prior per
-# instruction (a diagnostic; the latter reads the network, hence LibTorch's headers).
+# A model's predictions next to the recorded targets, per keyframe, or its priors per instruction
+# (a diagnostic; the latter reads the network, hence LibTorch's headers).
 add_executable(inspect_actor inspect_actor.cc)
 target_link_libraries(inspect_actor PRIVATE behact_actor behact_torch)

@@ -96,9 +96,11 @@ struct FeedForwardImpl : torch::nn::Module {
 };
 TORCH_MODULE(FeedForward);
 
-/// object_prior: the anchor map's logit offset for unoccupied voxels, so that the anchor is a
-/// soft-argmax over what is seen.
-inline constexpr double kEmptyVoxelLogit = -1e4;
+/// object_prior: the anchor map's logits [B, N] with every voxel outside `seen` ([B, N], 1 where
+/// eligible) pushed down by 1e4, so that a softmax over them covers the seen voxels only.
+inline torch::Tensor MaskToSeen(const torch::Tensor& logits, const torch::Tensor& seen) {
+  return logits + (1.0 - seen) * -1e4;
+}
 
 struct NetOutput {
   torch::Tensor translation;  ///< [B, N] logits over the actor grid (flat order)

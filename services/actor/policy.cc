@@ -261,9 +261,12 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
   if (c.object_prior) {
     object_prior = register_module("object_prior", torch::nn::Linear(E, 6));
     const int R = c.refine_channels;
-    torch::nn::Linear map = c.object_map_from_stem() ? torch::nn::Linear(E, c.stem_channels) : torch::nn::Linear(R, 1);
-    (c.object_map_from_stem() ? object_readout : object_map) =
-        register_module(c.object_map_from_stem() ? "object_readout" : "object_map", map);
+    if (c.object_map_from_stem()) {
+      object_readout = register_module("object_readout", torch::nn::Linear(E, c.stem_channels));
+    } else {
+      object_map = register_module("object_map", torch::nn::Linear(R, 1));
+    }
+    torch::nn::Linear& map = c.object_map_from_stem() ? object_readout : object_map;
     torch::NoGradGuard no_grad;
     for (auto* t : {&object_prior->weight, &object_prior->bias, &map->weight, &map->bias}) t->zero_();
   }
@@ -351,6 +354,9 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     const int64_t C = v.size(2);
     return v.view({B, t, p, t, p, t, p, C}).permute({0, 1, 3, 5, 2, 4, 6, 7}).reshape({B, T, p3, C});
   };
+  auto to_grid_order = [&](const torch::Tensor& q) {  // one value per voxel: [B, T, p^3] -> [B, N]
+    return q.view({B, t, t, t, p, p, p}).permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
+  };
   // Everything per voxel runs in patch order ([B, T, p^3, C]), so that patchify is a plain reshape
   // and the transposed-conv upsampling needs no copy back; only the input channels and the
   // narrow refinement features are permuted. Per-voxel tensors are the memory-bound part of this
@@ -373,7 +379,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   torch::Tensor anchor_logits;  // object_prior: [B, N] grid order
   if (c.object_prior && c.object_map_from_stem()) {
     auto w = object_readout(lang_pooled).view({B, 1, 1, c.stem_channels}) * kPriorGain;
-    anchor_logits = (s0 * w).sum(-1).view({B, t, t, t, p, p, p}).permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
+    anchor_logits = to_grid_order((s0 * w).sum(-1));
   }
   auto patches = s0.view({B, T, p3 * c.stem_channels});
   auto vox_tokens = torch::relu(patch(patches));                                   // [B, T, Pd]
@@ -443,8 +449,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
     local = h_flat.gather(1, voxel.view({B, 1, 1}).expand({B, 1, R})).squeeze(1);
   } else {
-    auto q = (trans_up(u) + trans_skip(s0)).view({B, t, t, t, p, p, p});  // [B, T, p^3] in patch order
-    out.translation = q.permute({0, 1, 4, 2, 5, 3, 6}).reshape({B, N});
+    out.translation = to_grid_order((trans_up(u) + trans_skip(s0)).squeeze(-1));
     if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, lang_pooled);
   }
   // Pooled over tokens, not voxels: a max over every voxel costs more in backward than the whole
@@ -483,8 +488,8 @@ std::pair<torch::Tensor, torch::Tensor> ActorNetImpl::ObjectPriorGaussian(const 
 }
 
 torch::Tensor ActorNetImpl::ObjectAnchor(const torch::Tensor& logits, const torch::Tensor& voxels) {
-  const auto empty = 1.0 - voxels.select(2, kVoxelFeatures - 1);  // occupancy is the last feature
-  return torch::matmul(torch::softmax(logits + empty * kEmptyVoxelLogit, 1), voxel_centres);  // [B, 3]
+  const auto occupied = voxels.select(2, kVoxelFeatures - 1);  // occupancy is the last feature
+  return torch::matmul(torch::softmax(MaskToSeen(logits, occupied), 1), voxel_centres);  // [B, 3]
 }
 
 double ActorNetImpl::FlopsPerSample() const {

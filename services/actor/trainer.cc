@@ -275,8 +275,8 @@ torch::Tensor TrainerImpl::AnchorLoss(const std::vector<int>& idx, const Batch& 
   // The target's voxel stays eligible: "get X" puts the tool 2 mm over X's top, which can be in the
   // empty voxel above the surface. Logged within translation_loss.
   const auto seen = b.voxels.index_select(0, sel).select(2, kVoxelFeatures - 1).scatter(1, target.unsqueeze(1), 1.0);
-  const auto logits = out.anchor_logits.index_select(0, sel) + (1.0 - seen) * kEmptyVoxelLogit;
-  return torch::nn::functional::cross_entropy(logits, target) * cfg_.object_prior_get_loss;
+  return torch::nn::functional::cross_entropy(MaskToSeen(out.anchor_logits.index_select(0, sel), seen), target) *
+         cfg_.object_prior_get_loss;
 }
 
 std::array<double, 3> TrainerImpl::Validate() {
