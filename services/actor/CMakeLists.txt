@@ -37,7 +37,7 @@ behact_test(actor_policy_test
   LIBS behact_actor behact_actor_service behact_wire behact_actor_proto behact_torch gRPC::grpc++)
 behact_test(actor_train_test
   SOURCES train_test.cc
-  LIBS behact_actor
+  LIBS behact_actor behact_torch
   TIMEOUT 400)
 
 add_executable(bench_actor bench_actor.cc)

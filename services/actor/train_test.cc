@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "services/actor/model_internal.h"
 #include "services/actor/policy.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
@@ -100,6 +101,52 @@ TEST_F(TrainTest, C2farmPresetOverfitsThreeBehaviors) {
             << " val_rotation_acc=" << r->val_rotation_acc << " ms_per_step=" << r->ms_per_step
             << " params=" << (*p)->parameter_count() << " gflops_per_sample=" << (*p)->forward_flops_per_sample() / 1e9
             << "\n";
+}
+
+// The anchor loss (object_prior_get_loss) teaches the object prior's anchor map to find the named
+// object: after training on "get <colour> box" keyframes, the anchor of each lies on that box,
+// nearer its top than any other box's. (Untrained, the zero map puts it at the mean of all the
+// occupied voxels, between the boxes.)
+TEST_F(TrainTest, AnchorLossLocatesTheNamedObject) {
+  TrainOptions o = Base("anchor");
+  o.preset = "configs/actor_cpu_object_prior_stem_get.json";
+  o.steps = 300;
+  o.augment = false;
+  o.validate_on_train = true;
+  std::ostringstream log;
+  auto r = Train(o, log);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+  auto p = Policy::Load(o.out_dir, *cell);
+  ASSERT_TRUE(p.ok()) << p.status().ToString();
+  PolicyImpl& impl = *(*p)->impl();
+  ASSERT_TRUE(impl.net && impl.config.object_prior && impl.config.object_prior_get_loss > 0);
+  impl.net->keep_anchor = true;
+  auto episodes = LoadDataset(root_ + "/data");
+  ASSERT_TRUE(episodes.ok());
+  const Eigen::Vector3d half = 0.5 * cell->bounds.extent_m(), centre = 0.5 * (cell->bounds.min_m + cell->bounds.max_m);
+  int checked = 0;
+  for (const Episode& ep : *episodes) {
+    for (const Keyframe& k : ep.keyframes) {
+      SCOPED_TRACE(ep.name + " " + k.behavior);
+      auto pred = (*p)->Predict({{&k.observation, k.behavior}});
+      ASSERT_TRUE(pred[0].ok()) << pred[0].status().ToString();
+      ASSERT_TRUE(impl.net->last_anchor.defined());
+      const auto a = impl.net->last_anchor;  // normalised: [-1, 1] over the bounds
+      const Eigen::Vector2d anchor(centre.x() + a[0][0].item<double>() * half.x(),
+                                   centre.y() + a[0][1].item<double>() * half.y());
+      auto xy_to = [&](const Keyframe& other) {
+        return (anchor - other.target.T_base_tool.translation().head<2>()).norm();
+      };
+      // The boxes are 5-8 cm wide and at least 3 cm apart.
+      EXPECT_LT(xy_to(k), 0.03) << log.str();
+      for (const Keyframe& other : ep.keyframes) {
+        if (&other != &k) EXPECT_LT(xy_to(k), xy_to(other));
+      }
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, 6);
 }
 
 // Same seed -> same run, also when interrupted and resumed; then HG-DAgger corrections continue
