@@ -3,13 +3,14 @@
 # BehAct model (models/behact_cpu.pt), through gateway -> brain -> actor -> bridge -> sim, seeds never
 # used in training. Fails when seen_success falls below BEHACT_SUBSET_FLOOR.
 #
-# The floor is a regression guard for the shipped model, set below its measured subset figure (see
-# docs/results/README.md); the issue's bar for this subset is 0.80, which the current model does not
-# reach yet. Skips (exit 77) when the stack or the model is not there.
+# The floor is the issue's bar for this subset, 0.80 (18 of 22). The shipped model (session 10)
+# scored 18 or 19 of 22 in each of eight runs here (docs/results/README.md); episodes are not
+# bit-for-bit repeatable (DDS timing), so a borderline episode can move. Skips (exit 77) when the
+# stack or the model is not there.
 set -uo pipefail
 root="${BEHACT_ROOT:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)}"
 bin="${BEHACT_BIN:-$root/build/bin}"
-floor="${BEHACT_SUBSET_FLOOR:-0.50}"
+floor="${BEHACT_SUBSET_FLOOR:-0.80}"
 cd "$root"
 for b in behact behact-sim behact-bridge behact-actor behact-brain behact-gateway; do
   [ -x "$bin/$b" ] || { echo "skip: $bin/$b not built"; exit 77; }

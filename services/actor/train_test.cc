@@ -103,13 +103,13 @@ TEST_F(TrainTest, C2farmPresetOverfitsThreeBehaviors) {
             << "\n";
 }
 
-// The anchor loss (object_prior_get_loss) teaches the object prior's anchor map to find the named
-// object: after training on "get <colour> box" keyframes, the anchor of each lies on that box,
-// nearer its top than any other box's. (Untrained, the zero map puts it at the mean of all the
-// occupied voxels, between the boxes.)
+// The cpu preset's anchor loss (object_prior_get_loss) teaches the object prior's anchor map to
+// find the named object: after training on "get <colour> box" keyframes, the anchor of each lies
+// on that box, nearer its top than any other box's. (Untrained, the zero map puts it at the mean
+// of all the occupied voxels, between the boxes; trained as here without the loss, 4 of the 6
+// anchors were 12-33 cm off.)
 TEST_F(TrainTest, AnchorLossLocatesTheNamedObject) {
   TrainOptions o = Base("anchor");
-  o.preset = "configs/actor_cpu_object_prior_stem_get.json";
   o.steps = 300;
   o.augment = false;
   o.validate_on_train = true;
