@@ -109,12 +109,12 @@ struct ActorConfig {
   /// object target ("above oil"), where it stays flat and the Q map of the scene decides. Starts
   /// flat (five times the bounds wide). False in checkpoints without the key.
   bool tool_prior = false;
-  /// Experimental (session 9; it scored lower, docs/results/README.md). With refine_channels > 0:
-  /// a second Gaussian, over each voxel's offset from an object the network locates itself: the
+  /// In the cpu preset since session 10 (docs/results/README.md). With refine_channels > 0: a
+  /// second Gaussian, over each voxel's offset from an object the network locates itself: the
   /// anchor is a soft-argmax over the occupied voxels of an anchor map (object_prior_map), and the
   /// mean and per-axis width of the offset come from the pooled instruction, as for tool_prior. It
   /// is meant for targets fixed relative to another object ("above oil": over it; "right of blue
-  /// block": beside it), which the shipped network misses. The anchor map starts at zero (the
+  /// block": beside it), which the tool prior cannot express. The anchor map starts at zero (the
   /// anchor is the centroid of what is seen) and the Gaussian flat. False in checkpoints without
   /// the key.
   bool object_prior = false;

@@ -120,7 +120,6 @@ int main(int argc, char** argv) {
   PolicyImpl& impl = *(*policy)->impl();
   const bool anchors = impl.net && impl.config.object_prior;
   if (anchors) impl.net->keep_anchor = true;
-  const Eigen::Vector3d half = 0.5 * cell->bounds.extent_m(), centre = 0.5 * (cell->bounds.min_m + cell->bounds.max_m);
   std::printf("episode behavior target_xyz predicted_xyz tool_xyz error_cm target_bins predicted_bins%s\n",
               anchors ? " anchor_xyz" : "");
   for (size_t e = 0; e < episodes->size(); e += size_t(every)) {
@@ -141,9 +140,8 @@ int main(int argc, char** argv) {
                   k.behavior.c_str(), t.x(), t.y(), t.z(), p.x(), p.y(), p.z(), tool.x(), tool.y(), tool.z(),
                   100 * (p - t).norm(), tb.x(), tb.y(), tb.z(), pb.x(), pb.y(), pb.z());
       if (anchors && impl.net->last_anchor.defined()) {
-        const auto a = impl.net->last_anchor;  // normalised: [-1, 1] over the bounds
-        std::printf(" %.3f,%.3f,%.3f", centre.x() + a[0][0].item<double>() * half.x(),
-                    centre.y() + a[0][1].item<double>() * half.y(), centre.z() + a[0][2].item<double>() * half.z());
+        const Eigen::Vector3d a = impl.net->LastAnchorM(0, cell->bounds);
+        std::printf(" %.3f,%.3f,%.3f", a.x(), a.y(), a.z());
       }
       std::printf("\n");
     }

@@ -158,6 +158,13 @@ struct ActorNetImpl : torch::nn::Module {
   /// object_prior, for inspection: when set, forward keeps its anchors [B, 3] in `last_anchor`.
   bool keep_anchor = false;
   torch::Tensor last_anchor;
+  /// Item `row` of last_anchor (normalised: [-1, 1] over the bounds) in metres, base frame.
+  Eigen::Vector3d LastAnchorM(int64_t row, const SceneBounds& bounds) const {
+    const Eigen::Vector3d half = 0.5 * bounds.extent_m(), centre = 0.5 * (bounds.min_m + bounds.max_m);
+    Eigen::Vector3d m;
+    for (int a = 0; a < 3; ++a) m[a] = centre[a] + last_anchor[row][a].item<double>() * half[a];
+    return m;
+  }
   torch::nn::Conv3d refine1{nullptr}, refine2{nullptr};
   torch::nn::ModuleList down, up_convs;  // refine_levels > 0: the refinement U-Net
   torch::nn::Conv3d bottom{nullptr};

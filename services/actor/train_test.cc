@@ -124,7 +124,6 @@ TEST_F(TrainTest, AnchorLossLocatesTheNamedObject) {
   impl.net->keep_anchor = true;
   auto episodes = LoadDataset(root_ + "/data");
   ASSERT_TRUE(episodes.ok());
-  const Eigen::Vector3d half = 0.5 * cell->bounds.extent_m(), centre = 0.5 * (cell->bounds.min_m + cell->bounds.max_m);
   int checked = 0;
   for (const Episode& ep : *episodes) {
     for (const Keyframe& k : ep.keyframes) {
@@ -132,9 +131,7 @@ TEST_F(TrainTest, AnchorLossLocatesTheNamedObject) {
       auto pred = (*p)->Predict({{&k.observation, k.behavior}});
       ASSERT_TRUE(pred[0].ok()) << pred[0].status().ToString();
       ASSERT_TRUE(impl.net->last_anchor.defined());
-      const auto a = impl.net->last_anchor;  // normalised: [-1, 1] over the bounds
-      const Eigen::Vector2d anchor(centre.x() + a[0][0].item<double>() * half.x(),
-                                   centre.y() + a[0][1].item<double>() * half.y());
+      const Eigen::Vector2d anchor = impl.net->LastAnchorM(0, cell->bounds).head<2>();
       auto xy_to = [&](const Keyframe& other) {
         return (anchor - other.target.T_base_tool.translation().head<2>()).norm();
       };
