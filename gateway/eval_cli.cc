@@ -52,6 +52,9 @@ Table I-shaped table (task families x seen / unseen success), a failure summary 
                         demonstrations use seeds below 10000)
   --out DIR             also write DIR/<policy>_episodes.csv, _table.md and _summary.json
   --threads N           LibTorch threads of the actor (passed to behact-actor)
+  --translation-decode M
+                        local_mean (default) | argmax: how the actor turns its translation
+                        Q map into a position (passed to behact-actor)
   --episode-timeout-s S bound on one episode (default 120)
   --no-failures         leave out the failure summary (printed by default; --failures)
   --expert-actions      plumbing check of the harness, never a result: the sim's scripted
@@ -81,6 +84,7 @@ struct Flags {
   uint64_t seed_base = 100000;
   std::string out;
   int threads = 0;
+  std::string translation_decode = "local_mean";
   int episode_timeout_s = 120;
   bool failures = true;
   bool expert_actions = false;
@@ -109,7 +113,7 @@ int ParseFlags(int argc, char** argv, Flags* f) {
     static const char* const kValued[] = {"--policy", "--model", "--episodes", "--variations", "--families",
                                           "--seed-base", "--out", "--threads", "--episode-timeout-s", "--tasks",
                                           "--kb", "--cell", "--dds-domain", "--log-level", "--bin-dir",
-                                          "--startup-timeout-s"};
+                                          "--startup-timeout-s", "--translation-decode"};
     std::string v;
     size_t eq = a.find('=');
     if (a.rfind("--", 0) == 0 && eq != std::string::npos) {
@@ -159,6 +163,9 @@ int ParseFlags(int argc, char** argv, Flags* f) {
       f->out = v;
     } else if (a == "--threads") {
       ok = to_int(&f->threads, 1, 256);
+    } else if (a == "--translation-decode") {
+      ok = v == "local_mean" || v == "argmax";
+      f->translation_decode = v;
     } else if (a == "--episode-timeout-s") {
       ok = to_int(&f->episode_timeout_s, 1, 3600);
     } else if (a == "--tasks") {
@@ -481,6 +488,7 @@ int EvalMain(int argc, char** argv) {
   o.sim_args = {"--tasks", ResolveProjectPath(f.tasks)};
   o.actor_args = have_model ? std::vector<std::string>{"--model", model} : std::vector<std::string>{"--random-weights"};
   if (f.threads > 0) o.actor_args.insert(o.actor_args.end(), {"--threads", std::to_string(f.threads)});
+  o.actor_args.insert(o.actor_args.end(), {"--translation-decode", f.translation_decode});
   if (!f.kb.empty()) o.brain_args = {"--kb", f.kb};
   o.gateway_args = {"--action-source", f.expert_actions ? "expert" : "actor", "--db", db, "--log-level", f.log_level};
 
@@ -546,7 +554,7 @@ int EvalMain(int argc, char** argv) {
                   run.total_seconds, run.episodes.empty() ? 0.0 : run.total_seconds / run.episodes.size());
     std::string md = "# Table I in simulation: " + run.policy + "\n\n";
     md += "- command: `" + cmdline + "`\n";
-    md += "- model: `" + run.model + "`\n";
+    md += "- model: `" + run.model + "`; translation decode: " + f.translation_decode + "\n";
     md += "- episodes per variation: " + std::to_string(f.episodes) + "; seeds " + std::to_string(f.seed_base) +
           " + 1000 x variation index + episode\n";
     md += "- started " + run.started_utc + "; " + timing + "\n";
@@ -554,6 +562,7 @@ int EvalMain(int argc, char** argv) {
     md += table + "\n```\n" + failures + "```\n\n`" + contract + "`\n";
     json summary = RenderSummary(run);
     summary["command"] = cmdline;
+    summary["translation_decode"] = f.translation_decode;
     bool ok = WriteFile(dir / (run.policy + "_episodes.csv"), RenderCsv(run)) &&
               WriteFile(dir / (run.policy + "_table.md"), md) &&
               WriteFile(dir / (run.policy + "_summary.json"), summary.dump(2) + "\n");

@@ -175,7 +175,8 @@ Prediction PolicyImpl::DecodeC2F(const NetOutput& out, const torch::Tensor& leve
   const int64_t f2 = p2.argmax().item<int64_t>();
   p.translation_confidence = p1[f1].item<float>() * p2[f2].item<float>();
   p.actor_voxel = actor_grid.UnflattenIndex(f1);
-  Eigen::Vector3d pos = centre + *box_grid->IndexToCenter(box_grid->UnflattenIndex(f2));
+  const torch::Tensor logits2 = out.translation[row].contiguous();
+  Eigen::Vector3d pos = centre + DecodeTranslation(*box_grid, logits2.data_ptr<float>(), f2, translation_decode);
   // A box at the edge of the bounds reaches outside them; the tool target stays inside.
   pos = pos.cwiseMax(cell.bounds.min_m).cwiseMin(cell.bounds.max_m);
   p.position_m = pos;

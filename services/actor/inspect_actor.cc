@@ -4,6 +4,7 @@
 //
 //   inspect_actor --model runs/x/model.pt --data data/demos_seen15 [--behaviors "move left,move right"]
 //                 [--condition behavior|command] [--every-episode N] [--prior]
+//                 [--translation-decode local_mean|argmax]
 //
 // Columns: episode, behavior, target xyz (m), predicted xyz, tool xyz at the observation (forward
 // kinematics of the recorded joint positions), the error in cm, target and predicted rotation bins;
@@ -79,6 +80,7 @@ int main(int argc, char** argv) {
   std::string model, data, behaviors, condition = "behavior";
   int every = 1;
   bool prior = false;
+  TranslationDecode decode = TranslationDecode::kLocalMean;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
@@ -89,9 +91,12 @@ int main(int argc, char** argv) {
     else if (a == "--condition" && (v = value())) condition = v;
     else if (a == "--every-episode" && (v = value())) every = std::max(1, std::atoi(v));
     else if (a == "--prior") prior = true;
+    else if (a == "--translation-decode" && (v = value()) && ParseTranslationDecode(v).ok()) {
+      decode = *ParseTranslationDecode(v);
+    }
     else {
       std::fprintf(stderr, "usage: inspect_actor --model PATH --data DIR [--behaviors LIST] [--condition behavior|command] "
-                           "[--every-episode N] [--prior]\n");
+                           "[--every-episode N] [--prior] [--translation-decode local_mean|argmax]\n");
       return 2;
     }
   }
@@ -116,6 +121,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "inspect_actor: %s\n", (!policy.ok() ? policy.status() : episodes.status()).ToString().c_str());
     return 1;
   }
+  (*policy)->set_translation_decode(decode);
   if (prior) return PrintPriors(**policy, *episodes, only, condition == "command", *cell);
   PolicyImpl& impl = *(*policy)->impl();
   const bool anchors = impl.net && impl.config.object_prior;

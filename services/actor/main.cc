@@ -33,6 +33,8 @@ const char kUsage[] =
     "  --listen HOST:PORT        gRPC address (default 127.0.0.1:50052; port 0 = ephemeral)\n"
     "  --cell FILE               cell config (default configs/cell.json)\n"
     "  --threads N               LibTorch intra-op threads (default 1)\n"
+    "  --translation-decode M    local_mean (default: the expected voxel centre around the best\n"
+    "                            voxel) | argmax (the best voxel's centre)\n"
     "  --max-batch N             largest dynamic batch (default 16)\n"
     "  --max-queue-delay-ms MS   longest wait for a batch to fill (default 2)\n"
     "  --max-queue N             bounded queue; beyond it RESOURCE_EXHAUSTED (default 256)\n"
@@ -56,6 +58,7 @@ bool ParseNum(const char* s, double* out) {
 int main(int argc, char** argv) {
   std::string model = "models/behact_cpu.pt", preset = "configs/actor_cpu.json", listen = "127.0.0.1:50052";
   std::string cell_path = "configs/cell.json", log_level = "info";
+  auto decode = behact::actor::TranslationDecode::kLocalMean;
   bool random_weights = false;
   int threads = 1, metrics_port = -1;
   behact::actor::BatcherOptions bo;
@@ -71,7 +74,7 @@ int main(int argc, char** argv) {
     }
     static const char* kValued[] = {"--model", "--preset", "--listen", "--cell", "--log-level", "--threads",
                                     "--max-batch", "--max-queue-delay-ms", "--max-queue", "--workers",
-                                    "--metrics-port"};
+                                    "--metrics-port", "--translation-decode"};
     if (std::none_of(std::begin(kValued), std::end(kValued), [&](const char* f) { return a == f; })) {
       return Fail("unknown flag '" + a + "' (see --help)");
     }
@@ -84,6 +87,11 @@ int main(int argc, char** argv) {
     else if (a == "--listen") listen = v;
     else if (a == "--cell") cell_path = v;
     else if (a == "--log-level") log_level = v;
+    else if (a == "--translation-decode") {
+      auto d = behact::actor::ParseTranslationDecode(v);
+      if (!d.ok()) return Fail(d.status().message());
+      decode = *d;
+    }
     else if (a == "--threads") { if (!need_num(1)) return Fail("--threads expects an integer >= 1"); threads = int(num); }
     else if (a == "--max-batch") { if (!need_num(1)) return Fail("--max-batch expects an integer >= 1"); bo.max_batch_size = int(num); }
     else if (a == "--max-queue-delay-ms") { if (!need_num(0)) return Fail("--max-queue-delay-ms expects a number >= 0"); bo.max_queue_delay_ms = num; }
@@ -118,6 +126,8 @@ int main(int argc, char** argv) {
     policy = std::move(*p);
     model_name = model;
   }
+
+  policy->set_translation_decode(decode);
 
   // Signals are taken synchronously by this thread; block them before any other thread starts.
   behact::process::BlockShutdownSignals();
@@ -156,7 +166,7 @@ int main(int argc, char** argv) {
   behact::log::Info("actor_serving",
                     {{"model", model_name}, {"preset", policy->config().name}, {"params", policy->parameter_count()},
                      {"max_batch", bo.max_batch_size}, {"max_queue_delay_ms", bo.max_queue_delay_ms},
-                     {"threads", threads}});
+                     {"threads", threads}, {"translation_decode", TranslationDecodeName(decode)}});
   behact::process::AnnounceListening("127.0.0.1", port);
 
   const int sig = behact::process::WaitForShutdownSignal();

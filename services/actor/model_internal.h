@@ -254,6 +254,7 @@ struct PolicyImpl {
   std::string optimizer_bytes;
   mutable std::mutex mu;
   Policy::ForwardStats stats;  // guarded by mu
+  TranslationDecode translation_decode = TranslationDecode::kLocalMean;  // guarded by mu
 
   PolicyImpl(const ActorConfig& c, const CellConfig& cell);
   /// Builds the network of config.architecture (seeded by the caller).
@@ -278,6 +279,11 @@ struct PolicyImpl {
   Prediction DecodeC2F(const NetOutput& out, const torch::Tensor& level1_q, const Eigen::Vector3d& centre,
                        int64_t row) const;
 };
+
+/// The position TranslationDecode gives for the translation logits `logits` (one row, laid out as
+/// grid.FlatIndex) whose best voxel is `flat`: its centre (kArgmax) or the softmax-weighted mean
+/// of the centres of it and its in-grid neighbours (kLocalMean).
+Eigen::Vector3d DecodeTranslation(const VoxelGrid& grid, const float* logits, int64_t flat, TranslationDecode mode);
 
 /// Builds the text encoder described by `c.text` (vocabulary from `instructions` or `vocab`).
 StatusOr<std::unique_ptr<TextEncoder>> MakeTextEncoder(const ActorConfig& c, const std::vector<std::string>& vocab);

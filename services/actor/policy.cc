@@ -683,16 +683,48 @@ nlohmann::json PolicyImpl::Meta() const {
           {"rotation_resolution_deg", cell.rotation_resolution_deg}};
 }
 
+StatusOr<TranslationDecode> ParseTranslationDecode(const std::string& name) {
+  if (name == "argmax") return TranslationDecode::kArgmax;
+  if (name == "local_mean") return TranslationDecode::kLocalMean;
+  return InvalidArgumentError("translation decode must be argmax or local_mean, not '" + name + "'");
+}
+
+const char* TranslationDecodeName(TranslationDecode d) {
+  return d == TranslationDecode::kArgmax ? "argmax" : "local_mean";
+}
+
+Eigen::Vector3d DecodeTranslation(const VoxelGrid& grid, const float* logits, int64_t flat, TranslationDecode mode) {
+  const Eigen::Vector3i best = grid.UnflattenIndex(flat);
+  if (mode == TranslationDecode::kArgmax) return *grid.IndexToCenter(best);
+  // Weights relative to the best logit (<= 1 each), so exp never overflows.
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  double weight_sum = 0;
+  for (int dx = -1; dx <= 1; ++dx) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dz = -1; dz <= 1; ++dz) {
+        const Eigen::Vector3i n = best + Eigen::Vector3i(dx, dy, dz);
+        if (!grid.IsValidIndex(n)) continue;
+        const double w = std::exp(double(logits[grid.FlatIndex(n)]) - double(logits[flat]));
+        sum += w * *grid.IndexToCenter(n);
+        weight_sum += w;
+      }
+    }
+  }
+  return sum / weight_sum;  // the best voxel itself weighs 1
+}
+
 Prediction PolicyImpl::Decode(const NetOutput& out, int64_t row) const {
   Prediction p;
-  auto tr = torch::softmax(out.translation[row], 0);
-  const int64_t flat = tr.argmax().item<int64_t>();
-  p.translation_confidence = tr[flat].item<float>();
-  p.actor_voxel = actor_grid.UnflattenIndex(flat);
-  p.position_m = *actor_grid.IndexToCenter(p.actor_voxel);
-  Eigen::Vector3i cell_idx;
-  if (!cell_grid.TryPointToIndex(p.position_m, &cell_idx)) cell_idx = cell_grid.dims() / 2;
-  p.action.voxel = cell_idx;
+  if (net) {  // c2farm's DecodeC2F fills the translation from its two levels
+    const torch::Tensor logits = out.translation[row].contiguous();
+    const int64_t flat = logits.argmax().item<int64_t>();
+    p.translation_confidence = torch::softmax(logits, 0)[flat].item<float>();
+    p.actor_voxel = actor_grid.UnflattenIndex(flat);
+    p.position_m = DecodeTranslation(actor_grid, logits.data_ptr<float>(), flat, translation_decode);
+    Eigen::Vector3i cell_idx;
+    if (!cell_grid.TryPointToIndex(p.position_m, &cell_idx)) cell_idx = cell_grid.dims() / 2;
+    p.action.voxel = cell_idx;
+  }
   auto rot = torch::softmax(out.rotation[row], -1);
   auto rmax = rot.max(-1);
   auto rv = std::get<0>(rmax), ri = std::get<1>(rmax);
@@ -869,6 +901,16 @@ Policy::ForwardStats Policy::forward_stats() const {
   std::lock_guard<std::mutex> lock(impl_->mu);
   return impl_->stats;
 }
+void Policy::set_translation_decode(TranslationDecode d) {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  impl_->translation_decode = d;
+}
+
+TranslationDecode Policy::translation_decode() const {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  return impl_->translation_decode;
+}
+
 void Policy::ResetForwardStats() {
   std::lock_guard<std::mutex> lock(impl_->mu);
   impl_->stats = ForwardStats{};

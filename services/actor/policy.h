@@ -22,8 +22,8 @@ namespace behact::actor {
 
 struct Prediction {
   Action action;                      ///< on the cell grid
-  Eigen::Vector3d position_m;         ///< metric centre of the predicted actor voxel, base frame
-  Eigen::Vector3i actor_voxel;        ///< index on the actor's own grid
+  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();  ///< predicted tool position, base frame (TranslationDecode)
+  Eigen::Vector3i actor_voxel = Eigen::Vector3i::Zero();  ///< index on the actor's own grid
   float translation_confidence = 0;   ///< softmax probability of the chosen voxel
   float rotation_confidence = 0;      ///< product of the three axes' probabilities
   float suction_confidence = 0;
@@ -41,6 +41,17 @@ struct PredictTiming {
   int batch = 0;             ///< items that reached the network
 };
 
+/// How the translation Q map becomes a position. kArgmax: the centre of the best voxel.
+/// kLocalMean (the default): the expected voxel centre under the network's own softmax,
+/// restricted to the best voxel and its 26 neighbours, so that the target can fall between voxel
+/// centres (the 40^3 grid of the cpu preset has 1.75 x 1.25 x 0.75 cm voxels; a block's grasp
+/// point needs better than that). The argmax voxel, the confidence and rotation and suction are
+/// the same under both; only position_m (and with it the cell voxel) moves.
+enum class TranslationDecode { kArgmax, kLocalMean };
+/// "argmax" | "local_mean"; INVALID_ARGUMENT otherwise.
+StatusOr<TranslationDecode> ParseTranslationDecode(const std::string& name);
+const char* TranslationDecodeName(TranslationDecode d);
+
 struct PolicyImpl;
 
 class Policy {
@@ -57,6 +68,10 @@ class Policy {
   /// One result per input; a malformed observation or an instruction the encoder cannot encode
   /// fails that item only (INVALID_ARGUMENT). Valid items go through the network as one batch.
   std::vector<StatusOr<Prediction>> Predict(const std::vector<PredictInput>& inputs, PredictTiming* timing = nullptr);
+
+  /// Not part of the checkpoint: a decode choice of the caller (default kLocalMean).
+  void set_translation_decode(TranslationDecode d);
+  TranslationDecode translation_decode() const;
 
   /// Atomic: writes PATH.tmp, fsyncs, renames over PATH.
   Status Save(const std::string& path) const;

@@ -121,6 +121,54 @@ TEST_F(PolicyTest, PredictsOnTheCellGridAndFailsBadItemsAlone) {
   EXPECT_GT(p->forward_flops_per_sample(), 0);
 }
 
+// kLocalMean: the softmax-weighted mean of the best voxel's and its in-grid neighbours' centres;
+// voxels two or more away count for nothing however close their logit is to the best one.
+TEST(TranslationDecodeTest, LocalMeanWeighsTheBestVoxelsNeighbourhood) {
+  SceneBounds b;
+  b.min_m = Eigen::Vector3d::Zero();
+  b.max_m = Eigen::Vector3d::Constant(4.0);
+  const VoxelGrid grid(b, 4);  // 1 m voxels
+  std::vector<float> q(size_t(grid.num_voxels()), -1e9f);
+  const int64_t best = grid.FlatIndex({1, 1, 1});
+  q[size_t(best)] = 0.f;
+  q[size_t(grid.FlatIndex({2, 1, 1}))] = 0.f;                   // as likely as the best: halfway
+  q[size_t(grid.FlatIndex({1, 0, 1}))] = float(std::log(0.5));  // half as likely: pulls y down
+  q[size_t(grid.FlatIndex({3, 3, 3}))] = -0.1f;                 // not a neighbour
+  const Eigen::Vector3d argmax = DecodeTranslation(grid, q.data(), best, TranslationDecode::kArgmax);
+  EXPECT_TRUE(argmax.isApprox(Eigen::Vector3d(1.5, 1.5, 1.5))) << argmax.transpose();
+  const Eigen::Vector3d mean = DecodeTranslation(grid, q.data(), best, TranslationDecode::kLocalMean);
+  // Weights 1, 1, 0.5 on x = 1.5, 2.5, 1.5 and y = 1.5, 1.5, 0.5.
+  EXPECT_NEAR(mean.x(), (1.5 + 2.5 + 0.75) / 2.5, 1e-6);
+  EXPECT_NEAR(mean.y(), (1.5 + 1.5 + 0.25) / 2.5, 1e-6);
+  EXPECT_NEAR(mean.z(), 1.5, 1e-6);
+  // At a corner only the 8 in-grid voxels count: a flat map gives their centroid.
+  std::vector<float> flat(size_t(grid.num_voxels()), 0.f);
+  const Eigen::Vector3d corner = DecodeTranslation(grid, flat.data(), 0, TranslationDecode::kLocalMean);
+  EXPECT_TRUE(corner.isApprox(Eigen::Vector3d(1.0, 1.0, 1.0))) << corner.transpose();
+  EXPECT_EQ(*ParseTranslationDecode("argmax"), TranslationDecode::kArgmax);
+  EXPECT_EQ(*ParseTranslationDecode("local_mean"), TranslationDecode::kLocalMean);
+  EXPECT_EQ(ParseTranslationDecode("mean").status().code(), StatusCode::kInvalidArgument);
+}
+
+// The decode choice moves only the position: the same voxel, rotation and suction, and the local
+// mean stays within one voxel of the argmax centre.
+TEST_F(PolicyTest, TranslationDecodeMovesOnlyThePosition) {
+  auto p = Make(TinyConfig());
+  ASSERT_TRUE(p);
+  EXPECT_EQ(p->translation_decode(), TranslationDecode::kLocalMean);
+  auto mean = p->Predict({{&obs_, "get red box"}});
+  p->set_translation_decode(TranslationDecode::kArgmax);
+  auto argmax = p->Predict({{&obs_, "get red box"}});
+  ASSERT_TRUE(mean[0].ok() && argmax[0].ok());
+  EXPECT_EQ(mean[0]->actor_voxel, argmax[0]->actor_voxel);
+  EXPECT_EQ(mean[0]->action.rotation_bins, argmax[0]->action.rotation_bins);
+  EXPECT_EQ(mean[0]->action.suction_on, argmax[0]->action.suction_on);
+  const VoxelGrid actor_grid(cell_.bounds, p->config().actor_grid_dims());
+  EXPECT_TRUE(argmax[0]->position_m.isApprox(*actor_grid.IndexToCenter(argmax[0]->actor_voxel)));
+  const Eigen::Vector3d d = (mean[0]->position_m - argmax[0]->position_m).cwiseAbs();
+  EXPECT_TRUE((d.array() <= actor_grid.voxel_size_m().array()).all()) << d.transpose();
+}
+
 TEST_F(PolicyTest, RefinementUNetPredictsAndRoundTrips) {
   const ActorConfig c = TinyUNetConfig();
   ASSERT_TRUE(c.Validate().ok());
