@@ -169,11 +169,11 @@ StatusOr<ExpertKeyframe> Expert::Keyframe(const TaskVariation& v, const World& w
     const Eigen::Vector2d xy = xy_of(t) + Eigen::Vector2d(0, 0.07);
     return Snap({xy.x(), xy.y(), t->top_z() + 0.03}, 0.0, -1, 1, suction);
   }
-  if (StartsWith(behavior, "right of ")) {
-    BEHACT_ASSIGN_OR_RETURN(const SceneObject* t, object(behavior.substr(9)));
-    // For "push ... to the right" the demonstrator starts on the left side (see sim/README.md).
-    const bool push_right = v.family_key == "push" && v.args.size() > 1 && v.args[1] == "right";
-    const double side = push_right ? -1.0 : 1.0;
+  if (StartsWith(behavior, "right of ") || StartsWith(behavior, "left of ")) {
+    // Beside X, where a push toward the other side starts (see sim/README.md).
+    const bool right = StartsWith(behavior, "right of ");
+    BEHACT_ASSIGN_OR_RETURN(const SceneObject* t, object(behavior.substr(right ? 9 : 8)));
+    const double side = right ? 1.0 : -1.0;
     const double clear = (IsRect(*t) ? t->half_extents_m.x() : t->radius_m()) + w.rules().cup_radius_m + 0.012;
     const double z = t->top_z() - 0.011;
     return Snap({xy_of(t).x() + side * clear, xy_of(t).y(), z}, 0.0, z - 0.0015, z + 0.0015, suction);

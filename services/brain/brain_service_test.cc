@@ -84,7 +84,7 @@ TEST_F(BrainServiceTest, AdminCallsAddListRemove) {
   v1::ListBehaviorsResponse lib;
   auto c1 = Ctx();
   ASSERT_TRUE(stub_->ListBehaviors(c1.get(), v1::ListBehaviorsRequest(), &lib).ok());
-  EXPECT_EQ(lib.behaviors_size(), 40);
+  EXPECT_EQ(lib.behaviors_size(), 41);  // the paper's 40 and "left of blue block"
   EXPECT_FALSE(lib.behaviors(9).effect().empty());
 
   v1::AddDocumentRequest add;

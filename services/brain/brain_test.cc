@@ -52,14 +52,16 @@ TEST(BrainTest, AliasesReachTheObjectDocument) {
   EXPECT_TRUE(poker);
 }
 
-TEST(BrainTest, LibraryHasThePapersFortyEntries) {
+// The paper's 40 entries at their published indices, then ours: "left of blue block" (40).
+TEST(BrainTest, LibraryHasThePapersFortyEntriesAndOurs) {
   auto b = MakeBrain();
   ASSERT_TRUE(b);
   const auto lib = b->ListBehaviors();
-  ASSERT_EQ(lib.size(), 40u);
+  ASSERT_EQ(lib.size(), 41u);
   EXPECT_EQ(lib[17].name, "drop cream");
   EXPECT_EQ(lib[19].name, "drop cream");
   EXPECT_EQ(lib[39].name, "push right");
+  EXPECT_EQ(lib[40].name, "left of blue block");
   EXPECT_EQ(b->ListDocuments("example").size(), 22u);
 }
 
@@ -152,7 +154,7 @@ TEST(BrainTest, TeachingABehaviorIsADataChangeThatPersists) {
   {
     auto b = MakeBrain(db);
     ASSERT_TRUE(b);
-    EXPECT_EQ(b->ListBehaviors().size(), 42u);
+    EXPECT_EQ(b->ListBehaviors().size(), 43u);
     EXPECT_TRUE(PlanText(*b, "cover the poker").ok());
     EXPECT_EQ(b->ListDocuments("example").size(), 21u);
     EXPECT_FALSE(PlanText(*b, "press the button").ok());

@@ -12,6 +12,9 @@ namespace {
 
 constexpr double kRelationWeight = 1.0;
 constexpr double kStructureWeight = 0.35;
+// Which direction: a tie-breaker between examples that differ only in it, for the behaviors that
+// depend on it beyond the direction slot ("push ... to the right" starts from "left of X").
+constexpr double kDirectionWeight = 0.1;
 // Templates scoring within this fraction of the best compatible one are tried in turn when
 // the better one needs a behavior the library lacks ("slide" = move or push).
 constexpr double kAlternativeRatio = 0.8;
@@ -110,7 +113,10 @@ std::map<std::string, double> EmbeddedPlanner::Features(const Analysis& a) const
   std::string roles;
   for (const Mention& m : ordered) roles += m.role == "goal" ? "G" : "T";
   f["roles:" + roles] = kStructureWeight;
-  if (!a.directions.empty()) f["dir"] = kStructureWeight;
+  if (!a.directions.empty()) {
+    f["dir"] = kStructureWeight;
+    f["dir:" + a.directions.front()] = kDirectionWeight;
+  }
   if (std::find(a.relations.begin(), a.relations.end(), "and") != a.relations.end() && a.actions.size() > 1) {
     f["compound"] = kStructureWeight;
   }

@@ -135,7 +135,7 @@ TEST_F(LlmPlannerTest, ValidAnswerAndRequestShape) {
   const json& rf = reqs[0]["response_format"];
   EXPECT_EQ(rf["type"], "json_schema");
   const json& items = rf["json_schema"]["schema"]["properties"]["behaviors"]["items"];
-  EXPECT_EQ(items["enum"].size(), 39u);  // the unique library names
+  EXPECT_EQ(items["enum"].size(), 40u);  // the unique library names
   EXPECT_EQ(reqs[0]["temperature"], 0.0);
   // The library is in the prompt text too, and the command is quoted data.
   EXPECT_NE(reqs[0]["messages"][0]["content"].get<std::string>().find("- drop cover on cream:"), std::string::npos);
