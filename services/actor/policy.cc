@@ -901,6 +901,7 @@ Policy::ForwardStats Policy::forward_stats() const {
   std::lock_guard<std::mutex> lock(impl_->mu);
   return impl_->stats;
 }
+
 void Policy::set_translation_decode(TranslationDecode d) {
   std::lock_guard<std::mutex> lock(impl_->mu);
   impl_->translation_decode = d;

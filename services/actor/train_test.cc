@@ -138,7 +138,9 @@ TEST_F(TrainTest, AnchorLossLocatesTheNamedObject) {
       // The boxes are 5-8 cm wide and at least 3 cm apart.
       EXPECT_LT(xy_to(k), 0.03) << log.str();
       for (const Keyframe& other : ep.keyframes) {
-        if (&other != &k) EXPECT_LT(xy_to(k), xy_to(other));
+        if (&other != &k) {
+          EXPECT_LT(xy_to(k), xy_to(other));
+        }
       }
       ++checked;
     }
