@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <sstream>
 #include <string>
 
 #include "services/actor/trainer.h"
@@ -23,6 +24,8 @@ const char kUsage[] =
     "  --resume                  continue from RUN_DIR/model.pt\n"
     "  --condition behavior|command  instruction = keyframe behavior (default) or episode command\n"
     "  --no-augment              no SE(3) augmentation\n"
+    "  --augment-no-yaw LIST     comma-separated behaviors augmented without yaw (targets that are a\n"
+    "                            direction in the base frame, e.g. \"move left,move right\")\n"
     "  --no-language             zero the language tokens (ablation)\n"
     "  --tool-state on|off       the tool pose (from the joint positions) as input (default: the preset's)\n"
     "  --append-corrections P    HG-DAgger: add corrected keyframes (dataset or episode dir), continue\n"
@@ -119,6 +122,13 @@ int TrainMain(int argc, char** argv) {
       }
     } else if (a == "--no-augment") {
       o.augment = false;
+    } else if (a == "--augment-no-yaw") {
+      const char* v = value("--augment-no-yaw");
+      if (!v) return 2;
+      std::stringstream ss(v);
+      for (std::string b; std::getline(ss, b, ',');) {
+        if (!b.empty()) o.augment_no_yaw.push_back(b);
+      }
     } else if (a == "--no-language") {
       o.language = false;
     } else if (a == "--tool-state") {

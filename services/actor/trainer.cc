@@ -39,6 +39,7 @@ struct Sample {
   bool suction_state = false;
   Eigen::Isometry3d tool_pose = Eigen::Isometry3d::Identity();  // at the observation (tool_state)
   std::string instruction;
+  std::string behavior;        // the keyframe's behavior (also under command conditioning)
   torch::Tensor text;          // encoded instruction
   int episode = 0;
 };
@@ -212,6 +213,7 @@ Status TrainerImpl::LoadSamples(const std::vector<std::string>& dirs) {
         }
         s.tool_pose = *tool;
         s.instruction = o_.condition == "command" ? e.command : k.behavior;
+        s.behavior = k.behavior;
         s.episode = episode_counter;
         samples_.push_back(std::move(s));
       }
@@ -240,10 +242,13 @@ void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt1
   ao.translation_fraction = cfg_.training.augment_translation_fraction;
   ao.max_yaw_deg = cfg_.training.augment_yaw_deg;
   ao.rotation_resolution_deg = cell_.rotation_resolution_deg;
+  AugmentationOptions no_yaw = ao;
+  no_yaw.max_yaw_deg = 0;
   for (int64_t r = 0; r < B; ++r) {
     const Sample& s = samples_[size_t(idx[size_t(r)])];
-    const Eigen::Isometry3d T =
-        augment ? SampleAugmentation(cell_.bounds, s.target_m, ao, rng) : Eigen::Isometry3d::Identity();
+    const bool yaw = std::find(o_.augment_no_yaw.begin(), o_.augment_no_yaw.end(), s.behavior) == o_.augment_no_yaw.end();
+    const Eigen::Isometry3d T = augment ? SampleAugmentation(cell_.bounds, s.target_m, yaw ? ao : no_yaw, rng)
+                                        : Eigen::Isometry3d::Identity();
     scratch_ = s.cloud;
     if (!T.isApprox(Eigen::Isometry3d::Identity())) TransformCloud(T, &scratch_);
     m_->voxelizer.Voxelize(ViewOf(scratch_), &sparse_);
@@ -365,6 +370,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     BEHACT_ASSIGN_OR_RETURN(run_json_, LoadJsonFile((run_ / "run.json").string()));
     if (dirs.empty()) dirs = run_json_.value("data", std::vector<std::string>{});
     o_.condition = run_json_.value("condition", o_.condition);
+    if (o_.augment_no_yaw.empty()) o_.augment_no_yaw = run_json_.value("augment_no_yaw", std::vector<std::string>{});
   }
   int64_t target_steps = o_.steps;
   if (!o_.append_corrections.empty()) {
@@ -396,6 +402,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   Policy::SetThreads(o_.threads);
   run_json_["data"] = dirs;
   run_json_["condition"] = o_.condition;
+  if (!o_.augment_no_yaw.empty()) run_json_["augment_no_yaw"] = o_.augment_no_yaw;
   run_json_["preset"] = o_.preset;
   run_json_["seed"] = o_.seed;
 

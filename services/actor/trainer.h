@@ -31,6 +31,11 @@ struct TrainOptions {
   bool resume = false;
   std::string condition = "behavior";  ///< or "command" (PerAct-style baseline)
   bool augment = true;
+  /// Behaviors whose keyframes are augmented by translation only, no yaw: their target is a
+  /// direction in the base frame ("move left"), which turning the scene would turn with it.
+  /// Matched on the keyframe's behavior under either conditioning. Empty: yaw for every keyframe
+  /// (on --resume: run.json's list, as for the conditioning).
+  std::vector<std::string> augment_no_yaw;
   bool language = true;
   /// "on" / "off": override the preset's tool_state (the tool pose as input); "": the preset's.
   std::string tool_state;

@@ -241,6 +241,20 @@ TEST_F(SceneTest, AugmentationKeepsTheTargetOnItsObject) {
   EXPECT_GT(moved, 15);
 }
 
+// max_yaw_deg 0 (trainer's augment_no_yaw): translation only, the rotation stays the identity.
+TEST_F(SceneTest, AugmentationWithoutYawOnlyTranslates) {
+  std::mt19937_64 rng(11);
+  AugmentationOptions ao;
+  ao.max_yaw_deg = 0;
+  int moved = 0;
+  for (int trial = 0; trial < 50; ++trial) {
+    const Eigen::Isometry3d T = SampleAugmentation(cell_.bounds, cell_.bounds.min_m + 0.5 * cell_.bounds.extent_m(), ao, rng);
+    EXPECT_TRUE(T.linear().isApprox(Eigen::Matrix3d::Identity()));
+    moved += T.translation().norm() > 1e-9;
+  }
+  EXPECT_GT(moved, 40);
+}
+
 TEST_F(SceneTest, DatasetRoundTrip) {
   const std::string dir = ::testing::TempDir() + "/behact_actor_dataset_rt";
   SyntheticOptions so;
