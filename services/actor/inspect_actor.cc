@@ -91,8 +91,13 @@ int main(int argc, char** argv) {
     else if (a == "--condition" && (v = value())) condition = v;
     else if (a == "--every-episode" && (v = value())) every = std::max(1, std::atoi(v));
     else if (a == "--prior") prior = true;
-    else if (a == "--translation-decode" && (v = value()) && ParseTranslationDecode(v).ok()) {
-      decode = *ParseTranslationDecode(v);
+    else if (a == "--translation-decode" && (v = value())) {
+      auto d = ParseTranslationDecode(v);
+      if (!d.ok()) {
+        std::fprintf(stderr, "inspect_actor: %s\n", d.status().message().c_str());
+        return 2;
+      }
+      decode = *d;
     }
     else {
       std::fprintf(stderr, "usage: inspect_actor --model PATH --data DIR [--behaviors LIST] [--condition behavior|command] "
