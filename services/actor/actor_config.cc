@@ -89,7 +89,8 @@ nlohmann::json ActorConfig::ToJson() const {
             {"val_fraction", training.val_fraction},
             {"lr_schedule", training.lr_schedule},
             {"warmup_steps", training.warmup_steps},
-            {"snapshot_every", training.snapshot_every}}}};
+            {"snapshot_every", training.snapshot_every},
+            {"augment_no_yaw", training.augment_no_yaw}}}};
 }
 
 StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::string& source) {
@@ -143,6 +144,14 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   t.lr_schedule = r.GetStringOr("training.lr_schedule", "constant", &e);
   t.warmup_steps = r.GetIntOr("training.warmup_steps", 0, &e);
   t.snapshot_every = r.GetIntOr("training.snapshot_every", t.snapshot_every, &e);
+  if (const nlohmann::json* list = r.Find("training.augment_no_yaw")) {
+    bool strings = list->is_array();
+    if (strings) {
+      for (const auto& b : *list) strings = strings && b.is_string() && !b.get_ref<const std::string&>().empty();
+    }
+    if (!strings) return r.Error("training.augment_no_yaw", "must be an array of behavior texts");
+    t.augment_no_yaw = list->get<std::vector<std::string>>();
+  }
   if (!e.ok()) return e;
   BEHACT_RETURN_IF_ERROR(c.Validate());
   return c;

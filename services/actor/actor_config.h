@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -47,6 +48,10 @@ struct TrainingConfig {
   /// Copies of the checkpoint kept as RUN/snapshots/model_<step>.pt every this many steps
   /// (0 = none); for success-versus-iterations curves.
   int snapshot_every = 0;
+  /// Behaviors (instruction texts) augmented by translation only, without yaw: those whose
+  /// target is a direction in the base frame ("move left"), which a yawed scene would turn.
+  /// The trainer's --augment-no-yaw replaces this list.
+  std::vector<std::string> augment_no_yaw;
 };
 
 struct ActorConfig {

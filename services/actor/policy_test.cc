@@ -1,5 +1,6 @@
 #include "services/actor/policy.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -520,6 +521,31 @@ TEST_F(PolicyTest, PresetsWithoutArchitectureAreThePerceiver) {
   auto cpu = LoadActorConfig("configs/actor_cpu.json");
   ASSERT_TRUE(cpu.ok());
   EXPECT_EQ(preset->ToJson()["training"], cpu->ToJson()["training"]);  // same training budget
+}
+
+// The presets list the base-frame direction behaviors augmented without yaw; the list round-trips
+// through a checkpoint's config and anything but an array of texts is refused.
+TEST_F(PolicyTest, AugmentNoYawListIsReadCheckedAndRoundTrips) {
+  auto cpu = LoadActorConfig("configs/actor_cpu.json");
+  ASSERT_TRUE(cpu.ok()) << cpu.status().ToString();
+  const auto& list = cpu->training.augment_no_yaw;
+  EXPECT_NE(std::find(list.begin(), list.end(), "move left"), list.end());
+  EXPECT_EQ(std::find(list.begin(), list.end(), "get poker"), list.end());
+  auto back = ActorConfigFromJson(cpu->ToJson(), "round trip");
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(back->training.augment_no_yaw, list);
+  nlohmann::json j = TinyConfig().ToJson();
+  j["training"].erase("augment_no_yaw");
+  auto old = ActorConfigFromJson(j, "old checkpoint");
+  ASSERT_TRUE(old.ok());
+  EXPECT_TRUE(old->training.augment_no_yaw.empty());  // yaw for every keyframe, as before the key
+  for (const nlohmann::json& bad : {nlohmann::json("move left"), nlohmann::json::array({"move left", 3}),
+                                    nlohmann::json::array({""})}) {
+    j["training"]["augment_no_yaw"] = bad;
+    auto r = ActorConfigFromJson(j, "bad");
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << bad.dump();
+    EXPECT_NE(r.status().message().find("augment_no_yaw"), std::string::npos);
+  }
 }
 
 // A CLIP-style encoder: a TorchScript module with forward(List[str]) -> [B, 77, 512], written by

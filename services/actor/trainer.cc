@@ -398,6 +398,9 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     if (!o_.tool_state.empty()) cfg_.tool_state = o_.tool_state == "on";
   }
   if (o_.snapshot_every >= 0) cfg_.training.snapshot_every = o_.snapshot_every;
+  // The flag (or a resumed run's run.json) replaces the preset's list; the checkpoint records it.
+  if (o_.augment_no_yaw.empty()) o_.augment_no_yaw = cfg_.training.augment_no_yaw;
+  cfg_.training.augment_no_yaw = o_.augment_no_yaw;
   if (target_steps < 0) target_steps = cfg_.training.steps;
   Policy::SetThreads(o_.threads);
   run_json_["data"] = dirs;
@@ -415,6 +418,14 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     BEHACT_ASSIGN_OR_RETURN(policy_, Policy::Create(cfg_, cell_, texts, o_.seed));
   }
   m_ = policy_->impl();
+  for (const auto& b : o_.augment_no_yaw) {
+    const auto n = std::count_if(samples_.begin(), samples_.end(), [&](const Sample& s) { return s.behavior == b; });
+    if (n == 0) {
+      log::Warn("actor_train_augment_no_yaw_unmatched", {{"behavior", b}});  // a typo, or not in this data
+    } else {
+      log::Info("actor_train_augment_no_yaw", {{"behavior", b}, {"keyframes", int64_t(n)}});
+    }
+  }
   for (auto& s : samples_) {
     auto t = m_->text->Encode(s.instruction);
     if (!t.ok()) {

@@ -33,8 +33,8 @@ struct TrainOptions {
   bool augment = true;
   /// Behaviors whose keyframes are augmented by translation only, no yaw: their target is a
   /// direction in the base frame ("move left"), which turning the scene would turn with it.
-  /// Matched on the keyframe's behavior under either conditioning. Empty: yaw for every keyframe
-  /// (on --resume: run.json's list, as for the conditioning).
+  /// Matched on the keyframe's behavior under either conditioning. Empty: run.json's list on
+  /// --resume (as for the conditioning), else the preset's training.augment_no_yaw.
   std::vector<std::string> augment_no_yaw;
   bool language = true;
   /// "on" / "off": override the preset's tool_state (the tool pose as input); "": the preset's.
