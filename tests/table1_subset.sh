@@ -3,8 +3,8 @@
 # BehAct model (models/behact_cpu.pt), through gateway -> brain -> actor -> bridge -> sim, seeds never
 # used in training. Fails when seen_success falls below BEHACT_SUBSET_FLOOR.
 #
-# The floor is the bar for this subset, 0.80 (18 of 22). The shipped model (session 11)
-# scored 18-20 of 22 in each of six runs here (docs/results/README.md); episodes are not
+# The floor is the bar for this subset, 0.80 (18 of 22). The shipped model (session 12)
+# scored 20-22 of 22 in each of four runs here (docs/results/README.md); episodes are not
 # bit-for-bit repeatable (DDS timing), so a borderline episode can move. Skips (exit 77) when the
 # stack or the model is not there.
 set -uo pipefail
