@@ -1,5 +1,7 @@
 #include "services/actor/actor_config.h"
 
+#include <algorithm>
+
 #include "services/common/config.h"
 
 namespace behact::actor {
@@ -145,11 +147,10 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   t.warmup_steps = r.GetIntOr("training.warmup_steps", 0, &e);
   t.snapshot_every = r.GetIntOr("training.snapshot_every", t.snapshot_every, &e);
   if (const nlohmann::json* list = r.Find("training.augment_no_yaw")) {
-    bool strings = list->is_array();
-    if (strings) {
-      for (const auto& b : *list) strings = strings && b.is_string() && !b.get_ref<const std::string&>().empty();
-    }
-    if (!strings) return r.Error("training.augment_no_yaw", "must be an array of behavior texts");
+    const bool texts = list->is_array() && std::all_of(list->begin(), list->end(), [](const nlohmann::json& b) {
+                         return b.is_string() && !b.get_ref<const std::string&>().empty();
+                       });
+    if (!texts) return r.Error("training.augment_no_yaw", "must be an array of behavior texts");
     t.augment_no_yaw = list->get<std::vector<std::string>>();
   }
   if (!e.ok()) return e;

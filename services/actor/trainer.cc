@@ -40,6 +40,7 @@ struct Sample {
   Eigen::Isometry3d tool_pose = Eigen::Isometry3d::Identity();  // at the observation (tool_state)
   std::string instruction;
   std::string behavior;        // the keyframe's behavior (also under command conditioning)
+  bool augment_yaw = true;     // false for the behaviors of augment_no_yaw
   torch::Tensor text;          // encoded instruction
   int episode = 0;
 };
@@ -246,8 +247,7 @@ void TrainerImpl::BuildBatch(const std::vector<int>& idx, bool augment, std::mt1
   no_yaw.max_yaw_deg = 0;
   for (int64_t r = 0; r < B; ++r) {
     const Sample& s = samples_[size_t(idx[size_t(r)])];
-    const bool yaw = std::find(o_.augment_no_yaw.begin(), o_.augment_no_yaw.end(), s.behavior) == o_.augment_no_yaw.end();
-    const Eigen::Isometry3d T = augment ? SampleAugmentation(cell_.bounds, s.target_m, yaw ? ao : no_yaw, rng)
+    const Eigen::Isometry3d T = augment ? SampleAugmentation(cell_.bounds, s.target_m, s.augment_yaw ? ao : no_yaw, rng)
                                         : Eigen::Isometry3d::Identity();
     scratch_ = s.cloud;
     if (!T.isApprox(Eigen::Isometry3d::Identity())) TransformCloud(T, &scratch_);
@@ -419,11 +419,16 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   }
   m_ = policy_->impl();
   for (const auto& b : o_.augment_no_yaw) {
-    const auto n = std::count_if(samples_.begin(), samples_.end(), [&](const Sample& s) { return s.behavior == b; });
+    int64_t n = 0;
+    for (auto& s : samples_) {
+      if (s.behavior != b) continue;
+      s.augment_yaw = false;
+      ++n;
+    }
     if (n == 0) {
       log::Warn("actor_train_augment_no_yaw_unmatched", {{"behavior", b}});  // a typo, or not in this data
     } else {
-      log::Info("actor_train_augment_no_yaw", {{"behavior", b}, {"keyframes", int64_t(n)}});
+      log::Info("actor_train_augment_no_yaw", {{"behavior", b}, {"keyframes", n}});
     }
   }
   for (auto& s : samples_) {
