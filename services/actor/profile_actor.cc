@@ -2,14 +2,15 @@
 //  1. Predict at batch 1, 2, 3, 4, 6, 8 and 16 (random weights, a synthetic 128x128 frame): time per
 //     call and per item.
 //  2. One training step (forward, loss, backward) of the network at the preset's batch size.
-//  With --trace DIR, both are also run under the LibTorch profiler and written as Chrome traces
-//  (DIR/trace_b1.json, trace_b16.json, trace_train.json; open in chrome://tracing, or sum each op
-//  name's "dur"). The profiler inflates some kernels (LibTorch's native convolution most), so
+//  With --trace DIR (created if missing), both are also run under the LibTorch profiler and written
+//  as Chrome traces (DIR/trace_b<batch>.json for each batch size, trace_train.json; open in
+//  chrome://tracing, or sum each op name's "dur"). The profiler inflates some kernels (LibTorch's native convolution most), so
 //  compare traces with each other, and take times from the untraced lines.
 //  --no-onednn turns oneDNN off for the whole process (LibTorch's native kernels), for comparison.
 // Usage: profile_actor [--preset configs/actor_cpu.json] [--threads N] [--reps N] [--trace DIR]
 //                      [--no-onednn]
 #include <algorithm>
+#include <filesystem>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -62,6 +63,15 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  if (!trace_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(trace_dir, ec);
+    if (ec || !std::filesystem::is_directory(trace_dir)) {
+      std::fprintf(stderr, "profile_actor: cannot create the trace folder %s: %s\n", trace_dir.c_str(),
+                   ec ? ec.message().c_str() : "not a directory");
+      return 1;
+    }
+  }
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
   auto cfg = LoadActorConfig(ResolveProjectPath(preset));
   if (!cell.ok() || !cfg.ok()) {
@@ -85,7 +95,7 @@ int main(int argc, char** argv) {
     predict();  // warm-up
     const double ms = MeanMs(predict, reps);
     std::printf("predict batch %2d: %.1f ms per call, %.2f ms per item\n", batch, ms, ms / batch);
-    if (!trace_dir.empty() && (batch == 1 || batch == 16)) {
+    if (!trace_dir.empty()) {
       Trace(trace_dir + "/trace_b" + std::to_string(batch) + ".json", predict, reps);
     }
   }
