@@ -2,6 +2,7 @@
 
 // Before httplib.h: glibc's <resolv.h> (pulled in by httplib) defines `_res`, which Eigen uses.
 #include "services/common/config.h"
+#include "services/common/path_list.h"
 
 #include <unistd.h>
 
@@ -44,7 +45,8 @@ Table I-shaped table (task families x seen / unseen success), a failure summary 
                         peract / c2farm: the baselines, the whole command is the actor's
                         instruction at every step (no brain)
   --model PATH          actor checkpoint (default models/behact_cpu.pt, models/peract_cpu.pt or
-                        models/c2farm_cpu.pt by policy, under the project root)
+                        models/c2farm_cpu.pt by policy, under the project root); PATH,PATH,...
+                        serves an ensemble of runs of the same network (behact-actor --model)
   --episodes N          episodes per variation (default 10)
   --variations SEL      seen | unseen | all (default) | ID1,ID2,...
   --families LIST       only these task families, e.g. "Put in,Stack"
@@ -466,13 +468,22 @@ int EvalMain(int argc, char** argv) {
     std::fprintf(stderr, "eval: --expert-actions goes with --policy behact (the expert acts per behavior)\n");
     return 2;
   }
-  const std::string model = ResolveProjectPath(f.model.empty() ? DefaultModel(f.policy) : f.model);
-  const bool have_model = std::filesystem::exists(model);
-  if (!have_model && !f.expert_actions) {
-    std::fprintf(stderr, "eval: model %s not found (train it with `behact train`, or pass --model PATH)\n",
-                 model.c_str());
-    return 1;
+  // --model PATH or PATH,PATH,... (an ensemble, served by one actor): each resolved and checked.
+  const auto models = ResolveProjectPathList(f.model.empty() ? DefaultModel(f.policy) : f.model);
+  if (!models.ok()) {
+    std::fprintf(stderr, "eval: --model: %s (see --help)\n", models.status().message().c_str());
+    return 2;
   }
+  bool have_model = true;
+  for (const std::string& m : *models) {
+    if (std::filesystem::exists(m)) continue;
+    have_model = false;
+    if (!f.expert_actions) {
+      std::fprintf(stderr, "eval: model %s not found (train it with `behact train`, or pass --model PATH)\n", m.c_str());
+      return 1;
+    }
+  }
+  const std::string model = JoinPathList(*models);
 
   // The stack.
   const std::string db = (std::filesystem::temp_directory_path() /

@@ -2,6 +2,7 @@
 
 // Before httplib.h: glibc's <resolv.h> (pulled in by httplib) defines `_res`, which Eigen uses.
 #include "services/common/config.h"
+#include "services/common/path_list.h"
 #include "services/common/flags.h"
 #include "services/common/process.h"
 
@@ -14,6 +15,7 @@
 #include <grpcpp/grpcpp.h>
 #include <httplib.h>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <chrono>
@@ -43,7 +45,8 @@ Starts sim, bridge, actor, brain and gateway on loopback and prints
   --action-source actor|expert
                               where actions come from (default actor)
   --model PATH                actor model (default models/behact_cpu.pt; when missing the
-                              actor serves random weights, with a warning)
+                              actor serves random weights, with a warning); PATH,PATH,... serves
+                              an ensemble of runs of the same network (behact-actor --model)
   --variation ID              the sim's initial scene (passed to behact-sim)
   --seed N                    the scene seed (sim and --reset-scene-per-job)
   --reset-scene-per-job ID    reset the sim to scene ID before every job
@@ -390,9 +393,19 @@ int UpMain(int argc, char** argv) {
   if (!log_level.empty()) o.common_args.insert(o.common_args.end(), {"--log-level", log_level});
   if (!variation.empty()) o.sim_args.insert(o.sim_args.end(), {"--variation", variation});
   if (!seed.empty()) o.sim_args.insert(o.sim_args.end(), {"--seed", seed});
-  const std::string model_path = ResolveProjectPath(model);
-  if (std::filesystem::exists(model_path)) {
+  const auto model_paths = ResolveProjectPathList(model);
+  if (!model_paths.ok()) {
+    std::fprintf(stderr, "up: --model: %s (see --help)\n", model_paths.status().message().c_str());
+    return 2;
+  }
+  const std::string model_path = JoinPathList(*model_paths);
+  const auto missing = std::find_if(model_paths->begin(), model_paths->end(),
+                                    [](const std::string& p) { return !std::filesystem::exists(p); });
+  if (missing == model_paths->end()) {
     o.actor_args = {"--model", model_path};
+  } else if (model_paths->size() > 1) {
+    std::fprintf(stderr, "up: %s, a model of the ensemble, not found\n", missing->c_str());
+    return 1;
   } else {
     // No trained model yet: serve an untrained one so the stack still runs end to end.
     std::fprintf(stderr,

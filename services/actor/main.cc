@@ -11,6 +11,7 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -20,6 +21,7 @@
 #include "services/common/process.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
+#include "services/common/path_list.h"
 // Last: <resolv.h>, which httplib pulls in, defines a macro `_res` that breaks Eigen.
 #include <httplib.h>
 
@@ -27,7 +29,9 @@ namespace {
 
 const char kUsage[] =
     "usage: behact-actor [--model RUN_DIR/model.pt | --random-weights] [options]\n"
-    "  --model PATH              checkpoint file or run directory (default models/behact_cpu.pt)\n"
+    "  --model PATH              checkpoint file or run directory (default models/behact_cpu.pt); PATH,PATH,...\n"
+    "                            serves an ensemble of runs of the same network (e.g. other seeds), one\n"
+    "                            forward per member, their log-probabilities averaged\n"
     "  --random-weights          serve an untrained model of --preset (benchmarks, smoke tests)\n"
     "  --preset FILE             preset for --random-weights (default configs/actor_cpu.json)\n"
     "  --listen HOST:PORT        gRPC address (default 127.0.0.1:50052; port 0 = ephemeral)\n"
@@ -118,7 +122,9 @@ int main(int argc, char** argv) {
     policy = std::move(*p);
     model_name = "random:" + preset;
   } else {
-    auto p = behact::actor::Policy::Load(behact::ResolveProjectPath(model), *cell);
+    auto paths = behact::ResolveProjectPathList(model);
+    if (!paths.ok()) return Fail("--model: " + paths.status().message());
+    auto p = behact::actor::Policy::LoadEnsemble(*paths, *cell);
     if (!p.ok()) {
       std::fprintf(stderr, "behact-actor: cannot load model: %s\n", p.status().ToString().c_str());
       return 1;

@@ -241,6 +241,9 @@ struct PolicyImpl {
   std::unique_ptr<ToolStateEncoder> tool;  ///< the proprio vector's encoder (config.tool_state)
   std::unique_ptr<TextEncoder> text;
   ActorNet net{nullptr};  // architecture "perceiver"
+  /// Further members of an ensemble (Policy::LoadEnsemble): the same architecture, config and text
+  /// encoder as `net`; Predict averages their log-probabilities with `net`'s.
+  std::vector<ActorNet> ensemble;
   C2FNet c2f{nullptr};    // architecture "c2farm"
   /// c2farm: the level-2 grid in box-local coordinates (centred on the origin, metres) and its
   /// voxelizer; a box at centre c covers c + box_grid's bounds.

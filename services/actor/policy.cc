@@ -782,6 +782,39 @@ StatusOr<std::unique_ptr<Policy>> Policy::Load(const std::string& path_in, const
   }
 }
 
+StatusOr<std::unique_ptr<Policy>> Policy::LoadEnsemble(const std::vector<std::string>& paths, const CellConfig& cell) {
+  if (paths.empty()) return InvalidArgumentError("an ensemble needs at least one checkpoint");
+  BEHACT_ASSIGN_OR_RETURN(std::unique_ptr<Policy> first, Load(paths[0], cell));
+  PolicyImpl& m = *first->impl_;
+  if (paths.size() > 1 && m.config.c2farm()) {
+    return InvalidArgumentError(paths[0] + ": an ensemble needs the perceiver architecture, not c2farm");
+  }
+  // The members must be the same network reading the same inputs: the config apart from its
+  // training section, and the text encoder (its vocabulary fixes the token ids).
+  auto network_of = [](const PolicyImpl& p) {
+    nlohmann::json c = p.config.ToJson();
+    c.erase("training");
+    return c;
+  };
+  const nlohmann::json want_config = network_of(m), want_text = m.text->ToJson();
+  for (size_t i = 1; i < paths.size(); ++i) {
+    BEHACT_ASSIGN_OR_RETURN(std::unique_ptr<Policy> member, Load(paths[i], cell));
+    PolicyImpl& o = *member->impl_;
+    if (network_of(o) != want_config) {
+      return InvalidArgumentError(paths[i] + ": its network config differs from " + paths[0] +
+                                  "'s; an ensemble's checkpoints must share it (apart from training)");
+    }
+    if (o.text->ToJson() != want_text) {
+      return InvalidArgumentError(paths[i] + ": its text encoder (vocabulary) differs from " + paths[0] + "'s");
+    }
+    o.net->eval();
+    m.ensemble.push_back(o.net);
+  }
+  return first;
+}
+
+int Policy::ensemble_extra_members() const { return int(impl_->ensemble.size()); }
+
 std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput>& inputs, PredictTiming* timing) {
   std::lock_guard<std::mutex> lock(impl_->mu);
   PolicyImpl& m = *impl_;
@@ -862,7 +895,22 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
       for (int64_t r = 0; r < B; ++r) results[ok_items[size_t(r)]] = m.DecodeC2F(out, q1, centres[size_t(r)], r);
       return results;
     }
-    auto out = m.net->forward(voxels.narrow(0, 0, B), torch::from_blob(proprio.data(), {B, P}).clone(), torch::stack(texts));
+    const torch::Tensor in_voxels = voxels.narrow(0, 0, B), in_proprio = torch::from_blob(proprio.data(), {B, P}).clone(),
+                        in_text = torch::stack(texts);
+    auto out = m.net->forward(in_voxels, in_proprio, in_text);
+    if (!m.ensemble.empty()) {
+      // The members' mean log-probabilities (a normalised geometric mean of their distributions).
+      torch::Tensor t = torch::log_softmax(out.translation, 1), r = torch::log_softmax(out.rotation, -1),
+                    su = torch::log_softmax(out.suction, -1);
+      for (ActorNet& e : m.ensemble) {
+        const NetOutput o = e->forward(in_voxels, in_proprio, in_text);
+        t += torch::log_softmax(o.translation, 1);
+        r += torch::log_softmax(o.rotation, -1);
+        su += torch::log_softmax(o.suction, -1);
+      }
+      const double k = double(m.ensemble.size() + 1);
+      out.translation = t / k, out.rotation = r / k, out.suction = su / k;
+    }
     const double model_ms = MsSince(t1);
     if (timing) timing->model_ms = model_ms;
     m.stats.items += B, m.stats.batches += 1, m.stats.model_ms += model_ms;
@@ -878,6 +926,10 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
 
 Status Policy::Save(const std::string& path) const {
   std::lock_guard<std::mutex> lock(impl_->mu);
+  if (!impl_->ensemble.empty()) {
+    return FailedPreconditionError("an ensemble of " + std::to_string(impl_->ensemble.size() + 1) +
+                                   " checkpoints cannot be saved as one; its members are the checkpoints");
+  }
   try {
     return WriteCheckpointFile(path, impl_->Meta(), SaveModuleBytes(impl_->module()), impl_->optimizer_bytes);
   } catch (const std::exception& e) {
@@ -891,11 +943,11 @@ std::string Policy::text_encoder_name() const { return impl_->text->name(); }
 int64_t Policy::parameter_count() const {
   int64_t n = 0;
   for (const auto& p : impl_->module().parameters()) n += p.numel();
-  return n;
+  return n * int64_t(impl_->ensemble.size() + 1);
 }
 int64_t Policy::training_steps() const { return impl_->training_steps; }
 double Policy::forward_flops_per_sample() const {
-  return impl_->c2f ? impl_->c2f->FlopsPerSample() : impl_->net->FlopsPerSample();
+  return impl_->c2f ? impl_->c2f->FlopsPerSample() : impl_->net->FlopsPerSample() * double(impl_->ensemble.size() + 1);
 }
 Policy::ForwardStats Policy::forward_stats() const {
   std::lock_guard<std::mutex> lock(impl_->mu);

@@ -63,6 +63,17 @@ class Policy {
   /// Loads a checkpoint written by Save (or by training: RUN_DIR/model.pt). A truncated or corrupt
   /// file is a DATA_LOSS error naming the file; a missing one NOT_FOUND.
   static StatusOr<std::unique_ptr<Policy>> Load(const std::string& path, const CellConfig& cell);
+
+  /// Loads checkpoints of the same network (architecture "perceiver", the same config apart from
+  /// its training section, the same text encoder; e.g. training runs that differ only in their
+  /// seed) as one policy whose Predict averages the members' log-probabilities of translation,
+  /// rotation and suction. It costs one forward per member. INVALID_ARGUMENT when the checkpoints
+  /// do not match; an ensemble cannot be saved or trained. One path is the same as Load.
+  static StatusOr<std::unique_ptr<Policy>> LoadEnsemble(const std::vector<std::string>& paths, const CellConfig& cell);
+
+  /// Members beyond the first (0 for a single checkpoint).
+  int ensemble_extra_members() const;
+
   ~Policy();
 
   /// One result per input; a malformed observation or an instruction the encoder cannot encode

@@ -661,5 +661,65 @@ TEST_F(PolicyTest, ServesOverGrpcWithPerItemErrors) {
   service.Shutdown(std::chrono::steady_clock::now() + std::chrono::seconds(5));
 }
 
+TEST_F(PolicyTest, AnEnsembleAveragesItsMembersAndRefusesMismatches) {
+  const std::vector<std::string> vocab = {"get red box", "get blue box"};
+  auto save = [&](const ActorConfig& c, uint64_t seed, const std::vector<std::string>& v, const std::string& name) {
+    auto p = Policy::Create(c, cell_, v, seed);
+    EXPECT_TRUE(p.ok()) << p.status().ToString();
+    const std::string path = dir_ + "/" + name;
+    EXPECT_TRUE(p.ok() && (*p)->Save(path).ok());
+    return path;
+  };
+  const std::string a = save(TinyUNetConfig(), 3, vocab, "ens_a.pt"), b = save(TinyUNetConfig(), 4, vocab, "ens_b.pt");
+  auto single = Policy::Load(a, cell_);
+  ASSERT_TRUE(single.ok());
+  const std::vector<PredictInput> in = {{&obs_, "get blue box"}, {&obs_, "get red box"}};
+  const auto alone = (*single)->Predict(in);
+  ASSERT_TRUE(alone[0].ok() && alone[1].ok());
+
+  // Two copies of one member: the mean of identical log-probabilities is the member itself.
+  auto twice = Policy::LoadEnsemble({a, a}, cell_);
+  ASSERT_TRUE(twice.ok()) << twice.status().ToString();
+  EXPECT_EQ((*twice)->ensemble_extra_members(), 1);
+  EXPECT_EQ((*twice)->parameter_count(), 2 * (*single)->parameter_count());
+  const auto same = (*twice)->Predict(in);
+  for (size_t i = 0; i < in.size(); ++i) {
+    ASSERT_TRUE(same[i].ok());
+    EXPECT_EQ(same[i]->action.voxel, alone[i]->action.voxel);
+    EXPECT_EQ(same[i]->action.rotation_bins, alone[i]->action.rotation_bins);
+    EXPECT_NEAR(same[i]->translation_confidence, alone[i]->translation_confidence, 1e-5);
+    EXPECT_NEAR(same[i]->rotation_confidence, alone[i]->rotation_confidence, 1e-5);
+  }
+
+  // Two different members: the second one counts.
+  auto pair = Policy::LoadEnsemble({a, b}, cell_);
+  ASSERT_TRUE(pair.ok()) << pair.status().ToString();
+  const auto mixed = (*pair)->Predict(in);
+  ASSERT_TRUE(mixed[0].ok());
+  EXPECT_NE(mixed[0]->translation_confidence, alone[0]->translation_confidence);
+  const Status saved = (*pair)->Save(dir_ + "/ens_pair.pt");
+  EXPECT_EQ(saved.code(), StatusCode::kFailedPrecondition) << saved.ToString();
+
+  // Mismatched members are refused, naming the member and what differs.
+  ActorConfig wider = TinyUNetConfig();
+  wider.latent_dim = 48;
+  const std::string w = save(wider, 3, vocab, "ens_wider.pt");
+  auto bad = Policy::LoadEnsemble({a, w}, cell_);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("ens_wider.pt"), std::string::npos) << bad.status().ToString();
+  EXPECT_NE(bad.status().message().find("network config"), std::string::npos) << bad.status().ToString();
+  const std::string v = save(TinyUNetConfig(), 3, {"get red box", "get green box"}, "ens_vocab.pt");
+  auto other_vocab = Policy::LoadEnsemble({a, v}, cell_);
+  ASSERT_FALSE(other_vocab.ok());
+  EXPECT_NE(other_vocab.status().message().find("text encoder"), std::string::npos) << other_vocab.status().ToString();
+  const std::string c = save(TinyC2farmConfig(), 3, vocab, "ens_c2farm.pt");
+  auto c2 = Policy::LoadEnsemble({c, c}, cell_);
+  ASSERT_FALSE(c2.ok());
+  EXPECT_EQ(c2.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_FALSE(Policy::LoadEnsemble({}, cell_).ok());
+  EXPECT_EQ(Policy::LoadEnsemble({dir_ + "/missing.pt"}, cell_).status().code(), StatusCode::kNotFound);
+}
+
 }  // namespace
 }  // namespace behact::actor

@@ -1,4 +1,5 @@
 #include "services/common/config.h"
+#include "services/common/path_list.h"
 
 #include <cstdlib>
 #include <filesystem>
@@ -167,6 +168,24 @@ std::string ResolveProjectPath(const std::string& path) {
   fs::path p = fs::path(BEHACT_SOURCE_DIR) / path;
   if (fs::exists(p)) return p.string();
   return path;
+}
+
+StatusOr<std::vector<std::string>> ResolveProjectPathList(const std::string& list) {
+  std::vector<std::string> out;
+  for (size_t at = 0;;) {
+    const size_t comma = list.find(',', at);
+    const std::string entry = list.substr(at, comma == std::string::npos ? std::string::npos : comma - at);
+    if (entry.empty()) return InvalidArgumentError("an empty path in the list '" + list + "'");
+    out.push_back(ResolveProjectPath(entry));
+    if (comma == std::string::npos) return out;
+    at = comma + 1;
+  }
+}
+
+std::string JoinPathList(const std::vector<std::string>& paths) {
+  std::string out;
+  for (const std::string& p : paths) out += (out.empty() ? "" : ",") + p;
+  return out;
 }
 
 }  // namespace behact

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "services/common/cell_config.h"
+#include "services/common/path_list.h"
 
 namespace behact {
 namespace {
@@ -95,6 +96,24 @@ TEST(CellConfigTest, LookAtBuildsAnOpticalFrame) {
   EXPECT_TRUE(z.isApprox(Eigen::Vector3d(0, 1, -1).normalized()));
   EXPECT_NEAR(T.linear().determinant(), 1.0, 1e-12);
   EXPECT_LT(T.linear().col(1).z(), 0) << "image y points down";
+}
+
+TEST(PathListTest, SplitsResolvesAndRefusesEmptyEntries) {
+  auto one = ResolveProjectPathList("configs/cell.json");
+  ASSERT_TRUE(one.ok());
+  ASSERT_EQ(one->size(), 1u);
+  EXPECT_EQ((*one)[0], ResolveProjectPath("configs/cell.json"));
+  auto two = ResolveProjectPathList("/abs/a.pt,configs/cell.json");
+  ASSERT_TRUE(two.ok());
+  ASSERT_EQ(two->size(), 2u);
+  EXPECT_EQ((*two)[0], "/abs/a.pt");
+  EXPECT_EQ(JoinPathList(*two), "/abs/a.pt," + ResolveProjectPath("configs/cell.json"));
+  for (const char* bad : {"", "a.pt,,b.pt", "a.pt,", ",a.pt"}) {
+    auto r = ResolveProjectPathList(bad);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(r.status().message().find("empty path"), std::string::npos) << r.status().ToString();
+  }
 }
 
 }  // namespace
