@@ -171,7 +171,7 @@ int main(int argc, char** argv) {
   }
   behact::log::Info("actor_serving",
                     {{"model", model_name}, {"preset", policy->config().name}, {"params", policy->parameter_count()},
-                     {"max_batch", bo.max_batch_size}, {"max_queue_delay_ms", bo.max_queue_delay_ms},
+                     {"ensemble_members", policy->ensemble_extra_members() + 1}, {"max_batch", bo.max_batch_size}, {"max_queue_delay_ms", bo.max_queue_delay_ms},
                      {"threads", threads}, {"translation_decode", TranslationDecodeName(decode)}});
   behact::process::AnnounceListening("127.0.0.1", port);
 

@@ -4,17 +4,18 @@
 //  2. One training step (forward, loss, backward) of the network at the preset's batch size.
 //  With --trace DIR (created if missing), both are also run under the LibTorch profiler and written
 //  as Chrome traces (DIR/trace_b<batch>.json for each batch size, trace_train.json; open in
-//  chrome://tracing, or sum each op name's "dur"). The profiler inflates some kernels (LibTorch's native convolution most), so
-//  compare traces with each other, and take times from the untraced lines.
+//  chrome://tracing, or sum each op name's "dur"). The profiler inflates some kernels (LibTorch's
+//  native convolution most), so compare traces with each other, and take times from the untraced
+//  lines.
 //  --no-onednn turns oneDNN off for the whole process (LibTorch's native kernels), for comparison.
 // Usage: profile_actor [--preset configs/actor_cpu.json] [--threads N] [--reps N] [--trace DIR]
 //                      [--no-onednn]
 #include <algorithm>
-#include <filesystem>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <string>
 #include <vector>
 
