@@ -15,5 +15,5 @@ target_link_libraries(behact_common
   PRIVATE spdlog::spdlog)
 
 behact_test(common_test
-  SOURCES status_test.cc voxel_grid_test.cc rotation_test.cc config_test.cc log_test.cc
+  SOURCES status_test.cc voxel_grid_test.cc rotation_test.cc config_test.cc log_test.cc process_test.cc
   LIBS behact_common nlohmann_json::nlohmann_json)

@@ -1,6 +1,7 @@
 #include "services/common/process.h"
 
 #include <pthread.h>
+#include <sched.h>
 
 #include <csignal>
 #include <cstdio>
@@ -46,6 +47,13 @@ bool ShutdownSignalWithin(int ms) {
 void AnnounceListening(const std::string& host, int port) {
   std::printf("LISTENING %s:%d\n", host.c_str(), port);
   std::fflush(stdout);
+}
+
+int UsableCpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof(set), &set) != 0) return 1;
+  return CPU_COUNT(&set) > 0 ? CPU_COUNT(&set) : 1;
 }
 
 }  // namespace behact::process

@@ -23,4 +23,8 @@ bool ShutdownSignalWithin(int ms);
 /// Prints "LISTENING <host>:<port>" on stdout and flushes: the line `behact up` and the tests read.
 void AnnounceListening(const std::string& host, int port);
 
+/// The CPUs this process may run on (its affinity mask: `taskset`, a container's cpuset), at
+/// least 1. A CPU quota without a cpuset is not seen; pass a thread count explicitly there.
+int UsableCpus();
+
 }  // namespace behact::process
