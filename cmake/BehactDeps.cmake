@@ -16,6 +16,8 @@ find_package(ompl REQUIRED)
 find_package(Simbody REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(Torch REQUIRED)
+# libgomp, the OpenMP runtime LibTorch runs on: the actor sets its per-thread intra-op count.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(PCL REQUIRED COMPONENTS common filters)
 
 # Header-only libraries without CMake packages on Debian.

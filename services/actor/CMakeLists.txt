@@ -5,6 +5,7 @@ add_library(behact_actor
   dataset.cc
   c2farm.cc
   policy.cc
+  row_parallel.cc
   synthetic_scene.cc
   tool_state.cc
   trainer.cc
@@ -12,7 +13,7 @@ add_library(behact_actor
 )
 target_link_libraries(behact_actor
   PUBLIC behact_common nlohmann_json::nlohmann_json
-  PRIVATE behact_kinematics behact_torch ${OpenCV_LIBS})
+  PRIVATE behact_kinematics behact_torch ${OpenMP_CXX_LIBRARIES} ${OpenCV_LIBS})
 
 add_library(behact_actor_cli train_cli.cc)
 target_link_libraries(behact_actor_cli PUBLIC behact_actor)
@@ -30,7 +31,7 @@ add_executable(bench_voxelizer bench_voxelizer.cc)
 target_link_libraries(bench_voxelizer PRIVATE behact_actor behact_pcl)
 
 behact_test(actor_unit_test
-  SOURCES voxelizer_test.cc batcher_test.cc
+  SOURCES voxelizer_test.cc batcher_test.cc row_parallel_test.cc
   LIBS behact_actor behact_actor_service)
 behact_test(actor_policy_test
   SOURCES policy_test.cc

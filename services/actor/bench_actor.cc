@@ -1,7 +1,9 @@
 // bench_actor: the cpu preset (random weights) served in-process over gRPC with 16 concurrent
-// callers, batched (max batch 16) vs unbatched (max batch 1), same server code, same callers.
+// callers, batched (max batch 16) vs unbatched (max batch 1), same server code, same callers,
+// same threads (--threads N, default: the CPUs it may run on; Policy::SetThreads).
 // Also: single-caller latency, and the model's FLOP/s during batched inference (FLOPs counted
-// from the layer shapes / network-forward time) over torch::mm FLOP/s measured in this run.
+// from the layer shapes / network-forward time) over torch::mm FLOP/s measured in this run with
+// every thread running its own product at once (what the cores give together).
 // Last line: batched_throughput_ratio=<x> p99_latency_ratio=<y> model_gflops_fraction=<z>.
 #include <algorithm>
 #include <atomic>
@@ -19,6 +21,7 @@
 #include "services/actor/actor_service.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
+#include "services/common/process.h"
 #include "services/wire/wire.h"
 
 using namespace behact;
@@ -96,7 +99,7 @@ RunResult Run(Policy* policy, int max_batch, int callers, int per_caller, const 
 }
 
 int main(int argc, char** argv) {
-  int threads = 1, callers = 16, per_caller = 10;
+  int threads = process::UsableCpus(), callers = 16, per_caller = 10;
   std::string preset = "configs/actor_cpu.json";
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
@@ -122,11 +125,14 @@ int main(int argc, char** argv) {
   req.set_instruction("get red box");
 
   const double mm_flops = Policy::MeasureMatmulFlops(1024, 7);
+  const double mm_alone = threads > 1 ? Policy::MeasureMatmulFlops(1024, 7, 1) : mm_flops;
   std::printf("preset %s: %.3f GFLOP per forward (layer shapes), %lld parameters, torch threads %d, "
               "OpenBLAS threads 1\n",
               cfg->name.c_str(), (*policy)->forward_flops_per_sample() / 1e9,
               static_cast<long long>((*policy)->parameter_count()), threads);
-  std::printf("torch::mm 1024^3: %.1f GFLOP/s\n", mm_flops / 1e9);
+  std::printf("torch::mm 1024^3: %.1f GFLOP/s on one thread; %d at once (one per thread): %.1f GFLOP/s together "
+              "(%.2fx)\n",
+              mm_alone / 1e9, threads, mm_flops / 1e9, mm_flops / mm_alone);
   const RunResult single = Run(policy->get(), 16, 1, 8, req);
   std::printf("single caller: p50 %.1f ms, p99 %.1f ms\n", single.p50_ms, single.p99_ms);
   const RunResult unb = Run(policy->get(), 1, callers, per_caller, req);

@@ -36,7 +36,8 @@ const char kUsage[] =
     "  --preset FILE             preset for --random-weights (default configs/actor_cpu.json)\n"
     "  --listen HOST:PORT        gRPC address (default 127.0.0.1:50052; port 0 = ephemeral)\n"
     "  --cell FILE               cell config (default configs/cell.json)\n"
-    "  --threads N               LibTorch intra-op threads (default 1)\n"
+    "  --threads N               cores the actor computes on (default: the CPUs it may run on): a\n"
+    "                            batch's rows run in chunks on N threads, one item on N intra-op threads\n"
     "  --translation-decode M    local_mean (default: the expected voxel centre around the best\n"
     "                            voxel) | argmax (the best voxel's centre)\n"
     "  --max-batch N             largest dynamic batch (default 16)\n"
@@ -64,7 +65,7 @@ int main(int argc, char** argv) {
   std::string cell_path = "configs/cell.json", log_level = "info";
   auto decode = behact::actor::TranslationDecode::kLocalMean;
   bool random_weights = false;
-  int threads = 1, metrics_port = -1;
+  int threads = behact::process::UsableCpus(), metrics_port = -1;
   behact::actor::BatcherOptions bo;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -171,7 +172,8 @@ int main(int argc, char** argv) {
   }
   behact::log::Info("actor_serving",
                     {{"model", model_name}, {"preset", policy->config().name}, {"params", policy->parameter_count()},
-                     {"ensemble_members", policy->ensemble_extra_members() + 1}, {"max_batch", bo.max_batch_size}, {"max_queue_delay_ms", bo.max_queue_delay_ms},
+                     {"ensemble_members", policy->ensemble_extra_members() + 1}, {"max_batch", bo.max_batch_size},
+                     {"max_queue_delay_ms", bo.max_queue_delay_ms},
                      {"threads", threads}, {"translation_decode", TranslationDecodeName(decode)}});
   behact::process::AnnounceListening("127.0.0.1", port);
 

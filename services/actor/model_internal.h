@@ -15,6 +15,7 @@
 
 #include "services/actor/actor_config.h"
 #include "services/actor/policy.h"
+#include "services/actor/row_parallel.h"
 #include "services/actor/tool_state.h"
 #include "services/actor/voxelizer.h"
 #include "services/common/cell_config.h"
@@ -132,9 +133,14 @@ struct ActorNetImpl : torch::nn::Module {
   /// per-axis sharpness (inverse width), each [B, 3] in the normalised coordinates ([-1, 1] over
   /// the bounds). lang_pooled [B, E] is Instruction(...).mean(1).
   std::pair<torch::Tensor, torch::Tensor> ToolPriorGaussian(const torch::Tensor& lang_pooled);
-  /// tool_prior: that Gaussian's log-density up to a constant at each voxel. rel [B, N, 3] (voxel
-  /// centre minus tool tip, normalised coordinates) -> [B, N].
-  torch::Tensor ToolPrior(const torch::Tensor& rel, const torch::Tensor& lang_pooled);
+  /// tool_prior: that Gaussian's log-density up to a constant at each voxel -> [B, N]. From rel
+  /// [B, N, 3] (voxel centre minus tool tip, normalised coordinates) or, with per_axis, from the
+  /// tool tip in `proprio` (GridLogDensity; rel may then be undefined).
+  torch::Tensor ToolPrior(const torch::Tensor& rel, const torch::Tensor& proprio, const torch::Tensor& lang_pooled,
+                          bool per_axis);
+  /// The same log-density about `origin` [B, 3] at every voxel of the grid, from per-axis terms
+  /// (the voxel centres form a grid, so it is a sum of three [D] vectors): [B, N], grid order.
+  torch::Tensor GridLogDensity(const torch::Tensor& origin, const torch::Tensor& mean, const torch::Tensor& sharpness);
   /// object_prior: the located object, a soft-argmax of the anchor map `logits` [B, N] (grid
   /// order) over the occupied voxels (occupancy channel of `voxels` [B, N, 10]) -> [B, 3]
   /// normalised coordinates (the grid centre when nothing is occupied).
@@ -145,6 +151,7 @@ struct ActorNetImpl : torch::nn::Module {
 
   ActorConfig c;
   torch::Tensor voxel_centres;  ///< tool_state or object_prior: [N, 3] normalised voxel centres
+  torch::Tensor voxel_axis;     ///< the same centres' coordinate along any one axis: [D]
   int text_tokens, text_dim, rotation_bins;
   torch::nn::Linear stem{nullptr}, patch{nullptr}, proprio{nullptr}, lang_proj{nullptr}, lang_tile{nullptr}, up{nullptr};
   torch::nn::Linear trans_up{nullptr}, trans_skip{nullptr}, head1{nullptr}, head2{nullptr};
@@ -257,6 +264,7 @@ struct PolicyImpl {
   std::string optimizer_bytes;
   mutable std::mutex mu;
   Policy::ForwardStats stats;  // guarded by mu
+  std::unique_ptr<RowParallel> rows;  // a batch's row chunks on several cores; guarded by mu
   TranslationDecode translation_decode = TranslationDecode::kLocalMean;  // guarded by mu
 
   PolicyImpl(const ActorConfig& c, const CellConfig& cell);

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <algorithm>
+#include <atomic>
 #include <set>
 #include <sstream>
 
@@ -24,6 +25,12 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double MsSince(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+// Policy::SetThreads's count: the cores a batched Predict spreads its rows over.
+std::atomic<int> g_forward_threads{1};
+// Chunks of a batch per thread: more than one, so that a thread the kernel pre-empts for a while
+// (gRPC's threads share the cores) leaves its next chunk to the other. 1, 2 and 4 measured alike
+// in bench_actor (session 14).
+constexpr int kPiecesPerThread = 2;
 
 constexpr char kMagic[] = "BEHACT-ACTOR-CKPT/1\n";
 // tool_offsets: each voxel's offset from the tool tip (x, y, z) and the vertical line through it.
@@ -280,6 +287,7 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     auto idx = (torch::arange(D, torch::kFloat) + 0.5) * (2.0 / double(D)) - 1.0;
     auto g = torch::meshgrid({idx, idx, idx}, "ij");
     voxel_centres = torch::stack({g[0], g[1], g[2]}, -1).reshape({D * D * D, 3});
+    voxel_axis = idx;
   }
   if (vocab > 0) {
     lang_embed = register_module("lang_embed", torch::nn::Embedding(vocab, text_dim));
@@ -331,14 +339,29 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
                                 const torch::Tensor& at_voxel) {
   const int64_t B = voxels.size(0), D = c.grid_dims, p = c.patch, t = c.tokens_per_axis(), T = t * t * t;
   const int64_t N = D * D * D, p3 = p * p * p;
+  // Inference computes some per-voxel steps in fewer passes over the voxels (the same network;
+  // InferenceMatchesTheTrainingPath). Training keeps the plain form, whose backward LibTorch
+  // derives. Without tool_offsets no step needs each voxel's offset from the tool, and the
+  // Gaussians over the grid (the tool-tip channel, the priors) are built from per-axis terms.
+  const bool inference = !torch::GradMode::is_enabled(), per_axis = inference && !c.tool_offsets;
   torch::Tensor in = voxels, offsets;  // offsets: [B, N, 4] when outside the stem
   torch::Tensor rel;                   // tool_state: [B, N, 3] each voxel centre minus the tool tip
   if (c.tool_state) {
     // The tool-tip channel: a Gaussian (sigma 1.5 voxels) around the tool position; with
     // tool_offsets also each voxel's offset from it and the vertical line through it.
     const double sigma = 1.5 * 2.0 / double(D), k = -0.5 / (sigma * sigma);
-    rel = voxel_centres.unsqueeze(0) - proprio_in.narrow(1, 1, 3).unsqueeze(1);
-    std::vector<torch::Tensor> parts = {voxels, torch::exp(rel.square().sum(-1, true) * k)};
+    const auto tool = proprio_in.narrow(1, 1, 3);  // [B, 3]
+    std::vector<torch::Tensor> parts = {voxels};
+    if (per_axis) {
+      // exp(k |c - tool|^2) on the grid = the product of the axes' exp(k (c_a - tool_a)^2).
+      const auto e = torch::exp((voxel_axis.view({1, 1, D}) - tool.unsqueeze(2)).square() * k);  // [B, 3, D]
+      parts.push_back(
+          (e.select(1, 0).view({B, D, 1, 1}) * e.select(1, 1).view({B, 1, D, 1}) * e.select(1, 2).view({B, 1, 1, D}))
+              .view({B, N, 1}));
+    } else {
+      rel = voxel_centres.unsqueeze(0) - tool.unsqueeze(1);
+      parts.push_back(torch::exp(rel.square().sum(-1, true) * k));
+    }
     if (c.tool_offsets) {
       auto line = torch::exp(rel.narrow(2, 0, 2).square().sum(-1, true) * k);
       if (c.offsets_outside_stem()) {
@@ -364,22 +387,34 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   auto x = to_patch_order(in);
   const auto lang = Instruction(text);   // [B, L, E]
   const auto lang_pooled = lang.mean(1);  // [B, E]
-  auto s0 = stem(x);                      // [B, T, p^3, Cs]
-  if (offsets.defined() && c.tool_offsets_gate) {
-    auto gate = torch::sigmoid(offsets_gate(lang_pooled)).view({B, 1, 1, c.stem_channels});
-    s0 = s0 + gate * stem_offsets(to_patch_order(offsets));
+  const int64_t Cs = c.stem_channels;
+  torch::Tensor s0;  // [B, T, p^3, Cs]
+  if (film && inference && !(offsets.defined() && c.tool_offsets_gate)) {
+    // FiLM folded into each item's stem weights: (x W' + b) (1 + g) + h = x (W' (1 + g)) + (b (1 + g) + h).
+    const auto gb = film(lang_pooled).chunk(2, -1);  // [B, Cs] each
+    const auto scale = 1 + gb[0];
+    const auto w = stem->weight.t().unsqueeze(0) * scale.unsqueeze(1);        // [B, Cin, Cs]
+    const auto b = (stem->bias.unsqueeze(0) * scale + gb[1]).unsqueeze(1);  // [B, 1, Cs]
+    s0 = torch::baddbmm(b, x.view({B, T * p3, x.size(3)}), w).relu_().view({B, T, p3, Cs});
+  } else {
+    s0 = stem(x);
+    if (offsets.defined() && c.tool_offsets_gate) {
+      auto gate = torch::sigmoid(offsets_gate(lang_pooled)).view({B, 1, 1, Cs});
+      s0 = s0 + gate * stem_offsets(to_patch_order(offsets));
+    }
+    if (film) {
+      // FiLM: the instruction scales and shifts every voxel's stem features, so that the
+      // full-resolution path sees "is this the instructed object" directly.
+      auto gb = film(lang_pooled).view({B, 1, 1, 2 * Cs}).chunk(2, -1);
+      s0 = s0 * (1 + gb[0]) + gb[1];
+    }
+    s0 = torch::relu(s0);
   }
-  if (film) {
-    // FiLM: the instruction scales and shifts every voxel's stem features, so that the
-    // full-resolution path sees "is this the instructed object" directly.
-    auto gb = film(lang_pooled).view({B, 1, 1, 2 * c.stem_channels}).chunk(2, -1);
-    s0 = s0 * (1 + gb[0]) + gb[1];
-  }
-  s0 = torch::relu(s0);
   torch::Tensor anchor_logits;  // object_prior: [B, N] grid order
   if (c.object_prior && c.object_map_from_stem()) {
-    auto w = object_readout(lang_pooled).view({B, 1, 1, c.stem_channels}) * kPriorGain;
-    anchor_logits = to_grid_order((s0 * w).sum(-1));
+    auto w = object_readout(lang_pooled) * kPriorGain;  // [B, Cs]
+    anchor_logits = inference ? to_grid_order(torch::bmm(s0.view({B, T * p3, Cs}), w.unsqueeze(2)).view({B, T, p3}))
+                              : to_grid_order((s0 * w.view({B, 1, 1, Cs})).sum(-1));
   }
   auto patches = s0.view({B, T, p3 * c.stem_channels});
   auto vox_tokens = torch::relu(patch(patches));                                   // [B, T, Pd]
@@ -398,13 +433,22 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     lat = self_ff[i]->as<FeedForward>()->forward(lat);
   }
   auto dec = dec_cross(seq.narrow(1, text_tokens, T), lat);  // [B, T, E]
-  auto u = torch::relu(up(dec)).view({B, T, p3, c.up_channels});
+  auto u = (inference ? up(dec).relu_() : torch::relu(up(dec))).view({B, T, p3, c.up_channels});
   NetOutput out;
   torch::Tensor local;  // [B, R] refined features at the chosen voxel
   torch::Tensor voxel;  // [B] flat index (x slowest) of the chosen voxel
   if (c.refine_channels > 0) {
     const int64_t R = c.refine_channels;
-    auto h = torch::relu(mix(torch::cat({u, s0}, -1)));  // [B, T, p^3, R], patch order
+    torch::Tensor h;  // [B, T, p^3, R], patch order
+    if (inference) {
+      // mix(cat(u, s0)) as two products into one output: the concatenation is never written.
+      const int64_t Cu = c.up_channels;
+      h = torch::addmm(mix->bias, u.reshape({-1, Cu}), mix->weight.narrow(1, 0, Cu).t());
+      h.addmm_(s0.reshape({-1, Cs}), mix->weight.narrow(1, Cu, Cs).t()).relu_();
+      h = h.view({B, T, p3, R});
+    } else {
+      h = torch::relu(mix(torch::cat({u, s0}, -1)));
+    }
     // Patch order -> [B, R, X, Y, Z] for the 3x3x3 convolutions, stored channels-last (X, Y, Z, R).
     h = h.view({B, t, t, t, p, p, p, R})
             .permute({0, 1, 4, 2, 5, 3, 6, 7})
@@ -436,21 +480,25 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
       auto a = torch::sigmoid(q_mix(lang_pooled));  // [B, 1]
       out.translation = (1 - a) * out.translation + a * q_rel;
     }
-    if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, lang_pooled);
+    if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, proprio_in, lang_pooled, per_axis);
     if (c.object_prior) {
       const auto [mean, sharpness] = ObjectPriorGaussian(lang_pooled);
       if (!anchor_logits.defined()) anchor_logits = object_map(h_flat).squeeze(2);
       out.anchor_logits = anchor_logits;
       const auto anchor = ObjectAnchor(anchor_logits, voxels);  // [B, 3]
       if (keep_anchor) last_anchor = anchor.detach();
-      const auto from_anchor = voxel_centres.unsqueeze(0) - anchor.unsqueeze(1);  // [B, N, 3]
-      out.translation = out.translation + GaussianLogDensity(from_anchor, mean, sharpness);
+      if (per_axis) {
+        out.translation = out.translation + GridLogDensity(anchor, mean, sharpness);
+      } else {
+        const auto from_anchor = voxel_centres.unsqueeze(0) - anchor.unsqueeze(1);  // [B, N, 3]
+        out.translation = out.translation + GaussianLogDensity(from_anchor, mean, sharpness);
+      }
     }
     voxel = at_voxel.defined() ? at_voxel : out.translation.detach().argmax(1);
     local = h_flat.gather(1, voxel.view({B, 1, 1}).expand({B, 1, R})).squeeze(1);
   } else {
     out.translation = to_grid_order((trans_up(u) + trans_skip(s0)).squeeze(-1));
-    if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, lang_pooled);
+    if (c.tool_prior) out.translation = out.translation + ToolPrior(rel, proprio_in, lang_pooled, per_axis);
   }
   // Pooled over tokens, not voxels: a max over every voxel costs more in backward than the whole
   // transformer on this CPU.
@@ -478,9 +526,19 @@ std::pair<torch::Tensor, torch::Tensor> ActorNetImpl::ToolPriorGaussian(const to
   return PriorGaussian(tool_prior, lang_pooled);
 }
 
-torch::Tensor ActorNetImpl::ToolPrior(const torch::Tensor& rel, const torch::Tensor& lang_pooled) {
+torch::Tensor ActorNetImpl::ToolPrior(const torch::Tensor& rel, const torch::Tensor& proprio, const torch::Tensor& lang_pooled,
+                                      bool per_axis) {
   const auto [mean, sharpness] = ToolPriorGaussian(lang_pooled);
-  return GaussianLogDensity(rel, mean, sharpness);
+  return per_axis ? GridLogDensity(proprio.narrow(1, 1, 3), mean, sharpness) : GaussianLogDensity(rel, mean, sharpness);
+}
+
+torch::Tensor ActorNetImpl::GridLogDensity(const torch::Tensor& origin, const torch::Tensor& mean,
+                                           const torch::Tensor& sharpness) {
+  const int64_t B = origin.size(0), D = c.grid_dims;
+  // ((c - origin) - mean) * sharpness per axis, on the grid's axis coordinates: [B, 3, D].
+  const auto f = ((voxel_axis.view({1, 1, D}) - (origin + mean).unsqueeze(2)) * sharpness.unsqueeze(2)).square() * -0.5;
+  return (f.select(1, 0).view({B, D, 1, 1}) + f.select(1, 1).view({B, 1, D, 1}) + f.select(1, 2).view({B, 1, 1, D}))
+      .view({B, D * D * D});
 }
 
 std::pair<torch::Tensor, torch::Tensor> ActorNetImpl::ObjectPriorGaussian(const torch::Tensor& lang_pooled) {
@@ -897,24 +955,43 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
     }
     const torch::Tensor in_voxels = voxels.narrow(0, 0, B), in_proprio = torch::from_blob(proprio.data(), {B, P}).clone(),
                         in_text = torch::stack(texts);
-    auto out = m.net->forward(in_voxels, in_proprio, in_text);
-    if (!m.ensemble.empty()) {
-      // The members' mean log-probabilities (a normalised geometric mean of their distributions).
-      torch::Tensor t = torch::log_softmax(out.translation, 1), r = torch::log_softmax(out.rotation, -1),
-                    su = torch::log_softmax(out.suction, -1);
-      for (ActorNet& e : m.ensemble) {
-        const NetOutput o = e->forward(in_voxels, in_proprio, in_text);
-        t += torch::log_softmax(o.translation, 1);
-        r += torch::log_softmax(o.rotation, -1);
-        su += torch::log_softmax(o.suction, -1);
+    // Rows [r0, r0 + n): the forward (each member's, for an ensemble) and the decode.
+    auto run_rows = [&](int64_t r0, int64_t n) {
+      const torch::Tensor v = in_voxels.narrow(0, r0, n), pr = in_proprio.narrow(0, r0, n), tx = in_text.narrow(0, r0, n);
+      auto out = m.net->forward(v, pr, tx);
+      if (!m.ensemble.empty()) {
+        // The members' mean log-probabilities (a normalised geometric mean of their distributions).
+        torch::Tensor t = torch::log_softmax(out.translation, 1), r = torch::log_softmax(out.rotation, -1),
+                      su = torch::log_softmax(out.suction, -1);
+        for (ActorNet& e : m.ensemble) {
+          const NetOutput o = e->forward(v, pr, tx);
+          t += torch::log_softmax(o.translation, 1);
+          r += torch::log_softmax(o.rotation, -1);
+          su += torch::log_softmax(o.suction, -1);
+        }
+        const double k = double(m.ensemble.size() + 1);
+        out.translation = t / k, out.rotation = r / k, out.suction = su / k;
       }
-      const double k = double(m.ensemble.size() + 1);
-      out.translation = t / k, out.rotation = r / k, out.suction = su / k;
+      for (int64_t r = 0; r < n; ++r) results[ok_items[size_t(r0 + r)]] = m.Decode(out, r);
+    };
+    // A batch's rows are split over the cores (RowParallel), in up to kPiecesPerThread chunks per
+    // thread, claimed by whichever thread is free; one item keeps LibTorch's intra-op threads.
+    // keep_anchor (inspection) writes the network's state, so it stays on one thread.
+    const int threads = m.net->keep_anchor ? 1 : g_forward_threads.load();
+    if (threads <= 1 || B == 1) {
+      run_rows(0, B);
+    } else {
+      if (!m.rows || m.rows->threads() != threads) m.rows = std::make_unique<RowParallel>(threads);
+      const int pieces = int(std::min<int64_t>(int64_t(kPiecesPerThread) * threads, B));
+      m.rows->Run(pieces, [&](int i) {
+        torch::NoGradGuard no_grad_here;  // grad mode is per thread
+        const int64_t r0 = B * i / pieces, r1 = B * (i + 1) / pieces;
+        run_rows(r0, r1 - r0);
+      });
     }
     const double model_ms = MsSince(t1);
     if (timing) timing->model_ms = model_ms;
     m.stats.items += B, m.stats.batches += 1, m.stats.model_ms += model_ms;
-    for (int64_t r = 0; r < B; ++r) results[ok_items[size_t(r)]] = m.Decode(out, r);
   } catch (const std::exception& e) {
     std::string msg = e.what();
     if (msg.size() > 300) msg.resize(300);
@@ -969,30 +1046,38 @@ void Policy::ResetForwardStats() {
   impl_->stats = ForwardStats{};
 }
 
-double Policy::MeasureMatmulFlops(int n, int reps) {
-  torch::NoGradGuard no_grad;
-  auto a = torch::randn({n, n}), b = torch::randn({n, n});
-  torch::mm(a, b);
+double Policy::MeasureMatmulFlops(int n, int reps, int threads) {
+  // One product per thread at a time, as a batched Predict runs one row chunk per thread: OpenBLAS
+  // runs each torch::mm on one thread (SetThreads), so this is what the cores give together.
+  if (threads <= 0) threads = std::max(1, g_forward_threads.load());
+  RowParallel pool(threads);
+  std::vector<torch::Tensor> a(static_cast<size_t>(threads)), b(static_cast<size_t>(threads));
+  pool.Run(threads, [&](int i) { a[size_t(i)] = torch::randn({n, n}), b[size_t(i)] = torch::randn({n, n}); });
+  // Warm up for a while first: on the development VM the first few hundred milliseconds of
+  // products ran at 65-90 GFLOP/s and then settled at 105 (one thread).
+  const auto warm_until = Clock::now() + std::chrono::milliseconds(400);
+  while (Clock::now() < warm_until) pool.Run(threads, [&](int i) { torch::mm(a[size_t(i)], b[size_t(i)]); });
   std::vector<double> ms;
-  for (int i = 0; i < std::max(1, reps); ++i) {
+  for (int r = 0; r < std::max(1, reps); ++r) {
     const auto t0 = Clock::now();
-    auto c = torch::mm(a, b);
+    pool.Run(threads, [&](int i) { torch::mm(a[size_t(i)], b[size_t(i)]); });
     ms.push_back(MsSince(t0));
   }
   std::sort(ms.begin(), ms.end());
-  return 2.0 * n * double(n) * n / (ms[ms.size() / 2] / 1000.0);
+  return threads * 2.0 * n * double(n) * n / (ms[ms.size() / 2] / 1000.0);
 }
 
-void Policy::SetThreads(int threads) {
+void Policy::SetThreads(int threads, int blas_threads) {
   // glibc serves allocations above 32 MB with fresh mmaps, so every batched per-voxel tensor
   // would page-fault its way in (measured: 5x slower per item at batch 8 than at batch 1). Keep
   // large blocks on the heap and reuse them instead.
   mallopt(M_MMAP_MAX, 0);
   mallopt(M_ARENA_MAX, 1);  // the batch worker's tensors come from the same (grown, reused) heap
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
-  if (threads > 0) torch::set_num_threads(threads);
-  // LibTorch parallelises around BLAS calls itself; OpenBLAS's own pool would oversubscribe.
-  if (openblas_set_num_threads) openblas_set_num_threads(1);
+  if (threads > 0) torch::set_num_threads(threads), g_forward_threads = threads;
+  // 1 by default: LibTorch's and RowParallel's threads call into BLAS, and OpenBLAS's own pool
+  // beside them would oversubscribe the cores.
+  if (openblas_set_num_threads) openblas_set_num_threads(std::max(1, blas_threads));
 }
 
 }  // namespace behact::actor

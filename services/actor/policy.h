@@ -37,7 +37,7 @@ struct PredictInput {
 /// Timing of the last Predict call, milliseconds.
 struct PredictTiming {
   double preprocess_ms = 0;  ///< voxelization + text encoding
-  double model_ms = 0;       ///< network forward
+  double model_ms = 0;       ///< network forward and decode
   int batch = 0;             ///< items that reached the network
 };
 
@@ -94,12 +94,16 @@ class Policy {
   int64_t training_steps() const;
   /// Multiply-add FLOPs (2 per MAC) of one forward pass, counted from the layer shapes.
   double forward_flops_per_sample() const;
-  /// Sets LibTorch's intra-op thread count (process-wide) and OpenBLAS's to 1 (LibTorch's
-  /// threads call into BLAS; two pools on two cores oversubscribe). Also keeps glibc malloc from
-  /// serving large tensors with fresh mmaps (process-wide; call once at startup).
-  static void SetThreads(int threads);
-  /// FLOP/s of torch::mm on n x n float matrices with the current thread settings (median of reps).
-  static double MeasureMatmulFlops(int n, int reps);
+  /// Sets LibTorch's intra-op thread count (process-wide) and OpenBLAS's to `blas_threads`
+  /// (default 1: LibTorch's threads call into BLAS, and two pools on two cores oversubscribe; a
+  /// developer tool compares others). A batched Predict runs its rows in up to two chunks per
+  /// thread, each on one thread with one intra-op thread (RowParallel); a single item uses the
+  /// intra-op threads. Also keeps glibc malloc from serving large tensors with fresh mmaps
+  /// (process-wide; call once at startup).
+  static void SetThreads(int threads, int blas_threads = 1);
+  /// FLOP/s of torch::mm on n x n float matrices, `threads` threads together (each runs its own
+  /// product at the same time; 0 = SetThreads's count; median of reps).
+  static double MeasureMatmulFlops(int n, int reps, int threads = 0);
 
   /// Sum of network-forward time and items over every Predict call since the last reset.
   struct ForwardStats {

@@ -122,6 +122,35 @@ TEST_F(PolicyTest, PredictsOnTheCellGridAndFailsBadItemsAlone) {
   EXPECT_GT(p->forward_flops_per_sample(), 0);
 }
 
+// With two threads a batch's rows run in chunks on both threads (RowParallel); every item must
+// get what it gets alone, also around a failed item that shifts the rows.
+TEST_F(PolicyTest, BatchRowsSplitOverThreadsMatchItemsAlone) {
+  auto p = Make(TinyUNetConfig());
+  ASSERT_TRUE(p);
+  Observation bad = obs_;
+  bad.frames[0].depth_m.resize(10);
+  std::vector<Eigen::Vector3d> tops;
+  const Observation other = RenderSyntheticScene(cell_, SyntheticOptions{}, 6, &tops);
+  const std::vector<PredictInput> batch = {{&obs_, "get red box"}, {&bad, "get red box"}, {&obs_, "get blue box"},
+                                           {&other, "get red box"}, {&other, "get blue box"}};
+  Policy::SetThreads(2);
+  PredictTiming timing;
+  const auto together = p->Predict(batch, &timing);
+  Policy::SetThreads(1);
+  EXPECT_EQ(timing.batch, 4);
+  ASSERT_EQ(together.size(), batch.size());
+  EXPECT_EQ(together[1].status().code(), StatusCode::kInvalidArgument);
+  for (size_t i : {0u, 2u, 3u, 4u}) {
+    const auto alone = p->Predict({batch[i]});
+    ASSERT_TRUE(together[i].ok() && alone[0].ok()) << i;
+    EXPECT_EQ(together[i]->action.voxel, alone[0]->action.voxel) << i;
+    EXPECT_EQ(together[i]->action.rotation_bins, alone[0]->action.rotation_bins) << i;
+    EXPECT_EQ(together[i]->action.suction_on, alone[0]->action.suction_on) << i;
+    EXPECT_NEAR(together[i]->translation_confidence, alone[0]->translation_confidence, 1e-5) << i;
+    EXPECT_NEAR(together[i]->rotation_confidence, alone[0]->rotation_confidence, 1e-5) << i;
+  }
+}
+
 // kLocalMean: the softmax-weighted mean of the best voxel's and its in-grid neighbours' centres;
 // voxels two or more away count for nothing however close their logit is to the best one.
 TEST(TranslationDecodeTest, LocalMeanWeighsTheBestVoxelsNeighbourhood) {
@@ -392,29 +421,48 @@ TEST(ToolStateTest, FeaturesCodeThePoseOverTheBounds) {
   EXPECT_EQ((*off)->inputs(), kSuctionOnlyInputs);
 }
 
-// Inference (no gradient) sends every 3-D convolution to oneDNN; training keeps LibTorch's own
-// choice. Both must compute the same network, at batch 1 (where LibTorch picks another kernel)
-// and at batch 2.
-TEST_F(PolicyTest, InferenceConvolutionsMatchTheTrainingPath) {
-  const ActorConfig c = TinyUNetConfig();
-  ASSERT_TRUE(c.Validate().ok());
-  torch::manual_seed(7);
-  ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
-  net->eval();
-  for (int64_t B : {1, 2}) {
-    const int64_t N = int64_t(c.grid_dims) * c.grid_dims * c.grid_dims;
-    auto voxels = torch::rand({B, N, 10});
-    auto suction = torch::rand({B, 1});
-    auto text = torch::randint(0, 10, {B, c.text.tokens}, torch::kInt64);
-    NetOutput with_grad = net->forward(voxels, suction, text, torch::Tensor());
-    NetOutput no_grad;
-    {
-      torch::NoGradGuard guard;
-      no_grad = net->forward(voxels, suction, text, torch::Tensor());
+// Inference (no gradient) sends every 3-D convolution to oneDNN and computes FiLM, the stem's
+// anchor map, the per-voxel mix, the tool-tip channel and the priors' Gaussians in fewer passes;
+// training keeps LibTorch's own choices. Both must compute the same network, at batch 1 (where
+// LibTorch picks another kernel) and at batch 2, for the U-Net config, one with the shipped
+// preset's tool pose and priors, and the experimental tool offsets with and without their gated
+// stem.
+TEST_F(PolicyTest, InferenceMatchesTheTrainingPath) {
+  ActorConfig shipped_like = TinyUNetConfig();
+  shipped_like.tool_state = true;
+  shipped_like.tool_prior = true;
+  shipped_like.object_prior = true;
+  shipped_like.object_prior_map = "stem";
+  ActorConfig offsets = shipped_like;  // the experimental tool offsets: no per-axis Gaussians
+  offsets.tool_offsets = true;
+  ActorConfig gated = offsets;  // ... and a stem of their own: FiLM is not folded into the stem
+  gated.tool_offsets_gate = true;
+  for (const ActorConfig& c : {TinyUNetConfig(), shipped_like, offsets, gated}) {
+    ASSERT_TRUE(c.Validate().ok());
+    torch::manual_seed(7);
+    ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
+    net->eval();
+    const int64_t proprio = c.tool_state ? kToolStateInputs : kSuctionOnlyInputs;
+    for (int64_t B : {1, 2}) {
+      const int64_t N = int64_t(c.grid_dims) * c.grid_dims * c.grid_dims;
+      auto voxels = torch::rand({B, N, 10});
+      auto state = torch::rand({B, proprio}) * 2 - 1;
+      auto text = torch::randint(0, 10, {B, c.text.tokens}, torch::kInt64);
+      NetOutput with_grad = net->forward(voxels, state, text, torch::Tensor());
+      NetOutput no_grad;
+      {
+        torch::NoGradGuard guard;
+        no_grad = net->forward(voxels, state, text, torch::Tensor());
+      }
+      const std::string where = std::string(c.tool_offsets_gate ? "gated offsets"
+                                            : c.tool_offsets    ? "offsets"
+                                            : c.object_prior    ? "priors"
+                                                                : "U-Net") +
+                                ", batch ";
+      EXPECT_TRUE(torch::allclose(with_grad.translation.detach(), no_grad.translation, 1e-4, 1e-5)) << where << B;
+      EXPECT_TRUE(torch::allclose(with_grad.rotation.detach(), no_grad.rotation, 1e-4, 1e-5)) << where << B;
+      EXPECT_TRUE(torch::equal(with_grad.translation.argmax(1), no_grad.translation.argmax(1))) << where << B;
     }
-    EXPECT_TRUE(torch::allclose(with_grad.translation.detach(), no_grad.translation, 1e-4, 1e-5)) << "batch " << B;
-    EXPECT_TRUE(torch::allclose(with_grad.rotation.detach(), no_grad.rotation, 1e-4, 1e-5)) << "batch " << B;
-    EXPECT_TRUE(torch::equal(with_grad.translation.argmax(1), no_grad.translation.argmax(1))) << "batch " << B;
   }
 }
 

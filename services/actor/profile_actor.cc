@@ -8,8 +8,10 @@
 //  native convolution most), so compare traces with each other, and take times from the untraced
 //  lines.
 //  --no-onednn turns oneDNN off for the whole process (LibTorch's native kernels), for comparison.
-// Usage: profile_actor [--preset configs/actor_cpu.json] [--threads N] [--reps N] [--trace DIR]
-//                      [--no-onednn]
+//  --blas-threads N gives OpenBLAS N threads (Policy::SetThreads; 1 otherwise), to compare
+//  where one item's matmuls run (with --threads 1, N = 2 does not oversubscribe the cores).
+// Usage: profile_actor [--preset configs/actor_cpu.json] [--threads N] [--blas-threads N] [--reps N]
+//                      [--trace DIR] [--no-onednn]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -49,18 +51,20 @@ void Trace(const std::string& path, F&& f, int reps) {
 
 int main(int argc, char** argv) {
   std::string preset = "configs/actor_cpu.json", trace_dir;
-  int threads = 1, reps = 5;
+  int threads = 1, reps = 5, blas_threads = 1;
   bool onednn = true;
   for (int i = 1; i < argc; ++i) {
     const bool has_value = i + 1 < argc;
     if (!std::strcmp(argv[i], "--preset") && has_value) preset = argv[++i];
     else if (!std::strcmp(argv[i], "--threads") && has_value) threads = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--reps") && has_value) reps = std::max(1, std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--blas-threads") && has_value) blas_threads = std::max(1, std::atoi(argv[++i]));
     else if (!std::strcmp(argv[i], "--trace") && has_value) trace_dir = argv[++i];
     else if (!std::strcmp(argv[i], "--no-onednn")) onednn = false;
     else {
       std::fprintf(stderr,
-                   "usage: profile_actor [--preset PATH] [--threads N] [--reps N] [--trace DIR] [--no-onednn]\n");
+                   "usage: profile_actor [--preset PATH] [--threads N] [--blas-threads N] [--reps N] [--trace DIR] "
+                   "[--no-onednn]\n");
       return 2;
     }
   }
@@ -79,14 +83,15 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "profile_actor: %s %s\n", cell.status().ToString().c_str(), cfg.status().ToString().c_str());
     return 1;
   }
-  Policy::SetThreads(threads);
+  Policy::SetThreads(threads, blas_threads);
   if (!onednn) at::globalContext().setUserEnabledMkldnn(false);
   auto policy = Policy::Create(*cfg, *cell, {"get red box", "get green box", "get blue box"}, 1);
   if (!policy.ok()) {
     std::fprintf(stderr, "profile_actor: %s\n", policy.status().ToString().c_str());
     return 1;
   }
-  std::printf("preset %s, %d thread(s), oneDNN %s, %d reps\n", cfg->name.c_str(), threads, onednn ? "on" : "off", reps);
+  std::printf("preset %s, %d thread(s), OpenBLAS %d thread(s), oneDNN %s, %d reps\n", cfg->name.c_str(), threads,
+              blas_threads, onednn ? "on" : "off", reps);
 
   std::vector<Eigen::Vector3d> tops;
   const Observation obs = RenderSyntheticScene(*cell, SyntheticOptions{}, 9, &tops);
