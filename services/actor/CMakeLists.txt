@@ -4,6 +4,7 @@ add_library(behact_actor
   augmentation.cc
   dataset.cc
   c2farm.cc
+  conv_kernels.cc
   policy.cc
   row_parallel.cc
   synthetic_scene.cc
@@ -31,7 +32,7 @@ add_executable(bench_voxelizer bench_voxelizer.cc)
 target_link_libraries(bench_voxelizer PRIVATE behact_actor behact_pcl)
 
 behact_test(actor_unit_test
-  SOURCES voxelizer_test.cc batcher_test.cc row_parallel_test.cc
+  SOURCES voxelizer_test.cc batcher_test.cc row_parallel_test.cc conv_kernels_test.cc
   LIBS behact_actor behact_actor_service)
 behact_test(actor_policy_test
   SOURCES policy_test.cc

@@ -15,6 +15,7 @@
 
 #include <ATen/ops/mkldnn_convolution.h>
 
+#include "services/actor/conv_kernels.h"
 #include "services/actor/model_internal.h"
 #include "services/common/config.h"
 
@@ -205,6 +206,64 @@ torch::Tensor Conv3dForward(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
   const c10::optional<at::Tensor> bias = m.bias.defined() ? c10::optional<at::Tensor>(m.bias) : c10::nullopt;
   return at::mkldnn_convolution(x.contiguous(x.suggest_memory_format()), m.weight, bias, *pad, *m.options.stride(),
                                 *m.options.dilation(), m.options.groups());
+}
+
+// Whether every entry of a Conv3d option (kernel size, stride, ...) is v.
+bool AllAre(const torch::ExpandingArray<3>& a, int64_t v) {
+  for (const int64_t e : *a) {
+    if (e != v) return false;
+  }
+  return true;
+}
+
+// The refinement head's last convolution (C -> 1 channel, 3x3x3, padding 1) in inference: the
+// hand-written kernel (conv_kernels.h) where this CPU runs it, over LibTorch's intra-op threads;
+// otherwise, and in training, Conv3dForward.
+torch::Tensor Conv3dToOne(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
+  const auto& o = m.options;
+  const int64_t C = x.size(1);
+  const bool fits = !torch::GradMode::is_enabled() && x.device().is_cpu() && x.scalar_type() == torch::kFloat &&
+                    x.dim() == 5 && o.out_channels() == 1 && o.groups() == 1 &&
+                    c10::holds_alternative<torch::ExpandingArray<3>>(o.padding()) &&
+                    AllAre(o.kernel_size(), 3) && AllAre(o.stride(), 1) && AllAre(o.dilation(), 1) &&
+                    AllAre(c10::get<torch::ExpandingArray<3>>(o.padding()), 1) &&
+                    Conv3x3x3ToOneSupported(int(C));
+  if (!fits) return Conv3dForward(m, x);
+  const int64_t B = x.size(0), X = x.size(2), Y = x.size(3), Z = x.size(4);
+  const auto in = x.contiguous(at::MemoryFormat::ChannelsLast3d);
+  const auto w = m.weight.contiguous();
+  const float bias = m.bias.defined() ? m.bias.item<float>() : 0.f;
+  auto out = torch::empty({B, 1, X, Y, Z}, x.options());
+  const float* in_p = in.data_ptr<float>();
+  const float* w_p = w.data_ptr<float>();
+  float* out_p = out.data_ptr<float>();
+  at::parallel_for(0, B * X, 1, [&](int64_t s0, int64_t s1) {
+    Conv3x3x3ToOne(in_p, B, int(X), int(Y), int(Z), int(C), w_p, bias, s0, s1, out_p);
+  });
+  return out;
+}
+
+// A transposed convolution with kernel 2 and stride 2 (the U-Net's upsampling) in inference: one
+// matrix product per input voxel's 8 children, then a shuffle into a channels-last output, which
+// the skip connection and the convolutions after it read without a reorder. LibTorch's own kernel
+// (slow_conv_transpose3d) writes a contiguous output at about 1.4x the time. Training, and any
+// other shape, take the module.
+torch::Tensor UpConv2(torch::nn::ConvTranspose3dImpl& m, const torch::Tensor& x) {
+  const auto& o = m.options;
+  const bool fits = !torch::GradMode::is_enabled() && x.dim() == 5 && AllAre(o.kernel_size(), 2) &&
+                    AllAre(o.stride(), 2) && c10::holds_alternative<torch::ExpandingArray<3>>(o.padding()) &&
+                    AllAre(c10::get<torch::ExpandingArray<3>>(o.padding()), 0) && AllAre(o.output_padding(), 0) &&
+                    AllAre(o.dilation(), 1) && o.groups() == 1;
+  if (!fits) return m.forward(x);
+  const int64_t B = x.size(0), Cin = x.size(1), D0 = x.size(2), D1 = x.size(3), D2 = x.size(4), Cout = m.weight.size(1);
+  // weight [Cin, Cout, 2, 2, 2] -> [Cin, (a, b, c, Cout)]: child (a, b, c)'s Cout outputs side by side.
+  const auto w = m.weight.permute({0, 2, 3, 4, 1}).reshape({Cin, 8 * Cout});
+  const auto rows = x.permute({0, 2, 3, 4, 1}).reshape({B * D0 * D1 * D2, Cin});  // a view when x is channels-last
+  const auto y = m.bias.defined() ? torch::addmm(m.bias.repeat({8}), rows, w) : torch::mm(rows, w);
+  return y.view({B, D0, D1, D2, 2, 2, 2, Cout})
+      .permute({0, 1, 4, 2, 5, 3, 6, 7})
+      .reshape({B, 2 * D0, 2 * D1, 2 * D2, Cout})
+      .permute({0, 4, 1, 2, 3});
 }
 
 }  // namespace
@@ -467,11 +526,13 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
       auto gb = bottom_film(lang_pooled).view({B, 2 * cb, 1, 1, 1}).chunk(2, 1);
       g = torch::relu(Conv3dForward(*bottom, g) * (1 + gb[0]) + gb[1]) + g;
       for (int l = c.refine_levels - 1; l >= 0; --l) {
-        g = torch::relu(up_convs[size_t(l)]->as<torch::nn::ConvTranspose3d>()->forward(g)) + skips[size_t(l)];
+        auto& up_conv = *up_convs[size_t(l)]->as<torch::nn::ConvTranspose3d>();
+        g = inference ? UpConv2(up_conv, g).relu_().add_(skips[size_t(l)])
+                      : torch::relu(up_conv.forward(g)) + skips[size_t(l)];
       }
       h = g;
     }
-    out.translation = Conv3dForward(*refine2, h).reshape({B, N});
+    out.translation = Conv3dToOne(*refine2, h).reshape({B, N});
     const auto h_flat = h.permute({0, 2, 3, 4, 1}).reshape({B, N, R});  // (X, Y, Z, R): a view when h is channels-last
     if (c.tool_offsets_q) {
       // The second Q map reads each voxel's offsets from the tool and its refined features; the

@@ -421,12 +421,14 @@ TEST(ToolStateTest, FeaturesCodeThePoseOverTheBounds) {
   EXPECT_EQ((*off)->inputs(), kSuctionOnlyInputs);
 }
 
-// Inference (no gradient) sends every 3-D convolution to oneDNN and computes FiLM, the stem's
+// Inference (no gradient) sends the 3-D convolutions to oneDNN (the last one to its own kernel
+// where it can), upsamples by one matrix product, and computes FiLM, the stem's
 // anchor map, the per-voxel mix, the tool-tip channel and the priors' Gaussians in fewer passes;
 // training keeps LibTorch's own choices. Both must compute the same network, at batch 1 (where
 // LibTorch picks another kernel) and at batch 2, for the U-Net config, one with the shipped
-// preset's tool pose and priors, and the experimental tool offsets with and without their gated
-// stem.
+// preset's tool pose and priors (with 4 and with 8 refinement channels, which take the last
+// convolution's own kernel where the CPU has AVX2), and the experimental tool offsets with and
+// without their gated stem.
 TEST_F(PolicyTest, InferenceMatchesTheTrainingPath) {
   ActorConfig shipped_like = TinyUNetConfig();
   shipped_like.tool_state = true;
@@ -437,7 +439,9 @@ TEST_F(PolicyTest, InferenceMatchesTheTrainingPath) {
   offsets.tool_offsets = true;
   ActorConfig gated = offsets;  // ... and a stem of their own: FiLM is not folded into the stem
   gated.tool_offsets_gate = true;
-  for (const ActorConfig& c : {TinyUNetConfig(), shipped_like, offsets, gated}) {
+  ActorConfig eight = shipped_like;  // 8 refinement channels: the last convolution's own kernel
+  eight.refine_channels = 8;
+  for (const ActorConfig& c : {TinyUNetConfig(), shipped_like, offsets, gated, eight}) {
     ASSERT_TRUE(c.Validate().ok());
     torch::manual_seed(7);
     ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
@@ -454,10 +458,11 @@ TEST_F(PolicyTest, InferenceMatchesTheTrainingPath) {
         torch::NoGradGuard guard;
         no_grad = net->forward(voxels, state, text, torch::Tensor());
       }
-      const std::string where = std::string(c.tool_offsets_gate ? "gated offsets"
-                                            : c.tool_offsets    ? "offsets"
-                                            : c.object_prior    ? "priors"
-                                                                : "U-Net") +
+      const std::string where = std::string(c.tool_offsets_gate       ? "gated offsets"
+                                            : c.tool_offsets          ? "offsets"
+                                            : c.refine_channels == 8  ? "8 refinement channels"
+                                            : c.object_prior          ? "priors"
+                                                                      : "U-Net") +
                                 ", batch ";
       EXPECT_TRUE(torch::allclose(with_grad.translation.detach(), no_grad.translation, 1e-4, 1e-5)) << where << B;
       EXPECT_TRUE(torch::allclose(with_grad.rotation.detach(), no_grad.rotation, 1e-4, 1e-5)) << where << B;
