@@ -1,6 +1,7 @@
 // bench_actor: the cpu preset (random weights) served in-process over gRPC with 16 concurrent
 // callers, batched (max batch 16) vs unbatched (max batch 1), same server code, same callers,
-// same threads (--threads N, default: the CPUs it may run on; Policy::SetThreads).
+// same threads (--threads N, default: the CPUs it may run on; Policy::SetThreads), each caller
+// sending --per-caller N requests one after another (default 30).
 // Also: single-caller latency, and the model's FLOP/s during batched inference (FLOPs counted
 // from the layer shapes / network-forward time) over torch::mm FLOP/s measured in this run with
 // every thread running its own product at once (what the cores give together).
@@ -99,7 +100,9 @@ RunResult Run(Policy* policy, int max_batch, int callers, int per_caller, const 
 }
 
 int main(int argc, char** argv) {
-  int threads = process::UsableCpus(), callers = 16, per_caller = 10;
+  // 30 requests per caller and mode (480): the p99 is then the 5th-slowest request rather than the
+  // 2nd-slowest of 160, which the start, when all 16 callers send at once, decided (session 15).
+  int threads = process::UsableCpus(), callers = 16, per_caller = 30;
   std::string preset = "configs/actor_cpu.json";
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
