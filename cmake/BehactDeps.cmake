@@ -16,7 +16,8 @@ find_package(ompl REQUIRED)
 find_package(Simbody REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(Torch REQUIRED)
-# libgomp, the OpenMP runtime LibTorch runs on: the actor sets its per-thread intra-op count.
+# OpenMP, LibTorch's threading: the actor sets its per-thread intra-op count (libgomp), and its
+# files need -fopenmp, without which ATen's inline at::parallel_for runs on the calling thread alone.
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(PCL REQUIRED COMPONENTS common filters)
 

@@ -14,7 +14,7 @@ add_library(behact_actor
 )
 target_link_libraries(behact_actor
   PUBLIC behact_common nlohmann_json::nlohmann_json
-  PRIVATE behact_kinematics behact_torch ${OpenMP_CXX_LIBRARIES} ${OpenCV_LIBS})
+  PRIVATE behact_kinematics behact_torch OpenMP::OpenMP_CXX ${OpenCV_LIBS})
 
 add_library(behact_actor_cli train_cli.cc)
 target_link_libraries(behact_actor_cli PUBLIC behact_actor)

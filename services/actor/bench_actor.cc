@@ -1,7 +1,8 @@
 // bench_actor: the cpu preset (random weights) served in-process over gRPC with 16 concurrent
-// callers, batched (max batch 16) vs unbatched (max batch 1), same server code, same callers,
-// same threads (--threads N, default: the CPUs it may run on; Policy::SetThreads), each caller
-// sending --per-caller N requests one after another (default 30).
+// callers, batched (the actor's default max batch, 8) vs unbatched (max batch 1), same server
+// code, same callers, same threads (--threads N, default: the CPUs it may run on;
+// Policy::SetThreads), each caller sending --per-caller N requests one after another (default
+// 30). Also batched with twice the default max batch, for reference.
 // Also: single-caller latency, and the model's FLOP/s during batched inference (FLOPs counted
 // from the layer shapes / network-forward time) over torch::mm FLOP/s measured in this run with
 // every thread running its own product at once (what the cores give together).
@@ -136,14 +137,21 @@ int main(int argc, char** argv) {
   std::printf("torch::mm 1024^3: %.1f GFLOP/s on one thread; %d at once (one per thread): %.1f GFLOP/s together "
               "(%.2fx)\n",
               mm_alone / 1e9, threads, mm_flops / 1e9, mm_flops / mm_alone);
-  const RunResult single = Run(policy->get(), 16, 1, 8, req);
+  const RunResult single = Run(policy->get(), BatcherOptions{}.max_batch_size, 1, 8, req);
   std::printf("single caller: p50 %.1f ms, p99 %.1f ms\n", single.p50_ms, single.p99_ms);
   const RunResult unb = Run(policy->get(), 1, callers, per_caller, req);
   std::printf("unbatched, %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
               callers, unb.throughput, unb.p50_ms, unb.p99_ms, unb.mean_batch, unb.model_flops / 1e9);
-  const RunResult bat = Run(policy->get(), 16, callers, per_caller, req);
-  std::printf("batched (max 16), %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
-              callers, bat.throughput, bat.p50_ms, bat.p99_ms, bat.mean_batch, bat.model_flops / 1e9);
+  // Batched: the actor's default largest batch (BatcherOptions), and for reference twice that.
+  const int max_batch = BatcherOptions{}.max_batch_size;
+  const RunResult wide = Run(policy->get(), 2 * max_batch, callers, per_caller, req);
+  std::printf("for reference, batched (max %d), %d callers: %.2f req/s (%.2fx), p50 %.1f ms, p99 %.1f ms (%.2fx), mean "
+              "batch %.1f, model %.1f GFLOP/s\n",
+              2 * max_batch, callers, wide.throughput, wide.throughput / unb.throughput, wide.p50_ms, wide.p99_ms,
+              wide.p99_ms / unb.p99_ms, wide.mean_batch, wide.model_flops / 1e9);
+  const RunResult bat = Run(policy->get(), max_batch, callers, per_caller, req);
+  std::printf("batched (max %d), %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
+              max_batch, callers, bat.throughput, bat.p50_ms, bat.p99_ms, bat.mean_batch, bat.model_flops / 1e9);
   std::printf("batched_throughput_ratio=%.2f p99_latency_ratio=%.2f model_gflops_fraction=%.2f\n",
               bat.throughput / unb.throughput, bat.p99_ms / unb.p99_ms, bat.model_flops / mm_flops);
   return 0;

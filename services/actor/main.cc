@@ -40,7 +40,7 @@ const char kUsage[] =
     "                            batch's rows run in chunks on N threads, one item on N intra-op threads\n"
     "  --translation-decode M    local_mean (default: the expected voxel centre around the best\n"
     "                            voxel) | argmax (the best voxel's centre)\n"
-    "  --max-batch N             largest dynamic batch (default 16)\n"
+    "  --max-batch N             largest dynamic batch (default 8)\n"
     "  --max-queue-delay-ms MS   longest wait for a batch to fill (default 2)\n"
     "  --max-queue N             bounded queue; beyond it RESOURCE_EXHAUSTED (default 256)\n"
     "  --workers N               batch workers (default 1)\n"

@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <algorithm>
 #include <atomic>
 #include <set>
@@ -208,6 +209,42 @@ torch::Tensor Conv3dForward(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
                                 *m.options.dilation(), m.options.groups());
 }
 
+// Rows [0, rows) of an inference step split over LibTorch's intra-op threads, f(r0, r1) once per
+// part. One item's matrix products are single-threaded OpenBLAS calls (SetThreads), so without
+// this the other cores idle through them. In a RowParallel helper (one intra-op thread), and for
+// few rows, f runs once over all of them.
+void SplitRows(int64_t rows, const std::function<void(int64_t, int64_t)>& f) {
+  constexpr int64_t kMinRows = 64;
+  if (at::get_num_threads() > 1 && rows >= 2 * kMinRows && !at::in_parallel_region()) {
+    at::parallel_for(0, rows, kMinRows, [&](int64_t r0, int64_t r1) {
+      torch::NoGradGuard no_grad;  // grad mode is per thread, and the parts write into out= tensors
+      f(r0, r1);
+    });
+  } else {
+    f(0, rows);
+  }
+}
+
+// m(x) in inference with x's rows split over the intra-op threads (SplitRows); training takes the
+// module.
+torch::Tensor RowsLinear(torch::nn::LinearImpl& m, const torch::Tensor& x) {
+  if (torch::GradMode::is_enabled() || at::get_num_threads() <= 1) return m.forward(x);
+  const auto rows = x.reshape({-1, x.size(-1)});
+  auto out = torch::empty({rows.size(0), m.weight.size(0)}, x.options());
+  const auto wt = m.weight.t();
+  SplitRows(rows.size(0), [&](int64_t r0, int64_t r1) {
+    auto part = out.narrow(0, r0, r1 - r0);
+    if (m.bias.defined()) {
+      at::addmm_out(part, m.bias, rows.narrow(0, r0, r1 - r0), wt);
+    } else {
+      at::mm_out(part, rows.narrow(0, r0, r1 - r0), wt);
+    }
+  });
+  auto sizes = x.sizes().vec();
+  sizes.back() = m.weight.size(0);
+  return out.view(sizes);
+}
+
 // Whether every entry of a Conv3d option (kernel size, stride, ...) is v.
 bool AllAre(const torch::ExpandingArray<3>& a, int64_t v) {
   for (const int64_t e : *a) {
@@ -282,14 +319,14 @@ torch::Tensor AttentionImpl::forward(const torch::Tensor& xq, const torch::Tenso
   const auto qn = nq(xq);
   const auto kvn = self_attention ? qn : nkv(xkv);
   const int64_t B = xq.size(0), Lq = xq.size(1), Lk = kvn.size(1);
-  auto Q = q(qn), K = k(kvn), V = v(kvn);
+  auto Q = RowsLinear(*q, qn), K = RowsLinear(*k, kvn), V = RowsLinear(*v, kvn);
   const int64_t inner = Q.size(2), dh = inner / heads;
   Q = Q.view({B, Lq, heads, dh}).transpose(1, 2);
   K = K.view({B, Lk, heads, dh}).transpose(1, 2);
   V = V.view({B, Lk, heads, dh}).transpose(1, 2);
   auto att = torch::softmax(torch::matmul(Q, K.transpose(-2, -1)) * (1.0 / std::sqrt(double(dh))), -1);
   auto out = torch::matmul(att, V).transpose(1, 2).reshape({B, Lq, inner});
-  return xq + o(out);
+  return xq + RowsLinear(*o, out);
 }
 
 FeedForwardImpl::FeedForwardImpl(int dim, int mult) {
@@ -299,8 +336,8 @@ FeedForwardImpl::FeedForwardImpl(int dim, int mult) {
 }
 
 torch::Tensor FeedForwardImpl::forward(const torch::Tensor& x) {
-  auto h = in(norm(x)).chunk(2, -1);
-  return x + out(h[0] * torch::gelu(h[1]));
+  auto h = RowsLinear(*in, norm(x)).chunk(2, -1);
+  return x + RowsLinear(*out, h[0] * torch::gelu(h[1]));
 }
 
 ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, int bins)
@@ -454,7 +491,18 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     const auto scale = 1 + gb[0];
     const auto w = stem->weight.t().unsqueeze(0) * scale.unsqueeze(1);        // [B, Cin, Cs]
     const auto b = (stem->bias.unsqueeze(0) * scale + gb[1]).unsqueeze(1);  // [B, 1, Cs]
-    s0 = torch::baddbmm(b, x.view({B, T * p3, x.size(3)}), w).relu_().view({B, T, p3, Cs});
+    if (B == 1) {
+      // One item: its voxels' rows split over the intra-op threads.
+      const auto rows = x.view({T * p3, x.size(3)});
+      s0 = torch::empty({T * p3, Cs}, x.options());
+      SplitRows(T * p3, [&](int64_t r0, int64_t r1) {
+        auto part = s0.narrow(0, r0, r1 - r0);
+        at::addmm_out(part, b[0], rows.narrow(0, r0, r1 - r0), w[0]).relu_();
+      });
+      s0 = s0.view({B, T, p3, Cs});
+    } else {
+      s0 = torch::baddbmm(b, x.view({B, T * p3, x.size(3)}), w).relu_().view({B, T, p3, Cs});
+    }
   } else {
     s0 = stem(x);
     if (offsets.defined() && c.tool_offsets_gate) {
@@ -476,7 +524,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
                               : to_grid_order((s0 * w.view({B, 1, 1, Cs})).sum(-1));
   }
   auto patches = s0.view({B, T, p3 * c.stem_channels});
-  auto vox_tokens = torch::relu(patch(patches));                                   // [B, T, Pd]
+  auto vox_tokens = torch::relu(RowsLinear(*patch, patches));                                   // [B, T, Pd]
   const auto prop_vec = torch::relu(proprio(proprio_in));                       // [B, Pd]
   auto prop = prop_vec.unsqueeze(1).expand({B, T, c.proprio_dim});               // tiled
   auto tokens = torch::cat({vox_tokens, prop}, -1);                                 // [B, T, E]
@@ -492,7 +540,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     lat = self_ff[i]->as<FeedForward>()->forward(lat);
   }
   auto dec = dec_cross(seq.narrow(1, text_tokens, T), lat);  // [B, T, E]
-  auto u = (inference ? up(dec).relu_() : torch::relu(up(dec))).view({B, T, p3, c.up_channels});
+  auto u = (inference ? RowsLinear(*up, dec).relu_() : torch::relu(up(dec))).view({B, T, p3, c.up_channels});
   NetOutput out;
   torch::Tensor local;  // [B, R] refined features at the chosen voxel
   torch::Tensor voxel;  // [B] flat index (x slowest) of the chosen voxel
@@ -501,9 +549,15 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     torch::Tensor h;  // [B, T, p^3, R], patch order
     if (inference) {
       // mix(cat(u, s0)) as two products into one output: the concatenation is never written.
-      const int64_t Cu = c.up_channels;
-      h = torch::addmm(mix->bias, u.reshape({-1, Cu}), mix->weight.narrow(1, 0, Cu).t());
-      h.addmm_(s0.reshape({-1, Cs}), mix->weight.narrow(1, Cu, Cs).t()).relu_();
+      const int64_t Cu = c.up_channels, rows = B * T * p3;
+      const auto u_rows = u.reshape({rows, Cu}), s_rows = s0.reshape({rows, Cs});
+      const auto wu = mix->weight.narrow(1, 0, Cu).t(), ws = mix->weight.narrow(1, Cu, Cs).t();
+      h = torch::empty({rows, R}, u.options());
+      SplitRows(rows, [&](int64_t r0, int64_t r1) {
+        auto part = h.narrow(0, r0, r1 - r0);
+        at::addmm_out(part, mix->bias, u_rows.narrow(0, r0, r1 - r0), wu);
+        part.addmm_(s_rows.narrow(0, r0, r1 - r0), ws).relu_();
+      });
       h = h.view({B, T, p3, R});
     } else {
       h = torch::relu(mix(torch::cat({u, s0}, -1)));

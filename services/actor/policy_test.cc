@@ -151,6 +151,29 @@ TEST_F(PolicyTest, BatchRowsSplitOverThreadsMatchItemsAlone) {
   }
 }
 
+// One item with two threads splits its matrix products' rows and the last convolution's grid
+// slices over both; it must get what it gets on one thread.
+TEST_F(PolicyTest, OneItemOnTwoThreadsMatchesOneThread) {
+  ActorConfig c = TinyUNetConfig();
+  c.grid_dims = 40;       // 512 tokens: enough rows for the token-wise products to split too
+  c.refine_channels = 8;  // the last convolution's own kernel, where the CPU has AVX2
+  auto p = Make(c);
+  ASSERT_TRUE(p);
+  for (const char* instruction : {"get red box", "get blue box"}) {
+    Policy::SetThreads(2);
+    const auto two = p->Predict({{&obs_, instruction}});
+    Policy::SetThreads(1);
+    const auto one = p->Predict({{&obs_, instruction}});
+    ASSERT_TRUE(two[0].ok()) << two[0].status().ToString();
+    ASSERT_TRUE(one[0].ok()) << one[0].status().ToString();
+    EXPECT_EQ(two[0]->action.voxel, one[0]->action.voxel) << instruction;
+    EXPECT_EQ(two[0]->action.rotation_bins, one[0]->action.rotation_bins) << instruction;
+    EXPECT_EQ(two[0]->action.suction_on, one[0]->action.suction_on) << instruction;
+    EXPECT_NEAR(two[0]->translation_confidence, one[0]->translation_confidence, 1e-5) << instruction;
+    EXPECT_NEAR(two[0]->rotation_confidence, one[0]->rotation_confidence, 1e-5) << instruction;
+  }
+}
+
 // kLocalMean: the softmax-weighted mean of the best voxel's and its in-grid neighbours' centres;
 // voxels two or more away count for nothing however close their logit is to the best one.
 TEST(TranslationDecodeTest, LocalMeanWeighsTheBestVoxelsNeighbourhood) {
