@@ -524,7 +524,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
                               : to_grid_order((s0 * w.view({B, 1, 1, Cs})).sum(-1));
   }
   auto patches = s0.view({B, T, p3 * c.stem_channels});
-  auto vox_tokens = torch::relu(RowsLinear(*patch, patches));                                   // [B, T, Pd]
+  auto vox_tokens = torch::relu(RowsLinear(*patch, patches));                   // [B, T, Pd]
   const auto prop_vec = torch::relu(proprio(proprio_in));                       // [B, Pd]
   auto prop = prop_vec.unsqueeze(1).expand({B, T, c.proprio_dim});               // tiled
   auto tokens = torch::cat({vox_tokens, prop}, -1);                                 // [B, T, E]
