@@ -137,13 +137,13 @@ int main(int argc, char** argv) {
   std::printf("torch::mm 1024^3: %.1f GFLOP/s on one thread; %d at once (one per thread): %.1f GFLOP/s together "
               "(%.2fx)\n",
               mm_alone / 1e9, threads, mm_flops / 1e9, mm_flops / mm_alone);
-  const RunResult single = Run(policy->get(), BatcherOptions{}.max_batch_size, 1, 8, req);
+  // Batched: the actor's default largest batch (BatcherOptions), and for reference twice that.
+  const int max_batch = BatcherOptions{}.max_batch_size;
+  const RunResult single = Run(policy->get(), max_batch, 1, 8, req);
   std::printf("single caller: p50 %.1f ms, p99 %.1f ms\n", single.p50_ms, single.p99_ms);
   const RunResult unb = Run(policy->get(), 1, callers, per_caller, req);
   std::printf("unbatched, %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
               callers, unb.throughput, unb.p50_ms, unb.p99_ms, unb.mean_batch, unb.model_flops / 1e9);
-  // Batched: the actor's default largest batch (BatcherOptions), and for reference twice that.
-  const int max_batch = BatcherOptions{}.max_batch_size;
   const RunResult wide = Run(policy->get(), 2 * max_batch, callers, per_caller, req);
   std::printf("for reference, batched (max %d), %d callers: %.2f req/s (%.2fx), p50 %.1f ms, p99 %.1f ms (%.2fx), mean "
               "batch %.1f, model %.1f GFLOP/s\n",

@@ -210,13 +210,13 @@ torch::Tensor Conv3dForward(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
 }
 
 // Rows [0, rows) of an inference step split over LibTorch's intra-op threads, f(r0, r1) once per
-// part. One item's matrix products are single-threaded OpenBLAS calls (SetThreads), so without
-// this the other cores idle through them. In a RowParallel helper (one intra-op thread), and for
-// few rows, f runs once over all of them.
-void SplitRows(int64_t rows, const std::function<void(int64_t, int64_t)>& f) {
-  constexpr int64_t kMinRows = 64;
-  if (at::get_num_threads() > 1 && rows >= 2 * kMinRows && !at::in_parallel_region()) {
-    at::parallel_for(0, rows, kMinRows, [&](int64_t r0, int64_t r1) {
+// part of at least min_rows rows (64 by default: a matrix product's rows). One item's matrix
+// products are single-threaded OpenBLAS calls (SetThreads), so without this the other cores idle
+// through them. In a RowParallel helper (one intra-op thread), and for fewer than two parts' rows,
+// f runs once over all of them.
+void SplitRows(int64_t rows, const std::function<void(int64_t, int64_t)>& f, int64_t min_rows = 64) {
+  if (at::get_num_threads() > 1 && rows >= 2 * min_rows && !at::in_parallel_region()) {
+    at::parallel_for(0, rows, min_rows, [&](int64_t r0, int64_t r1) {
       torch::NoGradGuard no_grad;  // grad mode is per thread, and the parts write into out= tensors
       f(r0, r1);
     });
@@ -254,8 +254,8 @@ bool AllAre(const torch::ExpandingArray<3>& a, int64_t v) {
 }
 
 // The refinement head's last convolution (C -> 1 channel, 3x3x3, padding 1) in inference: the
-// hand-written kernel (conv_kernels.h) where this CPU runs it, over LibTorch's intra-op threads;
-// otherwise, and in training, Conv3dForward.
+// hand-written kernel (conv_kernels.h) where this CPU runs it, its grid slices split over
+// LibTorch's intra-op threads (SplitRows); otherwise, and in training, Conv3dForward.
 torch::Tensor Conv3dToOne(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
   const auto& o = m.options;
   const int64_t C = x.size(1);
@@ -274,9 +274,10 @@ torch::Tensor Conv3dToOne(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
   const float* in_p = in.data_ptr<float>();
   const float* w_p = w.data_ptr<float>();
   float* out_p = out.data_ptr<float>();
-  at::parallel_for(0, B * X, 1, [&](int64_t s0, int64_t s1) {
+  const auto slices = [&](int64_t s0, int64_t s1) {
     Conv3x3x3ToOne(in_p, B, int(X), int(Y), int(Z), int(C), w_p, bias, s0, s1, out_p);
-  });
+  };
+  SplitRows(B * X, slices, /*min_rows=*/1);
   return out;
 }
 
