@@ -2,7 +2,7 @@ cmake_minimum_required(VERSION 3.25)
 project(behact VERSION 0.1.0 LANGUAGES C CXX)
 
 # BehAct: language-commanded robot manipulation as network services.
-# One CMake library per folder; dependencies flow common <- services <- gateway.
+# One CMake library per folder; dependencies flow common <- services <- tools.
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -38,5 +38,5 @@ add_subdirectory(sim)
 add_subdirectory(robot_bridge)
 add_subdirectory(gateway)
 add_subdirectory(tests)
+add_subdirectory(tools)
 add_subdirectory(docker)
-add_subdirectory(services/cli)

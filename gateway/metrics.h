@@ -3,8 +3,6 @@
 /// planning latencies (histograms, seconds), service failures by service. Thread-safe.
 
 #include <cstdint>
-#include <map>
-#include <mutex>
 #include <string>
 #include <vector>
 
@@ -12,6 +10,7 @@
 
 namespace behact::gateway {
 
+using prometheus::CounterFamily;
 using prometheus::Histogram;
 
 class Metrics {
@@ -27,10 +26,9 @@ class Metrics {
   std::string Render(int64_t queued, int64_t running) const;
 
  private:
-  mutable std::mutex mu_;
-  std::map<int, uint64_t> http_;
-  std::map<std::string, uint64_t> jobs_;
-  std::map<std::string, uint64_t> service_failures_;
+  CounterFamily http_{"code"};
+  CounterFamily jobs_{"status", {"succeeded", "failed", "cancelled"}};
+  CounterFamily service_failures_{"service"};
   // Seconds, from half a millisecond to five seconds.
   static std::vector<double> SecondsBounds() {
     return {0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 5.0};

@@ -9,9 +9,9 @@
 #include "behact/v1/robot_bridge.grpc.pb.h"
 #include "behact/v1/sim.grpc.pb.h"
 #include "gateway/camera_png.h"
-#include "gateway/corrections.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "services/common/log.h"
+#include "services/demos/demo_format.h"
 #include "services/wire/wire.h"
 
 namespace behact::gateway {
@@ -539,17 +539,19 @@ void Orchestrator::RunJob(const std::string& id) {
   });
   if (dry_run) return;
 
-  CorrectionEpisode corrections;
+  demos::Episode corrections;
   corrections.name = "corr-" + id;
   corrections.command = text;
   corrections.variation = options_.reset_scene_variation;
-  corrections.seed = options_.seed;
+  corrections.seed = static_cast<int64_t>(options_.seed);
+  corrections.source = "gateway-corrections";
   const bool record = expert && !options_.corrections_dir.empty();
   // Writes the steps executed so far (also when a later step fails).
   auto write_corrections = [&](bool success) {
-    if (!record || corrections.steps.empty()) return;
+    if (!record || corrections.keyframes.empty()) return;
     corrections.success = success;
-    Status w = WriteCorrectionEpisode(options_.corrections_dir, corrections);
+    Status w = demos::WriteEpisode(options_.corrections_dir, corrections);
+    if (w.ok()) w = demos::AddToIndex(options_.corrections_dir, corrections.name);
     if (!w.ok()) log::Error("corrections_write_failed", {{"id", id}, {"error", w.message()}});
   };
   for (int i = 0; i < static_cast<int>(behaviors.size()); ++i) {
@@ -687,12 +689,14 @@ void Orchestrator::RunJob(const std::string& id) {
       if (!observation.ok()) {
         log::Warn("correction_step_dropped", {{"id", id}, {"step", i}, {"error", observation.status().message()}});
       } else {
-        CorrectionStep c;
+        demos::Keyframe c;
+        c.index = static_cast<int>(corrections.keyframes.size());
         c.behavior = behavior;
         c.observation = std::move(*observation);
         c.action = wire::FromProto(action);
-        if (pose.ok()) c.T_base_tool = *pose;
-        corrections.steps.push_back(std::move(c));
+        c.target.suction_on = c.action.suction_on;
+        if (pose.ok()) c.target.T_base_tool = *pose;
+        corrections.keyframes.push_back(std::move(c));
       }
     }
     metrics_->step_seconds().Observe(timings["total"].get<double>() / 1000.0);

@@ -25,5 +25,5 @@ behact_test(bridge_planner_test SOURCES planner_test.cc LIBS behact_bridge)
 behact_test(bridge_test SOURCES bridge_test.cc LIBS behact_bridge behact_bridge_fake_arm behact_wire)
 
 behact_benchmark(bench_bridge SOURCES bench_bridge.cc LIBS behact_bridge behact_bridge_fake_arm)
-behact_test(bridge_main_test SOURCES bridge_main_test.cc LIBS behact_bridge_proto gRPC::grpc++)
+behact_test(bridge_main_test SOURCES bridge_main_test.cc LIBS behact_common behact_bridge_proto gRPC::grpc++)
 add_dependencies(bridge_main_test behact-bridge)

@@ -27,6 +27,7 @@
 #include "robot_bridge/motion_planner.h"
 #include "robot_bridge/testing/fake_arm.h"
 #include "services/common/cell_config.h"
+#include "services/common/child_process.h"
 #include "services/dds/participant.h"
 #include "services/kinematics/ik_solver.h"
 
@@ -174,21 +175,13 @@ Status TrajectoryRoundTrip(DdsArmClient& arm, double q0, double* us) {
 // Rounds of [ddsperf ping/pong, bridge round trips], interleaved so that both see the
 // same machine load.
 StatusOr<RoundTrip> RoundTrips(uint32_t domain, int n, int rounds, int ddsperf_s) {
-  int to_child[2];
-  if (pipe(to_child) != 0) return InternalError("pipe failed");
-  const pid_t child = fork();
-  if (child == 0) {
-    dup2(to_child[0], STDIN_FILENO);
-    close(to_child[1]);
-    char exe[4096];
-    const ssize_t len = readlink("/proc/self/exe", exe, sizeof(exe) - 1);
-    if (len <= 0) _exit(127);
-    exe[len] = '\0';
-    const std::string dom = std::to_string(domain);
-    execl(exe, exe, "--echo-arm", dom.c_str(), static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  close(to_child[0]);
+  // The echo arm ends when its stdin closes.
+  process::ChildProcess echo;
+  process::ChildOptions co;
+  co.name = "echo-arm";
+  co.stdin_pipe = true;
+  BEHACT_RETURN_IF_ERROR(echo.Start({process::SelfDir() + "/bench_bridge", "--echo-arm", std::to_string(domain)}, co));
+  const pid_t child = echo.pid();
   RoundTrip rt;
   {
     DdsArmClientOptions o;
@@ -240,9 +233,8 @@ StatusOr<RoundTrip> RoundTrips(uint32_t domain, int n, int rounds, int ddsperf_s
       arm.set_wait_spin_us(defaults.wait_spin_us, defaults.wait_spin_yields);
     }
   }
-  close(to_child[1]);
-  int status = 0;
-  waitpid(child, &status, 0);
+  echo.CloseStdin();
+  echo.Wait();
   return rt;
 }
 

@@ -3,9 +3,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <string>
 #include <thread>
 
@@ -13,6 +15,7 @@
 #include <gtest/gtest.h>
 
 #include "behact/v1/robot_bridge.grpc.pb.h"
+#include "services/common/child_process.h"
 
 namespace {
 
@@ -21,76 +24,42 @@ std::string BridgeBinary() {
   return std::string(bin ? bin : "build/bin") + "/behact-bridge";
 }
 
-struct Child {
-  pid_t pid = -1;
-  int out = -1;  // child's stdout
-  int err = -1;  // child's stderr
-};
-
-Child Spawn(const std::vector<std::string>& args) {
-  int out[2], err[2];
-  EXPECT_EQ(pipe(out), 0);
-  EXPECT_EQ(pipe(err), 0);
-  Child c;
-  c.pid = fork();
-  if (c.pid == 0) {
-    dup2(out[1], STDOUT_FILENO);
-    dup2(err[1], STDERR_FILENO);
-    close(out[0]);
-    close(err[0]);
-    std::vector<char*> argv;
-    const std::string bin = BridgeBinary();
-    argv.push_back(const_cast<char*>(bin.c_str()));
-    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  close(out[1]);
-  close(err[1]);
-  c.out = out[0];
-  c.err = err[0];
+// The bridge with `args`, its stdout and stderr kept together.
+std::unique_ptr<behact::process::ChildProcess> Spawn(const std::vector<std::string>& args) {
+  auto c = std::make_unique<behact::process::ChildProcess>();
+  std::vector<std::string> argv = {BridgeBinary()};
+  argv.insert(argv.end(), args.begin(), args.end());
+  behact::process::ChildOptions o;
+  o.forward_output = false;
+  o.keep_output = true;
+  o.merge_stderr = true;
+  EXPECT_TRUE(c->Start(argv, o).ok());
   return c;
 }
 
-std::string ReadLine(int fd) {
-  std::string line;
-  char ch;
-  while (read(fd, &ch, 1) == 1 && ch != '\n') line += ch;
-  return line;
-}
-
-int Wait(pid_t pid) {
-  int status = 0;
-  waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-}
-
 TEST(BridgeMainTest, BadFlagsExitTwoWithOneLine) {
-  Child c = Spawn({"--no-such-flag"});
-  EXPECT_EQ(Wait(c.pid), 2);
-  const std::string line = ReadLine(c.err);
-  EXPECT_NE(line.find("unknown flag '--no-such-flag'"), std::string::npos) << line;
-  EXPECT_EQ(ReadLine(c.err), "");
-  Child d = Spawn({"--planner", "Nope"});
-  EXPECT_EQ(Wait(d.pid), 2);
-  Child e = Spawn({"--dds-domain", "999"});
-  EXPECT_EQ(Wait(e.pid), 2);
+  auto c = Spawn({"--no-such-flag"});
+  EXPECT_EQ(c->Wait(), 2);
+  const std::string out = c->Output();
+  EXPECT_NE(out.find("unknown flag '--no-such-flag'"), std::string::npos) << out;
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  EXPECT_EQ(Spawn({"--planner", "Nope"})->Wait(), 2);
+  EXPECT_EQ(Spawn({"--dds-domain", "999"})->Wait(), 2);
 }
 
 TEST(BridgeMainTest, MissingCellFileIsOneClearError) {
-  Child c = Spawn({"--cell", "configs/no_such_cell.json", "--listen", "127.0.0.1:0"});
-  EXPECT_EQ(Wait(c.pid), 1);
-  const std::string line = ReadLine(c.err);
-  EXPECT_NE(line.find("no_such_cell.json"), std::string::npos) << line;
+  auto c = Spawn({"--cell", "configs/no_such_cell.json", "--listen", "127.0.0.1:0"});
+  EXPECT_EQ(c->Wait(), 1);
+  EXPECT_NE(c->Output().find("no_such_cell.json"), std::string::npos) << c->Output();
 }
 
 TEST(BridgeMainTest, ServesAndShutsDownOnSigterm) {
   const std::string domain = std::to_string(150 + (getpid() % 80));
-  Child c = Spawn({"--listen", "127.0.0.1:0", "--dds-domain", domain, "--log-level", "warn"});
-  const std::string line = ReadLine(c.out);
-  ASSERT_EQ(line.rfind("LISTENING 127.0.0.1:", 0), 0u) << line;
-  const std::string addr = line.substr(std::string("LISTENING ").size());
+  auto c = Spawn({"--listen", "127.0.0.1:0", "--dds-domain", domain, "--log-level", "warn"});
+  auto listening = c->WaitForListening(std::chrono::seconds(30));
+  ASSERT_TRUE(listening.ok()) << listening.status().ToString() << c->Output();
+  const std::string addr = *listening;
+  EXPECT_EQ(addr.rfind("127.0.0.1:", 0), 0u) << addr;
   auto stub = behact::v1::RobotBridge::NewStub(grpc::CreateChannel(addr, grpc::InsecureChannelCredentials()));
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
@@ -107,8 +76,8 @@ TEST(BridgeMainTest, ServesAndShutsDownOnSigterm) {
       << s.error_message();
   stub.reset();
   const auto t0 = std::chrono::steady_clock::now();
-  kill(c.pid, SIGTERM);
-  EXPECT_EQ(Wait(c.pid), 0);
+  c->Signal(SIGTERM);
+  EXPECT_EQ(c->Wait(), 0);
   std::printf("shutdown took %.0f ms\n",
               std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
 }

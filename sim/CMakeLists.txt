@@ -1,12 +1,12 @@
-# The simulated cell (issue 3): Simbody arm, rigid-object layer, ray-cast RGB-D camera,
-# task scenes, success checks and scripted expert; the DDS arm driver, the SimControl
-# service and the expert evaluation / demonstration recorder through the robot bridge.
+# The simulated cell: Simbody arm, rigid-object layer, ray-cast RGB-D camera, task scenes,
+# success checks and scripted expert; the DDS arm driver and the SimControl service. It meets
+# the bridge only over DDS and links nothing of the bridge's.
 add_library(behact_sim
   world.cc tasks.cc scene.cc success.cc expert.cc renderer.cc arm_dynamics.cc sim_core.cc
-  dds_driver.cc sim_service.cc episodes.cc)
+  dds_driver.cc sim_service.cc)
 target_link_libraries(behact_sim
   PUBLIC behact_common behact_kinematics behact_dds_runtime behact_sim_proto gRPC::grpc++ Eigen3::Eigen
-  PRIVATE behact_simbody behact_wire behact_bridge_proto nlohmann_json::nlohmann_json ${OpenCV_LIBS})
+  PRIVATE behact_simbody behact_wire nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 
 # Simbody 3.7's headers predate C++20's rewritten comparisons (ambiguous operator==).
 set_source_files_properties(arm_dynamics.cc PROPERTIES COMPILE_OPTIONS "-std=c++17")

@@ -18,6 +18,8 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <regex>
+
+#include "services/common/child_process.h"
 #include <string>
 #include <thread>
 #include <vector>
@@ -36,61 +38,30 @@ std::string BinDir() {
 class Stack {
  public:
   bool Start(const std::vector<std::string>& extra, std::string* why) {
-    int fds[2];
-    if (pipe(fds) != 0) return false;
     std::vector<std::string> args = {BinDir() + "/behact", "up", "--http-port", "0"};
     args.insert(args.end(), extra.begin(), extra.end());
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(fds[1], 1);
-      dup2(fds[1], 2);
-      close(fds[0]);
-      std::vector<char*> argv;
-      for (auto& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
+    behact::process::ChildOptions o;
+    o.forward_output = false;
+    o.keep_output = true;
+    o.merge_stderr = true;
+    if (auto s = up_.Start(args, o); !s.ok()) {
+      *why = s.ToString();
+      return false;
     }
-    close(fds[1]);
-    reader_ = std::thread([this, fd = fds[0]] {
-      FILE* f = fdopen(fd, "r");
-      char line[8192];
-      while (std::fgets(line, sizeof(line), f)) {
-        std::lock_guard<std::mutex> l(mu_);
-        log_ += line;
-      }
-      std::fclose(f);
-      exited_ = true;
-    });
-    auto deadline = Clock::now() + std::chrono::seconds(400);
-    std::regex ready(R"(ready http://127\.0\.0\.1:(\d+))");
-    while (Clock::now() < deadline) {
-      {
-        std::lock_guard<std::mutex> l(mu_);
-        std::smatch m;
-        if (std::regex_search(log_, m, ready)) {
-          port_ = std::stoi(m[1]);
-          return true;
-        }
-      }
-      if (exited_) break;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const std::regex ready(R"(ready http://127\.0\.0\.1:(\d+))");
+    auto line = up_.WaitForLine([&](const std::string& l) { return std::regex_search(l, ready); },
+                                std::chrono::seconds(400));
+    if (!line.ok()) {
+      *why = line.status().ToString() + "\n" + Log();
+      return false;
     }
-    *why = Log();
-    return false;
+    std::smatch m;
+    std::regex_search(*line, m, ready);
+    port_ = std::stoi(m[1]);
+    return true;
   }
-  ~Stack() {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      int status = 0;
-      waitpid(pid_, &status, 0);
-    }
-    if (reader_.joinable()) reader_.join();
-  }
-  std::string Log() {
-    std::lock_guard<std::mutex> l(mu_);
-    return log_;
-  }
+  ~Stack() { up_.Stop(std::chrono::seconds(60)); }
+  std::string Log() const { return up_.Output(); }
   /// The pid `up` reported for a service ("behact-bridge"), the latest start or restart.
   pid_t PidOf(const std::string& name) {
     std::string log = Log();
@@ -104,12 +75,8 @@ class Stack {
   int port() const { return port_; }
 
  private:
-  pid_t pid_ = -1;
+  behact::process::ChildProcess up_;
   int port_ = 0;
-  std::thread reader_;
-  std::mutex mu_;
-  std::string log_;
-  std::atomic<bool> exited_{false};
 };
 
 class StackE2E : public ::testing::Test {

@@ -2,7 +2,6 @@
 add_library(behact_actor
   actor_config.cc
   augmentation.cc
-  dataset.cc
   c2farm.cc
   conv_kernels.cc
   policy.cc
@@ -13,11 +12,12 @@ add_library(behact_actor
   voxelizer.cc
 )
 target_link_libraries(behact_actor
-  PUBLIC behact_common nlohmann_json::nlohmann_json
-  PRIVATE behact_kinematics behact_torch OpenMP::OpenMP_CXX ${OpenCV_LIBS})
+  PUBLIC behact_common behact_demos nlohmann_json::nlohmann_json
+  PRIVATE behact_charts behact_kinematics behact_torch OpenMP::OpenMP_CXX ${OpenCV_LIBS})
 
-add_library(behact_actor_cli train_cli.cc)
-target_link_libraries(behact_actor_cli PUBLIC behact_actor)
+
+# Until serving and training are separate libraries, both are behact_actor.
+add_library(behact_actor_training ALIAS behact_actor)
 
 add_executable(actor_synthetic_data synthetic_data_main.cc)
 target_link_libraries(actor_synthetic_data PRIVATE behact_actor)

@@ -22,7 +22,7 @@
 #include <sstream>
 #include <string>
 
-#include "services/actor/dataset.h"
+#include "services/demos/demo_format.h"
 #include "services/actor/model_internal.h"
 #include "services/actor/policy.h"
 #include "services/actor/tool_state.h"
@@ -30,6 +30,8 @@
 
 using namespace behact;
 using namespace behact::actor;
+using behact::demos::Episode;
+using behact::demos::Keyframe;
 
 namespace {
 
@@ -121,7 +123,7 @@ int main(int argc, char** argv) {
   }
   Policy::SetThreads(1);
   auto policy = Policy::Load(model, *cell);
-  auto episodes = LoadDataset(data);
+  auto episodes = demos::LoadDataset(data);
   if (!policy.ok() || !episodes.ok()) {
     std::fprintf(stderr, "inspect_actor: %s\n", (!policy.ok() ? policy.status() : episodes.status()).ToString().c_str());
     return 1;

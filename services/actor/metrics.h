@@ -1,16 +1,15 @@
 #pragma once
 /// The actor service's Prometheus metrics (text exposition format 0.0.4). Thread-safe.
 
+#include <atomic>
 #include <cstdint>
-#include <map>
-#include <mutex>
 #include <string>
-#include <vector>
 
 #include "services/common/prometheus.h"
 
 namespace behact::actor {
 
+using prometheus::CounterFamily;
 using prometheus::Histogram;
 
 class ActorMetrics {
@@ -25,10 +24,9 @@ class ActorMetrics {
   std::string Render() const;
 
  private:
-  mutable std::mutex mu_;
-  uint64_t requests_ = 0;
-  std::map<std::string, uint64_t> failures_;
-  int64_t queue_depth_ = 0;
+  std::atomic<uint64_t> requests_{0};
+  CounterFamily failures_{"code", {"invalid_argument"}};
+  std::atomic<int64_t> queue_depth_{0};
   Histogram batch_sizes_, queue_seconds_, compute_seconds_;
 };
 

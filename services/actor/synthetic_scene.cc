@@ -6,6 +6,8 @@
 #include <random>
 
 namespace behact::actor {
+using demos::Episode;
+using demos::Keyframe;
 namespace {
 
 struct Box {
@@ -131,6 +133,7 @@ Status WriteSyntheticDataset(const std::string& dir, const CellConfig& cell, con
   std::vector<std::string> names;
   for (int e = 0; e < opt.episodes; ++e) {
     Episode ep;
+    ep.source = "synthetic";
     char name[16];
     std::snprintf(name, sizeof(name), "ep%03d", e);
     ep.name = name;
@@ -158,10 +161,10 @@ Status WriteSyntheticDataset(const std::string& dir, const CellConfig& cell, con
       if (bins.ok()) k.action.rotation_bins = *bins;
       ep.keyframes.push_back(std::move(k));
     }
-    BEHACT_RETURN_IF_ERROR(WriteEpisode(dir, ep));
+    BEHACT_RETURN_IF_ERROR(demos::WriteEpisode(dir, ep));
     names.push_back(ep.name);
   }
-  return WriteIndex(dir, names);
+  return demos::WriteIndex(dir, names);
 }
 
 }  // namespace behact::actor

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "services/actor/dataset.h"
+#include "services/demos/demo_format.h"
 #include "services/common/cell_config.h"
 
 namespace behact::actor {

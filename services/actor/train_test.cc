@@ -13,6 +13,8 @@
 #include "services/common/config.h"
 
 namespace behact::actor {
+using demos::Episode;
+using demos::Keyframe;
 namespace {
 namespace fs = std::filesystem;
 
@@ -122,7 +124,7 @@ TEST_F(TrainTest, AnchorLossLocatesTheNamedObject) {
   PolicyImpl& impl = *(*p)->impl();
   ASSERT_TRUE(impl.net && impl.config.object_prior && impl.config.object_prior_get_loss > 0);
   impl.net->keep_anchor = true;
-  auto episodes = LoadDataset(root_ + "/data");
+  auto episodes = demos::LoadDataset(root_ + "/data");
   ASSERT_TRUE(episodes.ok());
   int checked = 0;
   for (const Episode& ep : *episodes) {

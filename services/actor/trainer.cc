@@ -14,16 +14,16 @@
 #include <random>
 #include <sstream>
 
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-
 #include "services/actor/augmentation.h"
-#include "services/actor/dataset.h"
 #include "services/actor/model_internal.h"
+#include "services/charts/charts.h"
+#include "services/demos/demo_format.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
 
 namespace behact::actor {
+using demos::Episode;
+using demos::Keyframe;
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -84,7 +84,7 @@ Status CopyCorrections(const std::string& src_in, const fs::path& run_dir, std::
     const std::string ep = fs::path(src).filename().string();
     fs::create_directories(dst, ec);
     fs::copy(src, dst / ep, fs::copy_options::recursive, ec);
-    if (!ec) BEHACT_RETURN_IF_ERROR(WriteIndex(dst.string(), {ep}));
+    if (!ec) BEHACT_RETURN_IF_ERROR(demos::WriteIndex(dst.string(), {ep}));
   } else {
     return InvalidArgumentError("--append-corrections: " + src + " has neither index.json nor episode.json");
   }
@@ -93,34 +93,19 @@ Status CopyCorrections(const std::string& src_in, const fs::path& run_dir, std::
   return Status::Ok();
 }
 
-void WritePlot(const fs::path& png, const std::vector<std::array<double, 3>>& loss_pts,
-               const std::vector<std::array<double, 3>>& acc_pts) {
-  const int W = 800, H = 400, m = 50;
-  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
-  if (loss_pts.empty()) return;
-  double max_step = std::max(1.0, loss_pts.back()[0]);
-  double lmin = 1e9, lmax = -1e9;
-  for (auto& p : loss_pts) lmin = std::min(lmin, std::log10(std::max(p[1], 1e-4))), lmax = std::max(lmax, std::log10(std::max(p[1], 1e-4)));
-  if (lmax - lmin < 1e-6) lmax = lmin + 1;
-  auto X = [&](double s) { return int(m + (W - 2 * m) * s / max_step); };
-  auto YL = [&](double l) { return int(H - m - (H - 2 * m) * (std::log10(std::max(l, 1e-4)) - lmin) / (lmax - lmin)); };
-  auto YA = [&](double a) { return int(H - m - (H - 2 * m) * a); };
-  cv::rectangle(img, {m, m}, {W - m, H - m}, cv::Scalar(0, 0, 0), 1);
-  for (size_t i = 1; i < loss_pts.size(); ++i)
-    cv::line(img, {X(loss_pts[i - 1][0]), YL(loss_pts[i - 1][1])}, {X(loss_pts[i][0]), YL(loss_pts[i][1])},
-             cv::Scalar(200, 60, 30), 1, cv::LINE_AA);
-  for (size_t i = 1; i < acc_pts.size(); ++i)
-    cv::line(img, {X(acc_pts[i - 1][0]), YA(acc_pts[i - 1][1])}, {X(acc_pts[i][0]), YA(acc_pts[i][1])},
-             cv::Scalar(30, 160, 30), 2, cv::LINE_AA);
-  for (auto& a : acc_pts) cv::circle(img, {X(a[0]), YA(a[1])}, 3, cv::Scalar(30, 160, 30), -1);
-  cv::putText(img, "loss (log, blue)  val translation acc (green, 0..1)", {m, 30}, cv::FONT_HERSHEY_SIMPLEX, 0.5,
-              cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  cv::putText(img, "step " + std::to_string(int(max_step)), {W - m - 100, H - 15}, cv::FONT_HERSHEY_SIMPLEX, 0.5,
-              cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  const fs::path tmp = png.string() + ".tmp.png";
-  if (cv::imwrite(tmp.string(), img)) {
-    std::error_code ec;
-    fs::rename(tmp, png, ec);
+// The training curve beside curve.csv: curve.png (the loss on a log axis) and
+// curve_accuracy.png (validation translation accuracy). A chart that cannot be drawn is logged, not fatal.
+void WritePlots(const fs::path& run, const std::vector<std::array<double, 3>>& loss_pts,
+                const std::vector<std::array<double, 3>>& acc_pts) {
+  charts::LineChart loss{"training loss", "step", {{"loss", {}}}, /*fraction=*/false, /*log_y=*/true,
+                         /*label_points_x=*/false};
+  for (const auto& p : loss_pts) loss.series[0].points.push_back({p[0], std::max(p[1], 1e-4)});
+  charts::LineChart acc{"validation translation accuracy", "step", {{"translation", {}}}, true, false, false};
+  for (const auto& p : acc_pts) acc.series[0].points.push_back({p[0], std::clamp(p[1], 0.0, 1.0)});
+  for (const auto& [chart, name] : {std::pair{&loss, "curve.png"}, std::pair{&acc, "curve_accuracy.png"}}) {
+    if (chart->series[0].points.empty()) continue;
+    const Status s = charts::WriteLineChart((run / name).string(), *chart);
+    if (!s.ok()) log::Warn("actor_plot_failed", {{"error", s.message()}});
   }
 }
 
@@ -195,7 +180,7 @@ Status TrainerImpl::LoadSamples(const std::vector<std::string>& dirs) {
   crop.max_m += grow;
   int episode_counter = 0;
   for (const std::string& dir : dirs) {
-    BEHACT_ASSIGN_OR_RETURN(std::vector<Episode> eps, LoadDataset(dir));
+    BEHACT_ASSIGN_OR_RETURN(std::vector<Episode> eps, demos::LoadDataset(dir));
     for (const Episode& e : eps) {
       for (const Keyframe& k : e.keyframes) {
         Sample s;
@@ -540,7 +525,7 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     if ((cfg_.training.checkpoint_every > 0 && done % cfg_.training.checkpoint_every == 0) || done == target_steps || early) {
       csv.flush();
       BEHACT_RETURN_IF_ERROR(Checkpoint(opt, done));
-      WritePlot(run_ / "curve.png", loss_pts, acc_pts);
+      WritePlots(run_, loss_pts, acc_pts);
       const int snap = cfg_.training.snapshot_every;
       if (snap > 0 && done % snap == 0) {
         std::error_code sec;

@@ -7,11 +7,13 @@
 #include <gtest/gtest.h>
 
 #include "services/actor/augmentation.h"
-#include "services/actor/dataset.h"
+#include "services/demos/demo_format.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
 
 namespace behact::actor {
+using demos::Episode;
+using demos::Keyframe;
 namespace {
 
 SceneBounds UnitBounds() {
@@ -260,7 +262,7 @@ TEST_F(SceneTest, DatasetRoundTrip) {
   SyntheticOptions so;
   so.episodes = 2;
   ASSERT_TRUE(WriteSyntheticDataset(dir, cell_, so).ok());
-  auto eps = LoadDataset(dir);
+  auto eps = demos::LoadDataset(dir);
   ASSERT_TRUE(eps.ok()) << eps.status().ToString();
   ASSERT_EQ(eps->size(), 2u);
   const Keyframe& k = (*eps)[0].keyframes[1];
@@ -274,7 +276,7 @@ TEST_F(SceneTest, DatasetRoundTrip) {
   for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 0.0006);
   EXPECT_NEAR((k.target.T_base_tool.translation() - tops[1]).norm(), 0, 1e-9);
   EXPECT_TRUE(k.target.suction_on);
-  EXPECT_EQ(LoadDataset(dir + "/missing").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(demos::LoadDataset(dir + "/missing").status().code(), StatusCode::kNotFound);
 }
 
 }  // namespace

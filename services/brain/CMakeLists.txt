@@ -24,13 +24,9 @@ if(EXISTS /proc/cpuinfo)
   endif()
 endif()
 
-# `behact plan` (services/cli links this when the target exists).
-add_library(behact_brain_cli plan_cli.cc)
-target_link_libraries(behact_brain_cli PUBLIC behact_brain)
-
 behact_test(brain_test
-  SOURCES text_test.cc devset_test.cc plan_cli_test.cc
-  LIBS behact_brain_cli nlohmann_json::nlohmann_json)
+  SOURCES text_test.cc devset_test.cc
+  LIBS behact_brain nlohmann_json::nlohmann_json)
 
 # The gRPC service and its binary.
 add_library(behact_brain_service brain_service.cc)

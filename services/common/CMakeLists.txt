@@ -1,4 +1,6 @@
 add_library(behact_common
+  child_process.cc
+  cli.cc
   config.cc
   log.cc
   process.cc
@@ -11,9 +13,9 @@ add_library(behact_common
 target_include_directories(behact_common PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(behact_common PRIVATE BEHACT_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(behact_common
-  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json CLI11::CLI11
   PRIVATE spdlog::spdlog)
 
 behact_test(common_test
-  SOURCES status_test.cc voxel_grid_test.cc rotation_test.cc config_test.cc log_test.cc process_test.cc
+  SOURCES status_test.cc voxel_grid_test.cc rotation_test.cc config_test.cc log_test.cc process_test.cc prometheus_test.cc child_process_test.cc
   LIBS behact_common nlohmann_json::nlohmann_json)

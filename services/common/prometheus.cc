@@ -17,6 +17,43 @@ void AppendHeader(const std::string& name, const std::string& help, const char* 
   *out += "# HELP " + name + " " + help + "\n# TYPE " + name + " " + type + "\n";
 }
 
+void AppendValue(const std::string& name, const std::string& help, const char* type, double value, std::string* out) {
+  AppendHeader(name, help, type, out);
+  *out += name + " " + Num(value) + "\n";
+}
+
+CounterFamily::CounterFamily(std::string label, std::vector<std::string> always) : label_(std::move(label)) {
+  for (std::string& v : always) counts_.emplace(std::move(v), 0);
+}
+
+void CounterFamily::Increment(const std::string& label_value, uint64_t by) {
+  std::lock_guard<std::mutex> lock(mu_);
+  counts_[label_value] += by;
+}
+
+uint64_t CounterFamily::Get(const std::string& label_value) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const auto it = counts_.find(label_value);
+  return it == counts_.end() ? 0 : it->second;
+}
+
+void CounterFamily::Render(const std::string& name, const std::string& help, std::string* out) const {
+  AppendHeader(name, help, "counter", out);
+  std::lock_guard<std::mutex> lock(mu_);
+  for (const auto& [value, n] : counts_) {
+    std::string escaped;
+    for (char c : value) {
+      if (c == '\\' || c == '"') escaped += '\\';
+      if (c == '\n') {
+        escaped += "\\n";
+        continue;
+      }
+      escaped += c;
+    }
+    *out += name + "{" + label_ + "=\"" + escaped + "\"} " + std::to_string(n) + "\n";
+  }
+}
+
 Histogram::Histogram(std::vector<double> upper_bounds)
     : bounds_(std::move(upper_bounds)), counts_(bounds_.size() + 1, 0) {}
 

@@ -11,8 +11,8 @@
 /// express are reported in their own column, outside the unseen average, as the paper's Cover row.
 /// Exit codes: 0 written, 1 no input or unwritable output, 2 bad flags.
 
-namespace behact::gateway {
+namespace behact::tools {
 
 int ReportMain(int argc, char** argv);
 
-}  // namespace behact::gateway
+}  // namespace behact::tools

@@ -1,4 +1,4 @@
-#include "services/brain/plan_cli.h"
+#include "tools/plan_cli.h"
 
 #include <cstdio>
 #include <cstring>
@@ -11,7 +11,7 @@
 #include "services/common/config.h"
 #include "services/common/log.h"
 
-namespace behact::brain {
+namespace behact::tools {
 namespace {
 
 constexpr const char* kUsage =
@@ -104,4 +104,4 @@ int PlanMain(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace behact::brain
+}  // namespace behact::tools

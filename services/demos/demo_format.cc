@@ -1,17 +1,19 @@
-#include "services/actor/dataset.h"
+#include "services/demos/demo_format.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "services/common/config.h"
 
-namespace behact::actor {
+namespace behact::demos {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -88,6 +90,41 @@ Status WriteTextAtomically(const fs::path& path, const std::string& text) {
   return Status::Ok();
 }
 
+
+// Depth in millimetres as 16-bit PNG (0 = no return), colour as 8-bit PNG.
+StatusOr<json> WriteFrame(const fs::path& dir, const std::string& prefix, const RgbdFrame& f) {
+  const int w = f.intrinsics.width, h = f.intrinsics.height;
+  if (w <= 0 || h <= 0 || f.rgb.size() != size_t(w) * h * 3 || f.depth_m.size() != size_t(w) * h) {
+    return InvalidArgumentError("frame '" + f.camera_name + "': buffers do not match its intrinsics");
+  }
+  const std::string color = prefix + "_" + f.camera_name + "_color.png";
+  const std::string depth = prefix + "_" + f.camera_name + "_depth.png";
+  try {
+    cv::Mat rgb(h, w, CV_8UC3, const_cast<uint8_t*>(f.rgb.data())), bgr;
+    cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+    cv::Mat d(h, w, CV_16UC1);
+    for (int v = 0; v < h; ++v) {
+      for (int u = 0; u < w; ++u) {
+        const float z = f.depth_m[size_t(v) * w + u];
+        d.at<uint16_t>(v, u) = (std::isfinite(z) && z > 0) ? uint16_t(std::min(65535.0, std::round(z * 1000.0))) : 0;
+      }
+    }
+    if (!cv::imwrite((dir / color).string(), bgr) || !cv::imwrite((dir / depth).string(), d)) {
+      return InternalError("cannot write images under " + dir.string());
+    }
+  } catch (const cv::Exception& e) {
+    return InternalError("cannot write images under " + dir.string() + ": " + e.what());
+  }
+  return json{{"camera", f.camera_name},
+              {"color", color},
+              {"depth", depth},
+              {"depth_scale_m", 0.001},
+              {"intrinsics",
+               {{"width", w}, {"height", h}, {"fx", f.intrinsics.fx}, {"fy", f.intrinsics.fy},
+                {"cx", f.intrinsics.cx}, {"cy", f.intrinsics.cy}}},
+              {"base_from_camera", PoseToJson(f.T_base_camera)}};
+}
+
 }  // namespace
 
 StatusOr<Episode> LoadEpisode(const std::string& episode_dir) {
@@ -101,7 +138,8 @@ StatusOr<Episode> LoadEpisode(const std::string& episode_dir) {
     e.task_family = j.value("task_family", "");
     e.command = j.value("command", "");
     e.seed = j.value("seed", int64_t{0});
-    e.seen = j.value("seen", true);
+    if (j.contains("seen") && !j["seen"].is_null()) e.seen = j["seen"].get<bool>();
+    e.source = j.value("source", "");
     e.success = j.value("success", true);
     for (const json& k : j.at("keyframes")) {
       Keyframe kf;
@@ -138,7 +176,9 @@ StatusOr<Episode> LoadEpisode(const std::string& episode_dir) {
 StatusOr<std::vector<Episode>> LoadDataset(const std::string& dir) {
   const std::string index = (fs::path(dir) / "index.json").string();
   BEHACT_ASSIGN_OR_RETURN(json j, LoadJsonFile(index));
-  if (j.value("format", "") != "behact-demos/1") return InvalidArgumentError(index + ": format must be behact-demos/1");
+  if (!j.is_object() || j.value("format", "") != kFormat) {
+    return InvalidArgumentError(index + ": format must be " + std::string(kFormat));
+  }
   std::vector<Episode> out;
   try {
     for (const json& name : j.at("episodes")) {
@@ -152,10 +192,12 @@ StatusOr<std::vector<Episode>> LoadDataset(const std::string& dir) {
 }
 
 Status WriteEpisode(const std::string& dir, const Episode& e) {
-  const fs::path ep = fs::path(dir) / e.name;
+  const fs::path final_dir = fs::path(dir) / e.name;
+  const fs::path tmp_dir = fs::path(dir) / (".tmp-" + e.name);
   std::error_code ec;
-  fs::create_directories(ep, ec);
-  if (ec) return InternalError("cannot create " + ep.string() + ": " + ec.message());
+  fs::remove_all(tmp_dir, ec);
+  fs::create_directories(tmp_dir, ec);
+  if (ec) return InternalError("cannot create " + tmp_dir.string() + ": " + ec.message());
   json kfs = json::array();
   for (size_t n = 0; n < e.keyframes.size(); ++n) {
     const Keyframe& k = e.keyframes[n];
@@ -163,33 +205,14 @@ Status WriteEpisode(const std::string& dir, const Episode& e) {
     std::snprintf(prefix, sizeof(prefix), "kf%02zu", n);
     json frames = json::array();
     for (const RgbdFrame& f : k.observation.frames) {
-      const int w = f.intrinsics.width, h = f.intrinsics.height;
-      if (f.rgb.size() != size_t(w) * h * 3 || f.depth_m.size() != size_t(w) * h) {
-        return InvalidArgumentError("frame size does not match its intrinsics");
+      auto fj = WriteFrame(tmp_dir, prefix, f);
+      if (!fj.ok()) {
+        fs::remove_all(tmp_dir, ec);
+        return fj.status();
       }
-      const std::string color = std::string(prefix) + "_" + f.camera_name + "_color.png";
-      const std::string depth = std::string(prefix) + "_" + f.camera_name + "_depth.png";
-      cv::Mat rgb(h, w, CV_8UC3, const_cast<uint8_t*>(f.rgb.data())), bgr;
-      cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
-      cv::Mat d(h, w, CV_16UC1);
-      for (int v = 0; v < h; ++v)
-        for (int u = 0; u < w; ++u) {
-          const float z = f.depth_m[size_t(v) * w + u];
-          d.at<uint16_t>(v, u) = (std::isfinite(z) && z > 0) ? uint16_t(std::min(65535.0, std::round(z * 1000.0))) : 0;
-        }
-      if (!cv::imwrite((ep / color).string(), bgr) || !cv::imwrite((ep / depth).string(), d)) {
-        return InternalError("cannot write images under " + ep.string());
-      }
-      frames.push_back({{"camera", f.camera_name},
-                        {"color", color},
-                        {"depth", depth},
-                        {"depth_scale_m", 0.001},
-                        {"intrinsics",
-                         {{"width", w}, {"height", h}, {"fx", f.intrinsics.fx}, {"fy", f.intrinsics.fy},
-                          {"cx", f.intrinsics.cx}, {"cy", f.intrinsics.cy}}},
-                        {"base_from_camera", PoseToJson(f.T_base_camera)}});
+      frames.push_back(std::move(*fj));
     }
-    const auto& a = k.action;
+    const Action& a = k.action;
     kfs.push_back({{"index", k.index},
                    {"behavior", k.behavior},
                    {"observation",
@@ -199,19 +222,56 @@ Status WriteEpisode(const std::string& dir, const Episode& e) {
                    {"action",
                     {{"voxel", {a.voxel.x(), a.voxel.y(), a.voxel.z()}},
                      {"rotation_bins", {a.rotation_bins.x(), a.rotation_bins.y(), a.rotation_bins.z()}},
-                     {"suction_on", a.suction_on},
+                     {"suction_on", k.target.suction_on},
                      {"tool_pose", PoseToJson(k.target.T_base_tool)}}}});
   }
-  json j = {{"variation", e.variation}, {"task_family", e.task_family}, {"command", e.command}, {"seed", e.seed},
-            {"seen", e.seen}, {"success", e.success}, {"keyframes", kfs}};
-  return WriteTextAtomically(ep / "episode.json", j.dump(1));
+  json j = {{"variation", e.variation},
+            {"task_family", e.task_family},
+            {"command", e.command},
+            {"seed", e.seed},
+            {"seen", e.seen ? json(*e.seen) : json(nullptr)},
+            {"success", e.success},
+            {"keyframes", kfs}};
+  if (!e.source.empty()) j["source"] = e.source;
+  BEHACT_RETURN_IF_ERROR(WriteTextAtomically(tmp_dir / "episode.json", j.dump(1)));
+  fs::remove_all(final_dir, ec);
+  fs::rename(tmp_dir, final_dir, ec);
+  if (ec) return InternalError("cannot rename " + tmp_dir.string() + " to " + final_dir.string() + ": " + ec.message());
+  return Status::Ok();
 }
 
 Status WriteIndex(const std::string& dir, const std::vector<std::string>& names) {
   std::error_code ec;
   fs::create_directories(dir, ec);
-  json j = {{"format", "behact-demos/1"}, {"episodes", names}};
+  if (ec) return InternalError("cannot create " + dir + ": " + ec.message());
+  json j = {{"format", kFormat}, {"episodes", names}};
   return WriteTextAtomically(fs::path(dir) / "index.json", j.dump(1));
 }
 
-}  // namespace behact::actor
+Status AddToIndex(const std::string& dir, const std::string& name) {
+  const fs::path index = fs::path(dir) / "index.json";
+  std::vector<std::string> names;
+  if (fs::exists(index)) {
+    BEHACT_ASSIGN_OR_RETURN(json j, LoadJsonFile(index.string()));
+    if (!j.is_object() || j.value("format", "") != kFormat || !j.contains("episodes") || !j["episodes"].is_array()) {
+      return InvalidArgumentError(index.string() + ": not a " + std::string(kFormat) + " index; not changing it");
+    }
+    for (const json& n : j["episodes"]) {
+      if (n.is_string()) names.push_back(n.get<std::string>());
+    }
+  }
+  if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+  return WriteIndex(dir, names);
+}
+
+std::string EpisodeName(const std::string& id, uint64_t seed) {
+  std::string n = id;
+  for (char& c : n) {
+    if (c == '/') c = '-';
+  }
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "_s%04llu", static_cast<unsigned long long>(seed));
+  return n + buf;
+}
+
+}  // namespace behact::demos

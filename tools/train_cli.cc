@@ -1,4 +1,4 @@
-#include "services/actor/train_cli.h"
+#include "tools/train_cli.h"
 
 #include <cstdio>
 #include <cstdlib>
@@ -10,7 +10,7 @@
 #include "services/actor/trainer.h"
 #include "services/common/log.h"
 
-namespace behact::actor {
+namespace behact::tools {
 namespace {
 
 const char kUsage[] =
@@ -189,4 +189,4 @@ int TrainMain(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace behact::actor
+}  // namespace behact::tools

@@ -16,7 +16,7 @@
 
 #include "services/common/status.h"
 
-namespace behact::gateway {
+namespace behact::tools {
 
 int UpMain(int argc, char** argv);
 
@@ -79,4 +79,4 @@ void BlockStopSignals();
 /// Needs BlockStopSignals().
 bool StopSignalWithin(int ms);
 
-}  // namespace behact::gateway
+}  // namespace behact::tools

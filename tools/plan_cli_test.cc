@@ -1,10 +1,10 @@
 // `behact plan` contract: one JSON object on stdout, exit 0 / 3 / 2.
-#include "services/brain/plan_cli.h"
+#include "tools/plan_cli.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-namespace behact::brain {
+namespace behact::tools {
 namespace {
 
 int RunPlan(std::vector<std::string> args, nlohmann::json* out) {
@@ -56,4 +56,4 @@ TEST(PlanCliTest, DefaultConfigFileWorks) {
 }
 
 }  // namespace
-}  // namespace behact::brain
+}  // namespace behact::tools

@@ -1,7 +1,8 @@
 // `behact report`: Table I (markdown, CSV, PNG) and the Fig. 3 curve from evaluation CSVs.
-#include "gateway/report_cli.h"
+#include "tools/report_cli.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -12,10 +13,9 @@
 #include <string>
 #include <vector>
 
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
+#include "services/charts/charts.h"
 
-namespace behact::gateway {
+namespace behact::tools {
 namespace {
 namespace fs = std::filesystem;
 
@@ -181,51 +181,33 @@ void WriteCsv(const fs::path& path, const std::vector<PolicyResult>& rs) {
   for (auto& r : rs) row("Average", r.name, r.seen_all, r.unseen_all, r.inexpressible_all);
 }
 
-const cv::Scalar kColours[] = {cv::Scalar(180, 110, 30), cv::Scalar(40, 130, 230), cv::Scalar(60, 160, 60),
-                               cv::Scalar(120, 60, 160)};
-
-void Text(cv::Mat& img, const std::string& s, cv::Point p, double scale = 0.45, int thick = 1) {
-  cv::putText(img, s, p, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(20, 20, 20), thick, cv::LINE_AA);
-}
-
 /// Two panels (seen, unseen), families plus the average on x, one bar per policy.
-bool WriteChart(const fs::path& path, const std::vector<PolicyResult>& rs) {
-  const int panel_h = 300, top = 40, left = 50, group_w = 80, W = left + group_w * int(kFamilies.size() + 1) + 20;
-  const int H = top + 2 * (panel_h + 70) + 10;
-  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
-  Text(img, "Success per task family (BehAct Table I, simulation)", {left, 22}, 0.55, 1);
-  for (size_t p = 0; p < rs.size(); ++p) {
-    const int x = W - 110, y = 14 + 16 * int(p);
-    cv::rectangle(img, {x, y - 9}, {x + 12, y + 1}, kColours[p % 4], cv::FILLED);
-    Text(img, rs[p].name, {x + 18, y});
-  }
+bool WriteChart(const fs::path& path, const std::vector<PolicyResult>& rs, std::string* error) {
+  charts::BarChart chart;
+  chart.title = "Success per task family (BehAct Table I, simulation)";
+  for (const PolicyResult& r : rs) chart.series_labels.push_back(r.name);
   for (int panel = 0; panel < 2; ++panel) {
-    const int y0 = top + panel * (panel_h + 70) + 20, y1 = y0 + panel_h;
-    Text(img, panel == 0 ? "seen commands" : "unseen commands (expressible)", {left, y0 - 6}, 0.5);
-    for (int g = 0; g <= 4; ++g) {
-      const int y = y1 - panel_h * g / 4;
-      cv::line(img, {left, y}, {W - 20, y}, cv::Scalar(225, 225, 225), 1);
-      Text(img, std::to_string(25 * g) + "%", {4, y + 4}, 0.38);
-    }
-    const int bar_w = std::max(6, (group_w - 16) / int(std::max<size_t>(1, rs.size())));
+    charts::BarPanel p;
+    p.title = panel == 0 ? "seen commands" : "unseen commands (expressible)";
     for (size_t f = 0; f <= kFamilies.size(); ++f) {
-      const bool avg = f == kFamilies.size();
-      const std::string fam = avg ? "Average" : kFamilies[f];
-      const int gx = left + int(f) * group_w + 8;
-      for (size_t p = 0; p < rs.size(); ++p) {
-        Cell c;
-        if (avg) c = panel == 0 ? rs[p].seen_all : rs[p].unseen_all;
-        else Get(panel == 0 ? rs[p].seen : rs[p].unseen, fam, &c);
-        if (c.n == 0) continue;
-        const int h = int(panel_h * c.rate() + 0.5);
-        cv::rectangle(img, {gx + int(p) * bar_w, y1 - std::max(h, 1)}, {gx + int(p + 1) * bar_w - 2, y1},
-                      kColours[p % 4], cv::FILLED);
-      }
-      Text(img, fam, {gx, y1 + 16}, 0.38, avg ? 2 : 1);
+      p.groups.push_back(f == kFamilies.size() ? "Average" : kFamilies[f]);
+      p.emphasised.push_back(f == kFamilies.size());
     }
-    cv::line(img, {left, y1}, {W - 20, y1}, cv::Scalar(0, 0, 0), 1);
+    for (const PolicyResult& r : rs) {
+      std::vector<double> values;
+      for (size_t f = 0; f <= kFamilies.size(); ++f) {
+        Cell c;
+        if (f == kFamilies.size()) c = panel == 0 ? r.seen_all : r.unseen_all;
+        else Get(panel == 0 ? r.seen : r.unseen, kFamilies[f], &c);
+        values.push_back(c.n == 0 ? NAN : c.rate());
+      }
+      p.values.push_back(std::move(values));
+    }
+    chart.panels.push_back(std::move(p));
   }
-  return cv::imwrite(path.string(), img);
+  const Status s = charts::WriteBarChart(path.string(), chart);
+  if (!s.ok()) *error = s.message();
+  return s.ok();
 }
 
 /// Fig. 3 (success rate against training steps) and the data-size chart: a CSV whose first
@@ -270,34 +252,13 @@ bool WriteCurve(const fs::path& csv, const fs::path& png, const std::string& tit
     }
   }
   if (xs.empty()) return *error = csv.string() + ": no points", false;
-  const double xmax = std::max(1.0, *xs.rbegin());
-  const int W = 640, H = 400, l = 60, r = 20, t = 40, b = 50;
-  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
-  auto X = [&](double s) { return l + int((W - l - r) * s / xmax); };
-  auto Y = [&](double v) { return H - b - int((H - t - b) * v); };
-  for (int g = 0; g <= 4; ++g) {
-    cv::line(img, {l, Y(g / 4.0)}, {W - r, Y(g / 4.0)}, cv::Scalar(225, 225, 225), 1);
-    Text(img, std::to_string(25 * g) + "%", {8, Y(g / 4.0) + 4}, 0.4);
-  }
-  for (size_t k = 0; k < series.size(); ++k) {
-    auto& pts = series[k];
-    std::sort(pts.begin(), pts.end());
-    const cv::Scalar colour = kColours[k % 4];
-    for (size_t i = 1; i < pts.size(); ++i)
-      cv::line(img, {X(pts[i - 1].first), Y(pts[i - 1].second)}, {X(pts[i].first), Y(pts[i].second)}, colour, 2,
-               cv::LINE_AA);
-    for (auto& p : pts) cv::circle(img, {X(p.first), Y(p.second)}, 4, colour, cv::FILLED);
-    if (series.size() > 1) {
-      const int ly = t + 8 + 18 * int(k);
-      cv::rectangle(img, {W - r - 150, ly - 9}, {W - r - 138, ly + 1}, colour, cv::FILLED);
-      Text(img, header[columns[k]], {W - r - 132, ly}, 0.4);
-    }
-  }
-  for (double x : xs) Text(img, std::to_string(int(x)), {X(x) - 14, H - b + 18}, 0.38);
-  cv::line(img, {l, H - b}, {W - r, H - b}, cv::Scalar(0, 0, 0), 1);
-  Text(img, x_label, {W / 2 - 4 * int(x_label.size()), H - 12}, 0.45);
-  Text(img, title, {l, 24}, 0.5);
-  return cv::imwrite(png.string(), img) || (*error = "cannot write " + png.string(), false);
+  charts::LineChart chart;
+  chart.title = title;
+  chart.x_label = x_label;
+  for (size_t k = 0; k < series.size(); ++k) chart.series.push_back({header[columns[k]], std::move(series[k])});
+  const Status s = charts::WriteLineChart(png.string(), chart);
+  if (!s.ok()) *error = s.message();
+  return s.ok();
 }
 
 std::vector<std::string> Split(const std::string& s) {
@@ -365,8 +326,9 @@ int ReportMain(int argc, char** argv) {
   if (!rs.empty()) {
     WriteMarkdown(fs::path(dir) / "table1.md", rs);
     WriteCsv(fs::path(dir) / "table1.csv", rs);
-    if (!WriteChart(fs::path(dir) / "table1.png", rs)) {
-      std::fprintf(stderr, "behact report: cannot write %s/table1.png\n", dir.c_str());
+    std::string err;
+    if (!WriteChart(fs::path(dir) / "table1.png", rs, &err)) {
+      std::fprintf(stderr, "behact report: %s\n", err.c_str());
       return 1;
     }
     std::ifstream md(fs::path(dir) / "table1.md");
@@ -384,4 +346,4 @@ int ReportMain(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace behact::gateway
+}  // namespace behact::tools

@@ -1,4 +1,4 @@
-#include "services/cli/probe.h"
+#include "tools/probe.h"
 
 #include <chrono>
 #include <cstdio>
@@ -10,7 +10,7 @@
 
 #include "grpc/health/v1/health.grpc.pb.h"
 
-namespace behact::cli {
+namespace behact::tools {
 namespace {
 
 int ProbeGrpc(const std::string& rest, int timeout_ms) {
@@ -77,4 +77,4 @@ int ProbeMain(int argc, char** argv) {
   return 2;
 }
 
-}  // namespace behact::cli
+}  // namespace behact::tools

@@ -7,8 +7,8 @@
 /// error, 1 when the brain cannot start. Options: --kb, --db (default: in-memory), --config,
 /// --planner, --top-k.
 
-namespace behact::brain {
+namespace behact::tools {
 
 int PlanMain(int argc, char** argv);
 
-}  // namespace behact::brain
+}  // namespace behact::tools

@@ -1,4 +1,4 @@
-#include "gateway/eval_cli.h"
+#include "tools/eval_cli.h"
 
 // Before httplib.h: glibc's <resolv.h> (pulled in by httplib) defines `_res`, which Eigen uses.
 #include "services/common/config.h"
@@ -24,10 +24,10 @@
 
 #include "behact/v1/robot_bridge.grpc.pb.h"
 #include "behact/v1/sim.grpc.pb.h"
-#include "gateway/eval_report.h"
-#include "gateway/up_cli.h"
+#include "tools/eval_report.h"
+#include "tools/up_cli.h"
 
-namespace behact::gateway {
+namespace behact::tools {
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -588,4 +588,4 @@ int EvalMain(int argc, char** argv) {
   return 0;
 }
 
-}  // namespace behact::gateway
+}  // namespace behact::tools

@@ -13,7 +13,7 @@
 
 #include "services/common/status.h"
 
-namespace behact::gateway {
+namespace behact::tools {
 
 /// One entry of configs/tasks.json `variations`.
 struct EvalVariation {
@@ -120,4 +120,4 @@ std::string RenderFailures(const std::vector<EpisodeResult>& episodes);
 /// decimals, "nan" when none counted), no newline.
 std::string ContractLine(const std::vector<EpisodeResult>& episodes);
 
-}  // namespace behact::gateway
+}  // namespace behact::tools

@@ -1,11 +1,11 @@
 // `behact eval`'s pure parts: selection, seeds, steps, success, failure categories, outputs.
-#include "gateway/eval_report.h"
+#include "tools/eval_report.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-namespace behact::gateway {
+namespace behact::tools {
 namespace {
 
 using nlohmann::json;
@@ -124,4 +124,4 @@ TEST(EvalReport, RendersTableCsvSummaryAndTheContractLine) {
 }
 
 }  // namespace
-}  // namespace behact::gateway
+}  // namespace behact::tools

@@ -1,4 +1,4 @@
-#include "gateway/eval_report.h"
+#include "tools/eval_report.h"
 
 #include <algorithm>
 #include <cctype>
@@ -8,7 +8,7 @@
 #include <set>
 #include <sstream>
 
-namespace behact::gateway {
+namespace behact::tools {
 namespace {
 
 std::string Lower(std::string s) {
@@ -431,4 +431,4 @@ std::string ContractLine(const std::vector<EpisodeResult>& episodes) {
          " episodes=" + std::to_string(episodes.size());
 }
 
-}  // namespace behact::gateway
+}  // namespace behact::tools

@@ -1,5 +1,5 @@
 // `behact report`'s line charts: several success series in one CSV, and bad CSVs refused.
-#include "gateway/report_cli.h"
+#include "tools/report_cli.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -11,7 +11,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-namespace behact::gateway {
+namespace behact::tools {
 namespace {
 
 namespace fs = std::filesystem;
@@ -74,4 +74,4 @@ TEST_F(ReportCurveTest, RefusesBadCsvs) {
 }
 
 }  // namespace
-}  // namespace behact::gateway
+}  // namespace behact::tools
