@@ -3,10 +3,9 @@
 # BehAct model (models/behact_cpu.pt), through gateway -> brain -> actor -> bridge -> sim, seeds never
 # used in training. Fails when seen_success falls below BEHACT_SUBSET_FLOOR.
 #
-# The floor is the issue's bar for this subset, 0.80 (18 of 22). The shipped model (session 12)
-# scored 20-22 of 22 in each of four runs here (docs/results/README.md); episodes are not
-# bit-for-bit repeatable (DDS timing), so a borderline episode can move. Skips (exit 77) when the
-# stack or the model is not there.
+# The floor is the seen bar for this subset, 0.80 (18 of 22); the shipped model's figures are in
+# docs/results/README.md. Episodes are not bit-for-bit repeatable (DDS timing), so a borderline
+# episode can move. Skips (exit 77) when the stack or the model is not there.
 set -uo pipefail
 root="${BEHACT_ROOT:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)}"
 bin="${BEHACT_BIN:-$root/build/bin}"
@@ -24,5 +23,5 @@ echo "$out" | tail -n 40
 line="$(echo "$out" | tail -n 1)"
 seen="$(sed -n 's/^seen_success=\([0-9.]*\) .*/\1/p' <<<"$line")"
 [ -n "$seen" ] || { echo "no contract line: $line"; exit 1; }
-echo "seen subset success: $seen (floor $floor, issue bar 0.80)"
+echo "seen subset success: $seen (floor $floor)"
 awk -v s="$seen" -v f="$floor" 'BEGIN { exit !(s + 1e-9 >= f) }'
