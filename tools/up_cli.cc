@@ -1,5 +1,9 @@
 #include "tools/up_cli.h"
 
+// Eigen (through config.h) before httplib: <resolv.h>, which httplib includes, defines `_res`,
+// a name Eigen's headers use.
+#include "services/common/config.h"
+
 #include <grpcpp/grpcpp.h>
 #include <httplib.h>
 
@@ -13,7 +17,6 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "services/common/child_process.h"
 #include "services/common/cli.h"
-#include "services/common/config.h"
 #include "services/common/path_list.h"
 #include "services/common/process.h"
 

@@ -42,8 +42,9 @@ TEST(ChildProcessTest, StopEscalatesToSigkill) {
   ChildProcess c;
   ChildOptions o;
   o.forward_output = false;
-  ASSERT_TRUE(c.Start({"/bin/sh", "-c", "trap '' TERM; while true; do sleep 0.05; done"}, o).ok());
-  ASSERT_TRUE(c.Running());
+  o.keep_output = true;
+  ASSERT_TRUE(c.Start({"/bin/sh", "-c", "trap '' TERM; echo ignoring; while true; do sleep 0.05; done"}, o).ok());
+  ASSERT_TRUE(c.WaitForLine([](const std::string& l) { return l == "ignoring"; }, std::chrono::seconds(10)).ok());
   c.Stop(std::chrono::milliseconds(200));
   EXPECT_FALSE(c.Running());
   EXPECT_EQ(c.Wait(), 128 + SIGKILL);
