@@ -1,8 +1,10 @@
 # The HTTP gateway: REST API, job orchestration, job store, metrics, web client, corrections.
 add_library(behact_gateway
   camera_png.cc
+  clients.cc
   http_api.cc
   job.cc
+  job_run.cc
   job_store.cc
   metrics.cc
   orchestrator.cc

@@ -67,11 +67,14 @@ class FakeBrain final : public v1::Brain::Service {
     ++plans;
     const std::string& c = req->command();
     if (c.empty()) return {grpc::StatusCode::INVALID_ARGUMENT, "empty command"};
-    if (c.find("cover") != std::string::npos) {
-      return {grpc::StatusCode::FAILED_PRECONDITION, "infeasible: the library has no behavior to cover an object"};
-    }
-    for (const char* b : {"get poker", "pull up", "drop box"}) resp->add_behaviors(b);
     resp->set_planner("embedded");
+    if (c.find("cover") != std::string::npos) {
+      resp->set_outcome(v1::PLAN_OUTCOME_INFEASIBLE);
+      resp->set_infeasible_reason("the library has no behavior to cover an object");
+      return grpc::Status::OK;
+    }
+    resp->set_outcome(v1::PLAN_OUTCOME_PLANNED);
+    for (const char* b : {"get poker", "pull up", "drop box"}) resp->add_behaviors(b);
     auto* ctx = resp->add_context();
     ctx->set_id("example/put_in_poker_box");
     ctx->set_kind("example");

@@ -203,7 +203,7 @@ TEST(Gateway, CommandConditionedJobPredictsWithTheCommandAndNeverPlans) {
   EXPECT_EQ(job["check"]["success"], true);
   auto stored = h.store->Load(id);
   ASSERT_TRUE(stored.ok());
-  EXPECT_EQ(stored->conditioning, "command");
+  EXPECT_EQ(stored->conditioning, Conditioning::kCommand);
   EXPECT_EQ(stored->requested_steps, 4);
 
   // The default stays behavior conditioning through the brain.
@@ -267,12 +267,15 @@ TEST(Gateway, InfeasibleCommandFailsJobAndAnswers422OnPlan) {
   json job = h.WaitTerminal(h.Submit("cover the poker"));
   EXPECT_EQ(job["status"], "failed");
   EXPECT_EQ(job["error"]["code"], "infeasible");
-  EXPECT_NE(job["error"]["message"].get<std::string>().find("infeasible"), std::string::npos);
+  const std::string message = "infeasible: the library has no behavior to cover an object";
+  EXPECT_EQ(job["error"]["message"], message);
+  EXPECT_TRUE(job["steps"].empty());
 
   auto r = h.client->Post("/v1/plan", R"({"text": "cover the poker"})", "application/json");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 422);
   EXPECT_EQ(json::parse(r->body)["error"]["code"], "infeasible");
+  EXPECT_EQ(json::parse(r->body)["error"]["message"], message);
 
   r = h.client->Post("/v1/plan", R"({"text": "put the poker in the box"})", "application/json");
   ASSERT_TRUE(r);
@@ -407,7 +410,7 @@ TEST(Gateway, RecordsSurviveARestartAndInFlightJobsAreMarkedFailed) {
     j.behaviors = {"get poker"};
     j.steps.push_back({});
     j.steps[0].behavior = "get poker";
-    j.steps[0].status = "running";
+    j.steps[0].status = StepStatus::kRunning;
     ASSERT_TRUE((*store)->Save(j).ok());
   }
   Harness h(&fakes, db);

@@ -28,14 +28,7 @@ void SendStatus(Response& res, const Status& s) {
   switch (s.code()) {
     case StatusCode::kInvalidArgument: http = 400; break;
     case StatusCode::kNotFound: http = 404; break;
-    case StatusCode::kFailedPrecondition:
-      if (s.message().rfind("infeasible", 0) == 0) {
-        http = 422;
-        code = "infeasible";
-      } else {
-        http = 409;
-      }
-      break;
+    case StatusCode::kFailedPrecondition: http = 409; break;
     case StatusCode::kResourceExhausted:
       http = 503;
       res.set_header("Retry-After", "5");
@@ -215,27 +208,26 @@ void HttpApi::Routes() {
     }
     std::optional<ActionSource> source;
     if (auto it = body.find("action_source"); it != body.end()) {
-      if (*it == "actor") {
-        source = ActionSource::kActor;
-      } else if (*it == "expert") {
-        source = ActionSource::kExpert;
-      } else {
+      source = it->is_string() ? ParseActionSource(it->get<std::string>()) : std::nullopt;
+      if (!source) {
         SendError(res, 400, "invalid_argument", "'action_source' must be \"actor\" or \"expert\"");
         return;
       }
     }
-    Conditioning conditioning;
+    Conditioning conditioning = Conditioning::kBehavior;
     if (auto it = body.find("conditioning"); it != body.end()) {
-      if (*it == "command") {
-        conditioning.command = true;
-      } else if (*it != "behavior") {
+      const auto parsed = it->is_string() ? ParseConditioning(it->get<std::string>()) : std::nullopt;
+      if (!parsed) {
         SendError(res, 400, "invalid_argument", "'conditioning' must be \"behavior\" or \"command\"");
         return;
       }
+      conditioning = *parsed;
     }
+    const bool command = conditioning == Conditioning::kCommand;
+    int steps = 0;
     const std::string steps_range = "an integer in [1, " + std::to_string(kMaxCommandSteps) + "]";
     if (auto it = body.find("steps"); it != body.end()) {
-      if (!conditioning.command) {
+      if (!command) {
         SendError(res, 400, "invalid_argument", "'steps' is only allowed with \"conditioning\": \"command\"");
         return;
       }
@@ -243,19 +235,19 @@ void HttpApi::Routes() {
         SendError(res, 400, "invalid_argument", "'steps' must be " + steps_range);
         return;
       }
-      conditioning.steps = it->get<int>();
-    } else if (conditioning.command) {
+      steps = it->get<int>();
+    } else if (command) {
       SendError(res, 400, "invalid_argument",
                 "missing field 'steps' (" + steps_range + "), required with \"conditioning\": \"command\"");
       return;
     }
-    auto id = orch_->Submit(text, dry_run, source, conditioning);
+    auto id = orch_->Submit(text, dry_run, source, conditioning, steps);
     if (!id.ok()) {
       SendStatus(res, id.status());
       return;
     }
     res.set_header("Location", "/v1/commands/" + *id);
-    SendJson(res, 202, {{"id", *id}, {"status", "queued"}});
+    SendJson(res, 202, {{"id", *id}, {"status", JobStatusName(JobStatus::kQueued)}});
   });
   svr.Get("/v1/commands", [this](const Request& req, Response& res) {
     int limit = 20;
@@ -345,6 +337,11 @@ void HttpApi::Routes() {
     auto plan = orch_->Plan(text);
     if (!plan.ok()) {
       SendStatus(res, plan.status());
+      return;
+    }
+    if (!plan->feasible) {
+      const ErrorInfo e = ErrorInfo::Infeasible(plan->infeasible_reason);
+      SendError(res, 422, e.code, e.message);
       return;
     }
     nlohmann::json out = {{"behaviors", plan->behaviors},

@@ -1,8 +1,20 @@
 #include "gateway/job.h"
 
 #include <chrono>
+#include <initializer_list>
 
 namespace behact::gateway {
+
+namespace {
+// The value of `all` whose name is `name`.
+template <typename Enum, typename NameFn>
+std::optional<Enum> ParseName(std::string_view name, std::initializer_list<Enum> all, NameFn name_of) {
+  for (Enum e : all) {
+    if (name_of(e) == name) return e;
+  }
+  return std::nullopt;
+}
+}  // namespace
 
 std::string_view JobStatusName(JobStatus s) {
   switch (s) {
@@ -16,12 +28,40 @@ std::string_view JobStatusName(JobStatus s) {
   return "failed";
 }
 
-std::optional<JobStatus> ParseJobStatus(std::string_view name) {
-  for (JobStatus s : {JobStatus::kQueued, JobStatus::kPlanning, JobStatus::kExecuting, JobStatus::kSucceeded,
-                      JobStatus::kFailed, JobStatus::kCancelled}) {
-    if (JobStatusName(s) == name) return s;
+std::string_view StepStatusName(StepStatus s) {
+  switch (s) {
+    case StepStatus::kPending: return "pending";
+    case StepStatus::kRunning: return "running";
+    case StepStatus::kSucceeded: return "succeeded";
+    case StepStatus::kFailed: return "failed";
+    case StepStatus::kCancelled: return "cancelled";
+    case StepStatus::kSkipped: return "skipped";
   }
-  return std::nullopt;
+  return "failed";
+}
+
+std::string_view ActionSourceName(ActionSource s) { return s == ActionSource::kExpert ? "expert" : "actor"; }
+
+std::string_view ConditioningName(Conditioning c) { return c == Conditioning::kCommand ? "command" : "behavior"; }
+
+std::optional<JobStatus> ParseJobStatus(std::string_view name) {
+  return ParseName(name, {JobStatus::kQueued, JobStatus::kPlanning, JobStatus::kExecuting, JobStatus::kSucceeded,
+                          JobStatus::kFailed, JobStatus::kCancelled},
+                   JobStatusName);
+}
+
+std::optional<StepStatus> ParseStepStatus(std::string_view name) {
+  return ParseName(name, {StepStatus::kPending, StepStatus::kRunning, StepStatus::kSucceeded, StepStatus::kFailed,
+                          StepStatus::kCancelled, StepStatus::kSkipped},
+                   StepStatusName);
+}
+
+std::optional<ActionSource> ParseActionSource(std::string_view name) {
+  return ParseName(name, {ActionSource::kActor, ActionSource::kExpert}, ActionSourceName);
+}
+
+std::optional<Conditioning> ParseConditioning(std::string_view name) {
+  return ParseName(name, {Conditioning::kBehavior, Conditioning::kCommand}, ConditioningName);
 }
 
 nlohmann::json ErrorToJson(const ErrorInfo& e) {
@@ -33,7 +73,7 @@ nlohmann::json JobToJson(const JobRecord& job) {
   nlohmann::json steps = nlohmann::json::array();
   for (const StepRecord& s : job.steps) {
     steps.push_back({{"behavior", s.behavior},
-                     {"status", s.status},
+                     {"status", StepStatusName(s.status)},
                      {"action", s.action},
                      {"timings_ms", s.timings_ms},
                      {"result", s.result},
@@ -42,8 +82,8 @@ nlohmann::json JobToJson(const JobRecord& job) {
   return {{"id", job.id},
           {"text", job.text},
           {"dry_run", job.dry_run},
-          {"action_source", job.action_source},
-          {"conditioning", job.conditioning},
+          {"action_source", ActionSourceName(job.action_source)},
+          {"conditioning", ConditioningName(job.conditioning)},
           {"requested_steps", job.requested_steps},
           {"status", JobStatusName(job.status)},
           {"planner", job.planner},

@@ -11,6 +11,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "services/common/status.h"
+
 namespace behact::gateway {
 
 enum class JobStatus { kQueued, kPlanning, kExecuting, kSucceeded, kFailed, kCancelled };
@@ -22,18 +24,45 @@ inline bool IsTerminal(JobStatus s) {
   return s == JobStatus::kSucceeded || s == JobStatus::kFailed || s == JobStatus::kCancelled;
 }
 
+enum class StepStatus { kPending, kRunning, kSucceeded, kFailed, kCancelled, kSkipped };
+
+/// "pending", "running", "succeeded", "failed", "cancelled", "skipped" (dry runs).
+std::string_view StepStatusName(StepStatus s);
+std::optional<StepStatus> ParseStepStatus(std::string_view name);
+
+/// Where a job's actions come from: the actor's policy, or the simulator's scripted expert.
+enum class ActionSource { kActor, kExpert };
+
+/// "actor", "expert".
+std::string_view ActionSourceName(ActionSource s);
+std::optional<ActionSource> ParseActionSource(std::string_view name);
+
+/// How a job's text becomes actor instructions. kBehavior: the brain decomposes the text into
+/// behaviors, one step each. kCommand: the brain is bypassed and each of the job's
+/// `requested_steps` steps predicts with the text itself as the instruction (the PerAct-style
+/// and C2FARM-style baselines).
+enum class Conditioning { kBehavior, kCommand };
+
+/// "behavior", "command".
+std::string_view ConditioningName(Conditioning c);
+std::optional<Conditioning> ParseConditioning(std::string_view name);
+
 /// An error carried in a job or a step; empty code means none.
 struct ErrorInfo {
   std::string code;     ///< snake_case code, e.g. "unavailable", "infeasible"
   std::string message;  ///< names the service that failed, e.g. "actor: Predict failed ..."
   bool empty() const { return code.empty(); }
+  /// The status's snake_case code name and its message.
+  static ErrorInfo FromStatus(const Status& s) { return {std::string(StatusCodeName(s.code())), s.message()}; }
+  /// The brain's answer that the library cannot express the command: code "infeasible",
+  /// message "infeasible: <reason>".
+  static ErrorInfo Infeasible(const std::string& reason) { return {"infeasible", "infeasible: " + reason}; }
 };
 
 /// One behavior of the plan and what happened when it ran.
 struct StepRecord {
   std::string behavior;
-  /// "pending", "running", "succeeded", "failed", "cancelled" or "skipped" (dry runs).
-  std::string status = "pending";
+  StepStatus status = StepStatus::kPending;
   /// {"voxel":[x,y,z],"rotation":[r,p,y],"suction_on":b,...} once known, else null.
   nlohmann::json action;
   /// {"observe":..,"predict" or "expert":..,"execute":..,"total":..} in milliseconds.
@@ -47,12 +76,9 @@ struct JobRecord {
   std::string id;
   std::string text;
   bool dry_run = false;
-  std::string action_source;  ///< "actor" or "expert"
-  /// "behavior" (the brain decomposes the text; one step per behavior) or "command" (no brain:
-  /// `requested_steps` steps, each with the text itself as the actor's instruction, as the
-  /// PerAct-style and C2FARM-style baselines are run).
-  std::string conditioning = "behavior";
-  /// Steps asked for by a "command"-conditioned job (1..32); 0 otherwise.
+  ActionSource action_source = ActionSource::kActor;
+  Conditioning conditioning = Conditioning::kBehavior;
+  /// Steps asked for by a command-conditioned job (1..32); 0 otherwise.
   int requested_steps = 0;
   JobStatus status = JobStatus::kQueued;
   std::string planner;

@@ -108,7 +108,7 @@ Status JobStore::Save(const JobRecord& job) {
     s.Text(1, job.id);
     s.Text(2, job.text);
     s.Int(3, job.dry_run ? 1 : 0);
-    s.Text(4, job.action_source);
+    s.Text(4, std::string(ActionSourceName(job.action_source)));
     s.Text(5, std::string(JobStatusName(job.status)));
     s.Text(6, job.planner);
     s.Text(7, nlohmann::json(job.behaviors).dump());
@@ -117,7 +117,7 @@ Status JobStore::Save(const JobRecord& job) {
     s.Text(10, job.check.is_null() ? std::string() : job.check.dump());
     s.Int(11, job.created_ms);
     s.Int(12, job.updated_ms);
-    s.Text(13, job.conditioning);
+    s.Text(13, std::string(ConditioningName(job.conditioning)));
     s.Int(14, job.requested_steps);
     if (s.Step() != SQLITE_DONE) return fail("write job");
   }
@@ -137,7 +137,7 @@ Status JobStore::Save(const JobRecord& job) {
     ins.Text(1, job.id);
     ins.Int(2, static_cast<int64_t>(i));
     ins.Text(3, st.behavior);
-    ins.Text(4, st.status);
+    ins.Text(4, std::string(StepStatusName(st.status)));
     ins.Text(5, st.action.is_null() ? std::string() : st.action.dump());
     ins.Text(6, st.timings_ms.dump());
     ins.Text(7, st.result.is_null() ? std::string() : st.result.dump());
@@ -162,7 +162,7 @@ StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   job.id = s.ColText(0);
   job.text = s.ColText(1);
   job.dry_run = s.ColInt(2) != 0;
-  job.action_source = s.ColText(3);
+  job.action_source = ParseActionSource(s.ColText(3)).value_or(ActionSource::kActor);
   job.status = ParseJobStatus(s.ColText(4)).value_or(JobStatus::kFailed);
   job.planner = s.ColText(5);
   nlohmann::json behaviors = ParseOrNull(s.ColText(6));
@@ -175,8 +175,7 @@ StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   job.check = ParseOrNull(s.ColText(9));
   job.created_ms = s.ColInt(10);
   job.updated_ms = s.ColInt(11);
-  job.conditioning = s.ColText(12);
-  if (job.conditioning.empty()) job.conditioning = "behavior";
+  job.conditioning = ParseConditioning(s.ColText(12)).value_or(Conditioning::kBehavior);
   job.requested_steps = static_cast<int>(s.ColInt(13));
 
   Stmt st(db_,
@@ -187,7 +186,7 @@ StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   while ((rc = st.Step()) == SQLITE_ROW) {
     StepRecord step;
     step.behavior = st.ColText(0);
-    step.status = st.ColText(1);
+    step.status = ParseStepStatus(st.ColText(1)).value_or(StepStatus::kFailed);
     step.action = ParseOrNull(st.ColText(2));
     step.timings_ms = ParseOrNull(st.ColText(3));
     if (!step.timings_ms.is_object()) step.timings_ms = nlohmann::json::object();

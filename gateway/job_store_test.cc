@@ -21,7 +21,7 @@ JobRecord MakeJob(const std::string& id, JobStatus status) {
   JobRecord j;
   j.id = id;
   j.text = "put the poker in the box";
-  j.action_source = "expert";
+  j.action_source = ActionSource::kExpert;
   j.status = status;
   j.planner = "embedded";
   j.behaviors = {"get poker", "pull up", "drop box"};
@@ -40,7 +40,7 @@ TEST(JobStore, SavesAndLoadsJobsWithSteps) {
     auto store = JobStore::Open(path);
     ASSERT_TRUE(store.ok()) << store.status().ToString();
     JobRecord j = MakeJob("cmd_1", JobStatus::kSucceeded);
-    j.steps[0].status = "succeeded";
+    j.steps[0].status = StepStatus::kSucceeded;
     j.steps[0].action = {{"voxel", {1, 2, 3}}};
     j.steps[0].timings_ms = {{"total", 1.5}};
     j.steps[1].error = {"unavailable", "actor: down"};
@@ -53,7 +53,11 @@ TEST(JobStore, SavesAndLoadsJobsWithSteps) {
   ASSERT_TRUE(j.ok()) << j.status().ToString();
   EXPECT_EQ(j->status, JobStatus::kSucceeded);
   EXPECT_EQ(j->text, "put the poker in the box");
+  EXPECT_EQ(j->action_source, ActionSource::kExpert);
+  EXPECT_EQ(j->conditioning, Conditioning::kBehavior);
   ASSERT_EQ(j->steps.size(), 3u);
+  EXPECT_EQ(j->steps[0].status, StepStatus::kSucceeded);
+  EXPECT_EQ(j->steps[1].status, StepStatus::kPending);
   EXPECT_EQ(j->steps[0].action["voxel"][2], 3);
   EXPECT_EQ(j->steps[0].timings_ms["total"], 1.5);
   EXPECT_EQ(j->steps[1].error.message, "actor: down");
@@ -67,8 +71,8 @@ TEST(JobStore, MarksInFlightJobsFailedOnRestart) {
     auto store = JobStore::Open(path);
     ASSERT_TRUE(store.ok());
     JobRecord running = MakeJob("cmd_running", JobStatus::kExecuting);
-    running.steps[0].status = "succeeded";
-    running.steps[1].status = "running";
+    running.steps[0].status = StepStatus::kSucceeded;
+    running.steps[1].status = StepStatus::kRunning;
     ASSERT_TRUE((*store)->Save(running).ok());
     ASSERT_TRUE((*store)->Save(MakeJob("cmd_queued", JobStatus::kQueued)).ok());
     ASSERT_TRUE((*store)->Save(MakeJob("cmd_done", JobStatus::kSucceeded)).ok());
@@ -82,8 +86,8 @@ TEST(JobStore, MarksInFlightJobsFailedOnRestart) {
   ASSERT_TRUE(r.ok());
   EXPECT_EQ(r->status, JobStatus::kFailed);
   EXPECT_EQ(r->error.message, "gateway restarted");
-  EXPECT_EQ(r->steps[0].status, "succeeded");
-  EXPECT_EQ(r->steps[1].status, "failed");
+  EXPECT_EQ(r->steps[0].status, StepStatus::kSucceeded);
+  EXPECT_EQ(r->steps[1].status, StepStatus::kFailed);
   EXPECT_EQ((*store)->Load("cmd_queued")->status, JobStatus::kFailed);
   EXPECT_EQ((*store)->Load("cmd_done")->status, JobStatus::kSucceeded);
   auto list = (*store)->List(10);

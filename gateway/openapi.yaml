@@ -157,7 +157,7 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '422':
-          description: The behavior library cannot express the command (code "infeasible")
+          description: 'The behavior library cannot express the command: code "infeasible", message "infeasible: <reason>"'
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -238,7 +238,13 @@ components:
       type: object
       nullable: true
       properties:
-        code: {type: string, example: unavailable}
+        code:
+          type: string
+          example: unavailable
+          description: >-
+            a canonical code name (unavailable, deadline_exceeded, internal, ...), "cancelled", "aborted"
+            (the gateway restarted), or "infeasible" when the behavior library cannot express the command
+            (message "infeasible: <reason>")
         message: {type: string, example: 'actor: Predict failed (unavailable: service not reachable): ...'}
     Step:
       type: object

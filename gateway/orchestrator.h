@@ -28,8 +28,6 @@
 
 namespace behact::gateway {
 
-enum class ActionSource { kActor, kExpert };
-
 /// Addresses ("127.0.0.1:50051") of the services; an empty sim address means none.
 struct Endpoints {
   std::string brain;
@@ -59,8 +57,12 @@ struct OrchestratorOptions {
   std::string corrections_dir;
 };
 
-/// The brain's answer to a plan-only request.
+/// The brain's answer to a plan request.
 struct PlanResult {
+  /// false when the library cannot express the command; `infeasible_reason` says why and
+  /// `behaviors` is empty.
+  bool feasible = true;
+  std::string infeasible_reason;
   std::vector<std::string> behaviors;
   std::string planner;
   nlohmann::json context = nlohmann::json::array();  ///< [{id, kind, text, score}]
@@ -75,18 +77,10 @@ struct CameraImage {
   int64_t stamp_ns = 0;
 };
 
-/// How a job's text becomes actor instructions.
-struct Conditioning {
-  /// false: the brain decomposes the text into behaviors, one step each (the default).
-  /// true ("command" conditioning): the brain is bypassed and `steps` steps each predict
-  /// with the text itself as the instruction (the PerAct-style and C2FARM-style baselines).
-  bool command = false;
-  /// Steps of a command-conditioned job, 1..kMaxCommandSteps.
-  int steps = 0;
-};
+/// Most steps a command-conditioned job may ask for.
 inline constexpr int kMaxCommandSteps = 32;
 
-struct Clients;  // gRPC stubs, kept out of this header.
+struct Clients;  // the gRPC stubs (gateway/clients.h), kept out of this header
 
 class Orchestrator {
  public:
@@ -101,13 +95,14 @@ class Orchestrator {
   /// and every queued job ("gateway shutting down"), and joins the worker.
   void Stop(std::chrono::milliseconds drain = std::chrono::milliseconds(10000));
 
-  /// Queues a job. `source` overrides the configured action source for this job.
+  /// Queues a job. `source` overrides the configured action source for this job;
+  /// `command_steps` is the number of steps of a Conditioning::kCommand job.
   /// INVALID_ARGUMENT for empty text (or the expert without a sim, or command conditioning
   /// with steps outside [1, kMaxCommandSteps] or with the expert, which acts per behavior);
   /// RESOURCE_EXHAUSTED when the queue is full; UNAVAILABLE while stopping. Returns the job id.
   StatusOr<std::string> Submit(const std::string& text, bool dry_run,
                                std::optional<ActionSource> source = std::nullopt,
-                               Conditioning conditioning = {});
+                               Conditioning conditioning = Conditioning::kBehavior, int command_steps = 0);
   /// NOT_FOUND for an unknown id.
   StatusOr<JobRecord> Get(const std::string& id);
   StatusOr<std::vector<JobRecord>> List(int limit);
@@ -118,8 +113,8 @@ class Orchestrator {
   /// orchestrator stops, or `timeout` passes; returns the current snapshot.
   StatusOr<JobRecord> WaitForUpdate(const std::string& id, int64_t after_version, std::chrono::milliseconds timeout);
 
-  /// Plans without executing. FAILED_PRECONDITION "infeasible: ..." when the library
-  /// cannot express the command; the brain's other errors name it.
+  /// Plans without executing. A result with `feasible` false when the library cannot
+  /// express the command; INVALID_ARGUMENT for bad text; the brain's other errors name it.
   StatusOr<PlanResult> Plan(const std::string& text);
   /// The brain's behavior library as [{name, effect, restrictions}].
   StatusOr<nlohmann::json> ListBehaviors();
@@ -140,12 +135,17 @@ class Orchestrator {
     JobRecord job;
     bool cancel_requested = false;
   };
+  class JobRun;  // one job's named steps (job_run.cc)
+
   void WorkerLoop();
+  /// Runs a queued job to its end: reset, plan, each step (observe, act, execute), finish.
   void RunJob(const std::string& id);
   /// Applies `fn` to the live job, bumps its version, persists it and notifies waiters.
   void Update(const std::string& id, const std::function<void(JobRecord&)>& fn);
   bool CancelRequested(const std::string& id);
   void FinishCancelled(const std::string& id, const std::string& message);
+  /// Ends the job failed with `error`, also on step `step_index` when it is one.
+  void Fail(const std::string& id, const ErrorInfo& error, int step_index);
   void Fail(const std::string& id, const Status& status, int step_index);
   void EvictOldLocked();
   Status ProbeSim();

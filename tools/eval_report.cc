@@ -222,7 +222,7 @@ std::string FailureCategory(const nlohmann::json& job, const SceneChange& change
   const std::string code = err.is_object() ? err.value("code", "") : "";
   const std::string message = err.is_object() ? err.value("message", "") : "";
   if (status != "succeeded") {
-    if (code == "infeasible" || message.rfind("infeasible", 0) == 0) return "planner refusal";
+    if (code == "infeasible") return "planner refusal";
     if (message.rfind("actor: Predict failed (invalid_argument", 0) == 0) return "instruction rejected";
     if (message.rfind("bridge: Execute failed (failed_precondition", 0) == 0) return "unreachable pose";
     return "service error";

@@ -59,6 +59,9 @@ TEST(EvalReport, JudgesJobsAndCategorisesFailures) {
   EXPECT_FALSE(JobSuccess(refused, &reason));
   EXPECT_EQ(reason, "infeasible: no 'above poker'");
   EXPECT_EQ(FailureCategory(refused, {}, all[3], all), "planner refusal");
+  // The category comes from the error's code, not from its text.
+  json worded = {{"status", "failed"}, {"error", {{"code", "unavailable"}, {"message", "infeasible: brain down"}}}};
+  EXPECT_EQ(FailureCategory(worded, {}, all[3], all), "service error");
   json vocab = {{"status", "failed"},
                 {"error", {{"code", "internal"}, {"message", "actor: Predict failed (invalid_argument): unknown word 'put'"}}}};
   EXPECT_EQ(FailureCategory(vocab, {}, put, all), "instruction rejected");

@@ -1,4 +1,4 @@
-# The brain service (issue 5): knowledge base, retrieval, planners, gRPC service, CLI.
+# The brain service: knowledge base, retrieval, planners, gRPC service, CLI.
 add_library(behact_brain
   text.cc
   knowledge_base.cc

@@ -162,17 +162,21 @@ StatusOr<PlanResult> Brain::Plan(const PlanRequestIn& request) const {
   const Planner* planner = which == "llm" ? static_cast<const Planner*>(s->llm.get()) : s->embedded.get();
   StatusOr<PlanOutput> out = planner->Plan(input);
   result.planner = planner->name();
-  if (!out.ok() && which == "llm" && config_.fallback_to_embedded &&
-      out.status().code() != StatusCode::kFailedPrecondition) {
+  if (!out.ok() && which == "llm" && config_.fallback_to_embedded) {
     log::Warn("brain.llm_failed", {{"error", out.status().ToString()}});
     result.fallback_reason = out.status().ToString();
     out = s->embedded->Plan(input);
     result.planner = s->embedded->name();
   }
   if (!out.ok()) return out.status();
-  // Whatever planner answered, nothing outside the library leaves the brain.
-  BEHACT_RETURN_IF_ERROR(ValidatePlan(s->kb, out->behaviors).WithContext("planner " + result.planner));
-  result.behaviors = std::move(out->behaviors);
+  result.outcome = out->outcome;
+  if (out->outcome == PlanOutcome::kInfeasible) {
+    result.infeasible_reason = std::move(out->infeasible_reason);
+  } else {
+    // Whatever planner answered, nothing outside the library leaves the brain.
+    BEHACT_RETURN_IF_ERROR(ValidatePlan(s->kb, out->behaviors).WithContext("planner " + result.planner));
+    result.behaviors = std::move(out->behaviors);
+  }
   result.rationale = std::move(out->rationale);
   result.context = std::move(input.context);
   result.latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();

@@ -61,6 +61,10 @@ struct PlanRequestIn {
 };
 
 struct PlanResult {
+  /// kInfeasible: the library cannot express the command; `infeasible_reason` says why and
+  /// `behaviors` is empty.
+  PlanOutcome outcome = PlanOutcome::kPlanned;
+  std::string infeasible_reason;
   std::vector<std::string> behaviors;
   std::string planner;     // "embedded" or "llm:<model>"
   std::vector<ContextItem> context;
@@ -75,9 +79,9 @@ class Brain {
   static StatusOr<std::unique_ptr<Brain>> Create(const BrainOptions& options);
   ~Brain();
 
+  /// A result with outcome kInfeasible when the library cannot express the command.
   /// INVALID_ARGUMENT for bad input (empty, > 4 KB, not UTF-8, control characters, bad
-  /// top_k or planner); FAILED_PRECONDITION "infeasible: ..." when the library cannot express
-  /// the command; other codes when the chosen planner failed and no fallback answered.
+  /// top_k or planner); other codes when the chosen planner failed and no fallback answered.
   StatusOr<PlanResult> Plan(const PlanRequestIn& request) const;
 
   /// The library in order (40 entries for the paper's cell).

@@ -76,6 +76,9 @@ grpc::Status BrainService::Plan(grpc::ServerContext* ctx, const v1::PlanRequest*
                                      {"message", r.status().message()}});
     return wire::ToGrpc(r.status());
   }
+  const bool infeasible = r->outcome == PlanOutcome::kInfeasible;
+  resp->set_outcome(infeasible ? v1::PLAN_OUTCOME_INFEASIBLE : v1::PLAN_OUTCOME_PLANNED);
+  resp->set_infeasible_reason(r->infeasible_reason);
   for (const std::string& b : r->behaviors) resp->add_behaviors(b);
   resp->set_planner(r->planner);
   for (const ContextItem& c : r->context) {
@@ -87,8 +90,12 @@ grpc::Status BrainService::Plan(grpc::ServerContext* ctx, const v1::PlanRequest*
   }
   resp->set_latency_ms(r->latency_ms);
   resp->set_fallback_reason(r->fallback_reason);
-  log::Info("brain.plan", {{"planner", r->planner}, {"behaviors", static_cast<int>(r->behaviors.size())},
-                           {"latency_ms", r->latency_ms}});
+  if (infeasible) {
+    log::Info("brain.plan_infeasible", {{"planner", r->planner}, {"reason", r->infeasible_reason}});
+  } else {
+    log::Info("brain.plan", {{"planner", r->planner}, {"behaviors", static_cast<int>(r->behaviors.size())},
+                             {"latency_ms", r->latency_ms}});
+  }
   return grpc::Status::OK;
 }
 

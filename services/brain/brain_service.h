@@ -1,8 +1,9 @@
 #pragma once
 /// The gRPC Brain service (proto/behact/v1/brain.proto) over a Brain.
 /// Deadlines: a call's deadline bounds planning (the LLM planner's HTTP calls included).
-/// Errors: INVALID_ARGUMENT for bad input, FAILED_PRECONDITION "infeasible: ..." when the
-/// library cannot express a command. Thread-safe (the Brain is).
+/// A command the library cannot express is an OK Plan answer with outcome
+/// PLAN_OUTCOME_INFEASIBLE and its reason. Errors: INVALID_ARGUMENT for bad input.
+/// Thread-safe (the Brain is).
 
 #include <memory>
 #include <string>

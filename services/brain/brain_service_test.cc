@@ -49,6 +49,8 @@ TEST_F(BrainServiceTest, PlanAnswersWithBehaviorsContextAndPlanner) {
   auto ctx = Ctx();
   grpc::Status s = stub_->Plan(ctx.get(), req, &resp);
   ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(resp.outcome(), v1::PLAN_OUTCOME_PLANNED);
+  EXPECT_TRUE(resp.infeasible_reason().empty());
   ASSERT_EQ(resp.behaviors_size(), 3);
   EXPECT_EQ(resp.behaviors(0), "get poker");
   EXPECT_EQ(resp.behaviors(2), "drop box");
@@ -58,14 +60,16 @@ TEST_F(BrainServiceTest, PlanAnswersWithBehaviorsContextAndPlanner) {
   EXPECT_GT(resp.latency_ms(), 0.0);
 }
 
-TEST_F(BrainServiceTest, InfeasibleIsFailedPrecondition) {
+TEST_F(BrainServiceTest, InfeasibleIsAnOutcomeWithItsReason) {
   v1::PlanRequest req;
   req.set_command("cover the poker");
   v1::PlanResponse resp;
   auto ctx = Ctx();
   grpc::Status s = stub_->Plan(ctx.get(), req, &resp);
-  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
-  EXPECT_EQ(s.error_message().rfind("infeasible: ", 0), 0u) << s.error_message();
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(resp.outcome(), v1::PLAN_OUTCOME_INFEASIBLE);
+  EXPECT_NE(resp.infeasible_reason().find("'above poker'"), std::string::npos) << resp.infeasible_reason();
+  EXPECT_EQ(resp.behaviors_size(), 0);
 }
 
 TEST_F(BrainServiceTest, BadInputIsInvalidArgument) {

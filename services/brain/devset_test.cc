@@ -1,5 +1,5 @@
-// Exact-sequence accuracy of the embedded planner on the dev set, per category, with the
-// issue's bars. Prints every miss so that a regression is easy to read.
+// Exact-sequence accuracy of the embedded planner on the dev set, per category, against the
+// dev set's bars. Prints every miss so that a regression is easy to read.
 #include <cstdio>
 #include <map>
 
@@ -29,17 +29,15 @@ TEST(DevsetTest, EmbeddedPlannerMeetsTheBars) {
     auto out = planner.Plan(in);
     bool correct;
     std::string got;
-    if (out.ok()) {
-      for (const auto& b : out->behaviors) got += (got.empty() ? "" : ", ") + b;
-      if (category == "infeasible") {
-        correct = false;
-      } else {
-        correct = out->behaviors == item["behaviors"].get<std::vector<std::string>>();
-      }
-    } else {
+    if (!out.ok()) {
       got = out.status().ToString();
-      correct = category == "infeasible" && out.status().code() == StatusCode::kFailedPrecondition &&
-                out.status().message().rfind("infeasible: ", 0) == 0;
+      correct = false;
+    } else if (out->outcome == PlanOutcome::kInfeasible) {
+      got = "infeasible: " + out->infeasible_reason;
+      correct = category == "infeasible";
+    } else {
+      for (const auto& b : out->behaviors) got += (got.empty() ? "" : ", ") + b;
+      correct = category != "infeasible" && out->behaviors == item["behaviors"].get<std::vector<std::string>>();
     }
     auto& t = tally[category];
     t.second++;
@@ -49,7 +47,7 @@ TEST(DevsetTest, EmbeddedPlannerMeetsTheBars) {
       std::printf("MISS [%s] \"%s\" -> %s\n", category.c_str(), command.c_str(), got.c_str());
     }
     // Whatever the category, a plan never leaves the library.
-    if (out.ok()) {
+    if (out.ok() && out->outcome == PlanOutcome::kPlanned) {
       EXPECT_TRUE(ValidatePlan(*kb, out->behaviors).ok()) << command;
     }
   }

@@ -129,20 +129,22 @@ StatusOr<PlanOutput> EmbeddedPlanner::PlanText(const std::string& command, int d
   const Analysis a = analyzer_.Analyze(command, /*correct_typos=*/true);
   std::string notes;
   if (!a.corrections.empty()) notes = "; corrected " + Join(a.corrections, ", ");
-  if (a.negated) return InfeasibleError("the command is negated; there is nothing to do");
+  if (a.negated) return Infeasible("the command is negated; there is nothing to do");
   if (!a.goal_commands.empty() && depth == 0) {
     auto out = PlanText(a.goal_commands.front(), depth + 1);
-    if (out.ok()) out->rationale = "goal of an object: '" + a.goal_commands.front() + "'; " + out->rationale;
+    if (out.ok() && out->outcome == PlanOutcome::kPlanned) {
+      out->rationale = "goal of an object: '" + a.goal_commands.front() + "'; " + out->rationale;
+    }
     return out;
   }
   if (a.actions.empty()) {
     if (!a.unknown.empty()) {
-      return InfeasibleError("no behavior of the library does what '" + a.unknown.front() + "' asks");
+      return Infeasible("no behavior of the library does what '" + a.unknown.front() + "' asks");
     }
-    return InfeasibleError("the command asks for no action the library knows");
+    return Infeasible("the command asks for no action the library knows");
   }
   if (a.first_content_unknown) {
-    return InfeasibleError("unknown action '" + a.first_content_word + "'; the library cannot express it");
+    return Infeasible("unknown action '" + a.first_content_word + "'; the library cannot express it");
   }
 
   // Weighted command vector.
@@ -175,7 +177,7 @@ StatusOr<PlanOutput> EmbeddedPlanner::PlanText(const std::string& command, int d
     if (shares_action) ranked.push_back({dot / norm, i});
   }
   std::stable_sort(ranked.begin(), ranked.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
-  if (ranked.empty()) return InfeasibleError("no example of the knowledge base matches the command");
+  if (ranked.empty()) return Infeasible("no example of the knowledge base matches the command");
 
   const std::vector<Mention> ordered = RoleOrdered(a.mentions);
   double first_score = -1;
@@ -239,13 +241,13 @@ StatusOr<PlanOutput> EmbeddedPlanner::PlanText(const std::string& command, int d
                        t.command + "')";
     }
   }
-  if (!missing_reason.empty()) return InfeasibleError(missing_reason);
+  if (!missing_reason.empty()) return Infeasible(missing_reason);
   if (!a.unknown.empty()) {
     std::string words;
     for (const std::string& u : a.unknown) words += (words.empty() ? "" : ", ") + Quote(u);
-    return InfeasibleError("unknown word(s) " + words + ": not an object of this cell, and " + shape_reason);
+    return Infeasible("unknown word(s) " + words + ": not an object of this cell, and " + shape_reason);
   }
-  return InfeasibleError(shape_reason.empty() ? "no example of the knowledge base matches the command" : shape_reason);
+  return Infeasible(shape_reason.empty() ? "no example of the knowledge base matches the command" : shape_reason);
 }
 
 }  // namespace behact::brain

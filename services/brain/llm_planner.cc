@@ -88,7 +88,7 @@ StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
     std::vector<std::string> behaviors;
     std::string error;
     if (ParseAnswer(content, &behaviors, &error)) {
-      if (behaviors.empty()) return InfeasibleError("the model found no plan within the library");
+      if (behaviors.empty()) return Infeasible("the model found no plan within the library");
       const Status valid = ValidatePlan(kb_, behaviors);
       if (valid.ok()) {
         PlanOutput out;

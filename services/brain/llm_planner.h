@@ -28,7 +28,7 @@ class LlmPlanner : public Planner {
   /// Keeps a reference to `kb`, which must outlive the planner.
   LlmPlanner(const KnowledgeBase& kb, LlmPlannerOptions options);
   std::string name() const override { return "llm:" + options_.endpoint.model; }
-  /// Errors: infeasible (the model answered an empty list), INTERNAL (answers stayed invalid
+  /// Infeasible when the model answers an empty list. Errors: INTERNAL (answers stayed invalid
   /// after the repairs), and the HTTP client's errors (DEADLINE_EXCEEDED, UNAVAILABLE, ...).
   StatusOr<PlanOutput> Plan(const PlanInput& input) const override;
 

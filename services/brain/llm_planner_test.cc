@@ -212,9 +212,10 @@ TEST_F(LlmPlannerTest, EmptyListIsInfeasible) {
   server_.Push({200, R"({"behaviors": []})"});
   LlmPlanner planner(*kb_, Options());
   auto out = planner.Plan(Input("cover the poker"));
-  ASSERT_FALSE(out.ok());
-  EXPECT_EQ(out.status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(out.status().message().rfind("infeasible: ", 0), 0u);
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  EXPECT_EQ(out->outcome, PlanOutcome::kInfeasible);
+  EXPECT_TRUE(out->behaviors.empty());
+  EXPECT_FALSE(out->infeasible_reason.empty());
 }
 
 TEST_F(LlmPlannerTest, BrainFallsBackToEmbeddedWhenTheModelTimesOut) {

@@ -1,13 +1,14 @@
 #pragma once
 /// The planner interface: a command plus retrieved context in, 1..10 library behaviors out.
 ///
-/// Failure modes, as Status codes: FAILED_PRECONDITION with a message starting "infeasible: "
-/// when the library cannot express the command; INVALID_ARGUMENT for bad input;
-/// DEADLINE_EXCEEDED, UNAVAILABLE, RESOURCE_EXHAUSTED, INTERNAL for a planner that failed
-/// (the LLM planner's server); the Brain may then fall back to the embedded planner.
+/// A command the library cannot express is an answer, not a failure: an ok PlanOutput whose
+/// outcome is kInfeasible, with the reason. Failure modes, as Status codes: INVALID_ARGUMENT
+/// for bad input; DEADLINE_EXCEEDED, UNAVAILABLE, RESOURCE_EXHAUSTED, INTERNAL for a planner
+/// that failed (the LLM planner's server); the Brain may then fall back to the embedded planner.
 
 #include <chrono>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "services/brain/knowledge_base.h"
@@ -30,10 +31,17 @@ struct PlanInput {
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
 };
 
+/// Whether the library can express a command.
+enum class PlanOutcome { kPlanned, kInfeasible };
+
 struct PlanOutput {
+  PlanOutcome outcome = PlanOutcome::kPlanned;
+  /// 1..10 library behaviors when planned; empty when infeasible.
   std::vector<std::string> behaviors;
   /// Free-form explanation (which example was aligned, which words were corrected).
   std::string rationale;
+  /// Why the library cannot express the command; set when infeasible.
+  std::string infeasible_reason;
 };
 
 class Planner {
@@ -45,8 +53,13 @@ class Planner {
   virtual StatusOr<PlanOutput> Plan(const PlanInput& input) const = 0;
 };
 
-/// "infeasible: <reason>" as FAILED_PRECONDITION.
-inline Status InfeasibleError(const std::string& reason) { return FailedPreconditionError("infeasible: " + reason); }
+/// The answer for a command the library cannot express.
+inline PlanOutput Infeasible(std::string reason) {
+  PlanOutput out;
+  out.outcome = PlanOutcome::kInfeasible;
+  out.infeasible_reason = std::move(reason);
+  return out;
+}
 
 /// Checks a plan against the library: 1..10 items, every one a library name. INVALID_ARGUMENT
 /// with a message that can be fed back to a model.

@@ -42,7 +42,7 @@ TEST(WireTest, WrongSizesAndMissingIntrinsicsAreInvalid) {
 }
 
 TEST(WireTest, StatusMapsToGrpcCodes) {
-  const grpc::Status g = ToGrpc(FailedPreconditionError("infeasible: no behavior"));
+  const grpc::Status g = ToGrpc(FailedPreconditionError("the arm is not homed"));
   EXPECT_EQ(g.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_EQ(FromGrpc(g).code(), StatusCode::kFailedPrecondition);
   EXPECT_EQ(ToProtoError(InvalidArgumentError("x")).code(), "invalid_argument");

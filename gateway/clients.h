@@ -1,0 +1,63 @@
+#pragma once
+/// The orchestrator's side of its four gRPC services: one channel and stub per service, and
+/// the helpers every call uses (deadlines, errors that name the service, proto -> JSON).
+/// Internal to the gateway library. Stubs and channels are thread-safe; a ClientContext is not.
+
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include <grpcpp/grpcpp.h>
+#include <nlohmann/json.hpp>
+
+#include "behact/v1/actor.grpc.pb.h"
+#include "behact/v1/brain.grpc.pb.h"
+#include "behact/v1/robot_bridge.grpc.pb.h"
+#include "behact/v1/sim.grpc.pb.h"
+#include "gateway/orchestrator.h"
+#include "services/common/status.h"
+
+namespace behact::gateway {
+
+struct Clients {
+  /// One channel per service, so that one service's failure never touches another; no sim
+  /// channel or stub when its address is empty.
+  explicit Clients(const Endpoints& endpoints);
+
+  std::shared_ptr<grpc::Channel> brain_ch, actor_ch, bridge_ch, sim_ch;
+  std::unique_ptr<v1::Brain::Stub> brain;
+  std::unique_ptr<v1::Actor::Stub> actor;
+  std::unique_ptr<v1::RobotBridge::Stub> bridge;
+  std::unique_ptr<v1::SimControl::Stub> sim;
+};
+
+/// Milliseconds from `t0` to now.
+double MsSince(std::chrono::steady_clock::time_point t0);
+
+/// Sets the call's deadline `ms` milliseconds from now.
+void SetDeadline(grpc::ClientContext* ctx, int ms);
+
+/// A failed call as a Status with the call's code, whose message names the service and the
+/// call: "actor: Predict failed (internal): ...", "bridge: Execute timed out after 60000 ms".
+Status ServiceError(const std::string& service, const char* rpc, const grpc::Status& s, int deadline_ms);
+
+/// grpc.health.v1 Check of the channel's server; false with `*why` (when given) otherwise.
+bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std::string* why);
+
+/// Execute on the bridge while watching `peer` (the actor, when later steps need it; null for
+/// none): a peer that stops answering health checks during the motion cancels the call (the
+/// bridge stops the motion) and is reported in `*peer_lost`. Returns the call's status.
+grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx,
+                                 const v1::ExecuteRequest& req, v1::ExecuteResponse* resp,
+                                 const std::shared_ptr<grpc::Channel>& peer, std::string* peer_lost);
+
+/// {"voxel": [x, y, z], "rotation": [roll, pitch, yaw], "suction_on": b}.
+nlohmann::json ActionToJson(const v1::Action& a);
+/// {"position_m": [x, y, z], "orientation": [x, y, z, w]}.
+nlohmann::json PoseToJson(const v1::Pose& p);
+
+/// The brain's answer. INTERNAL ("brain: ...") when it has no outcome, or is planned with no
+/// behaviors.
+StatusOr<PlanResult> PlanFromProto(const v1::PlanResponse& resp);
+
+}  // namespace behact::gateway

@@ -1,0 +1,389 @@
+// One job from the queue to its end, as named steps: reset the scene, plan, then for each
+// step observe, act (the actor's Predict or the sim's expert) and execute; finish with the
+// sim's success check. Every step that fails ends the job itself and says whether to go on.
+#include <functional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "gateway/clients.h"
+#include "services/common/log.h"
+#include "services/demos/demo_format.h"
+#include "services/wire/wire.h"
+
+namespace behact::gateway {
+namespace {
+using Clock = std::chrono::steady_clock;
+}  // namespace
+
+class Orchestrator::JobRun {
+ public:
+  JobRun(Orchestrator* orch, const JobRecord& job);
+  void Run();
+
+ private:
+  /// What one step of the plan has produced so far.
+  struct Step {
+    int index = 0;
+    std::string behavior;  // the actor's instruction, or the expert's behavior
+    nlohmann::json timings = nlohmann::json::object();
+    v1::ObserveResponse observed;
+    v1::Action action;
+    nlohmann::json action_json;
+    v1::Pose expert_pose;
+    bool has_expert_pose = false;
+    nlohmann::json result;  // the bridge's outcome of Execute
+  };
+
+  bool Reset();
+  bool Plan();
+  bool RunStep(int index);
+  Status Observe(Step& step);
+  Status Act(Step& step);
+  Status ExpertAction(Step& step);
+  Status Predict(Step& step);
+  Status Execute(Step& step);
+  void FailStep(const Step& step, Status st);
+  void Finish();
+
+  /// One call of the job, registered so that Cancel can abort it.
+  Status Call(const std::string& service, const char* rpc, int deadline_ms,
+              const std::function<grpc::Status(grpc::ClientContext*)>& fn);
+  /// Ends the job cancelled when a cancel was requested.
+  bool StopIfCancelled();
+  void FailUnlessCancelled(const ErrorInfo& error);
+  void AddCorrection(const Step& step);
+  /// Writes the steps executed so far (also when a later step fails).
+  void WriteCorrections(bool success);
+
+  Orchestrator& orch_;
+  const OrchestratorOptions& options_;
+  Clients& clients_;
+  const std::string id_;
+  const std::string text_;
+  const bool dry_run_;
+  const bool expert_;
+  const int command_steps_;  // > 0: command conditioning, no brain
+  std::vector<std::string> behaviors_;  // one actor instruction (or expert behavior) per step
+  const bool record_;  // expert steps become a corrections episode
+  demos::Episode corrections_;
+};
+
+Orchestrator::JobRun::JobRun(Orchestrator* orch, const JobRecord& job)
+    : orch_(*orch),
+      options_(orch->options_),
+      clients_(*orch->clients_),
+      id_(job.id),
+      text_(job.text),
+      dry_run_(job.dry_run),
+      expert_(job.action_source == ActionSource::kExpert),
+      command_steps_(job.conditioning == Conditioning::kCommand ? job.requested_steps : 0),
+      record_(expert_ && !options_.corrections_dir.empty()) {
+  corrections_.name = "corr-" + id_;
+  corrections_.command = text_;
+  corrections_.variation = options_.reset_scene_variation;
+  corrections_.seed = static_cast<int64_t>(options_.seed);
+  corrections_.source = "gateway-corrections";
+}
+
+void Orchestrator::RunJob(const std::string& id) {
+  JobRecord job;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = live_.find(id);
+    if (it == live_.end()) return;
+    if (it->second.cancel_requested || IsTerminal(it->second.job.status)) return;
+    job = it->second.job;
+  }
+  JobRun(this, job).Run();
+}
+
+void Orchestrator::JobRun::Run() {
+  orch_.Update(id_, [](JobRecord& j) { j.status = JobStatus::kPlanning; });
+  if (!Reset() || !Plan() || dry_run_) return;
+  for (int i = 0; i < static_cast<int>(behaviors_.size()); ++i) {
+    if (!RunStep(i)) return;
+  }
+  Finish();
+}
+
+Status Orchestrator::JobRun::Call(const std::string& service, const char* rpc, int deadline_ms,
+                                  const std::function<grpc::Status(grpc::ClientContext*)>& fn) {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, deadline_ms);
+  {
+    std::lock_guard<std::mutex> lock(orch_.mu_);
+    orch_.current_call_ = &ctx;
+  }
+  grpc::Status s = fn(&ctx);
+  {
+    std::lock_guard<std::mutex> lock(orch_.mu_);
+    orch_.current_call_ = nullptr;
+  }
+  if (s.ok()) return Status::Ok();
+  // A cancelled call was cancelled here (by a user's cancel or a watch), not failed by the service.
+  if (s.error_code() != grpc::StatusCode::CANCELLED) orch_.metrics_->CountServiceFailure(service);
+  return ServiceError(service, rpc, s, deadline_ms);
+}
+
+bool Orchestrator::JobRun::StopIfCancelled() {
+  if (!orch_.CancelRequested(id_)) return false;
+  orch_.FinishCancelled(id_, "cancelled by request");
+  return true;
+}
+
+void Orchestrator::JobRun::FailUnlessCancelled(const ErrorInfo& error) {
+  if (!StopIfCancelled()) orch_.Fail(id_, error, -1);
+}
+
+bool Orchestrator::JobRun::Reset() {
+  if (options_.reset_scene_variation.empty()) return true;
+  if (!clients_.sim) {
+    orch_.Fail(id_, FailedPreconditionError("sim: --reset-scene-per-job needs a sim address"), -1);
+    return false;
+  }
+  v1::ResetSceneRequest req;
+  req.set_variation_id(options_.reset_scene_variation);
+  req.set_seed(options_.seed);
+  v1::ResetSceneResponse resp;
+  const Status st = Call("sim", "ResetScene", options_.reset_deadline_ms,
+                         [&](grpc::ClientContext* c) { return clients_.sim->ResetScene(c, req, &resp); });
+  if (st.ok()) return true;
+  FailUnlessCancelled(ErrorInfo::FromStatus(st));
+  return false;
+}
+
+bool Orchestrator::JobRun::Plan() {
+  std::string planner;
+  if (command_steps_ > 0) {
+    // Command conditioning: the brain is bypassed; every step's instruction is the command.
+    behaviors_.assign(command_steps_, text_);
+    planner = "none";
+  } else {
+    v1::PlanRequest req;
+    req.set_command(text_);
+    v1::PlanResponse resp;
+    const auto t0 = Clock::now();
+    const Status st = Call("brain", "Plan", options_.plan_deadline_ms,
+                           [&](grpc::ClientContext* c) { return clients_.brain->Plan(c, req, &resp); });
+    orch_.metrics_->plan_seconds().Observe(MsSince(t0) / 1000.0);
+    if (!st.ok()) {
+      FailUnlessCancelled(ErrorInfo::FromStatus(st));
+      return false;
+    }
+    StatusOr<PlanResult> plan = PlanFromProto(resp);
+    if (!plan.ok()) {
+      orch_.Fail(id_, plan.status(), -1);
+      return false;
+    }
+    if (!plan->feasible) {
+      FailUnlessCancelled(ErrorInfo::Infeasible(plan->infeasible_reason));
+      return false;
+    }
+    behaviors_ = std::move(plan->behaviors);
+    planner = plan->planner;
+  }
+  orch_.Update(id_, [&](JobRecord& j) {
+    j.planner = planner;
+    j.behaviors = behaviors_;
+    j.steps.clear();
+    for (const std::string& b : j.behaviors) {
+      StepRecord s;
+      s.behavior = b;
+      if (dry_run_) s.status = StepStatus::kSkipped;
+      j.steps.push_back(std::move(s));
+    }
+    j.status = dry_run_ ? JobStatus::kSucceeded : JobStatus::kExecuting;
+  });
+  return true;
+}
+
+bool Orchestrator::JobRun::RunStep(int index) {
+  if (StopIfCancelled()) {
+    WriteCorrections(false);
+    return false;
+  }
+  Step step;
+  step.index = index;
+  step.behavior = behaviors_[index];
+  orch_.Update(id_, [&](JobRecord& j) { j.steps[index].status = StepStatus::kRunning; });
+  const auto t_step = Clock::now();
+  Status st = Observe(step);
+  if (st.ok()) st = Act(step);
+  if (st.ok()) st = Execute(step);
+  step.timings["total"] = MsSince(t_step);
+  if (!st.ok()) {
+    FailStep(step, std::move(st));
+    return false;
+  }
+  if (record_) AddCorrection(step);
+  orch_.metrics_->step_seconds().Observe(step.timings["total"].get<double>() / 1000.0);
+  orch_.Update(id_, [&](JobRecord& j) {
+    j.steps[index].status = StepStatus::kSucceeded;
+    j.steps[index].timings_ms = step.timings;
+    j.steps[index].result = step.result;
+  });
+  return true;
+}
+
+Status Orchestrator::JobRun::Observe(Step& step) {
+  v1::ObserveRequest req;
+  const auto t0 = Clock::now();
+  const Status st = Call("bridge", "Observe", options_.observe_deadline_ms,
+                         [&](grpc::ClientContext* c) { return clients_.bridge->Observe(c, req, &step.observed); });
+  step.timings["observe"] = MsSince(t0);
+  if (st.ok()) orch_.RememberFrame(&step.observed);
+  return st;
+}
+
+Status Orchestrator::JobRun::Act(Step& step) { return expert_ ? ExpertAction(step) : Predict(step); }
+
+Status Orchestrator::JobRun::ExpertAction(Step& step) {
+  v1::ExpertActionRequest req;
+  req.set_behavior(step.behavior);
+  v1::ExpertActionResponse resp;
+  const auto t0 = Clock::now();
+  Status st;
+  if (!clients_.sim) {
+    st = FailedPreconditionError("sim: the expert action source needs a sim address");
+  } else {
+    st = Call("sim", "ExpertAction", options_.expert_deadline_ms,
+              [&](grpc::ClientContext* c) { return clients_.sim->ExpertAction(c, req, &resp); });
+  }
+  step.timings["expert"] = MsSince(t0);
+  if (!st.ok()) return st;
+  step.action = resp.action();
+  step.action.set_suction_on(resp.suction_on());
+  step.action_json = ActionToJson(step.action);
+  step.action_json["source"] = ActionSourceName(ActionSource::kExpert);
+  step.action_json["tool_pose"] = PoseToJson(resp.tool_pose());
+  step.expert_pose = resp.tool_pose();
+  const auto& q = step.expert_pose.orientation();
+  step.has_expert_pose = q.x() * q.x() + q.y() * q.y() + q.z() * q.z() + q.w() * q.w() > 0.5;
+  return st;
+}
+
+Status Orchestrator::JobRun::Predict(Step& step) {
+  v1::PredictRequest req;
+  *req.mutable_observation() = step.observed.observation();
+  req.set_instruction(step.behavior);
+  v1::PredictResponse resp;
+  const auto t0 = Clock::now();
+  Status st = Call("actor", "Predict", options_.predict_deadline_ms,
+                   [&](grpc::ClientContext* c) { return clients_.actor->Predict(c, req, &resp); });
+  step.timings["predict"] = MsSince(t0);
+  if (st.ok() && resp.has_error() && !resp.error().code().empty()) {
+    st = Status(StatusCode::kInternal, "actor: Predict failed (" + resp.error().code() + "): " + resp.error().message());
+  }
+  if (!st.ok()) return st;
+  step.action = resp.action().action();
+  step.action_json = ActionToJson(step.action);
+  step.action_json["source"] = ActionSourceName(ActionSource::kActor);
+  step.action_json["confidence"] = {{"translation", resp.action().translation_confidence()},
+                                    {"rotation", resp.action().rotation_confidence()},
+                                    {"suction", resp.action().suction_confidence()}};
+  step.timings["actor_queue"] = resp.queue_ms();
+  step.timings["actor_compute"] = resp.compute_ms();
+  return st;
+}
+
+Status Orchestrator::JobRun::Execute(Step& step) {
+  orch_.Update(id_, [&](JobRecord& j) {
+    j.steps[step.index].action = step.action_json;
+    j.steps[step.index].timings_ms = step.timings;
+  });
+  v1::ExecuteRequest req;
+  // The expert's metric pose is its exact keyframe; the actor's is the discrete action.
+  if (step.has_expert_pose) {
+    *req.mutable_tool_pose() = step.expert_pose;
+  } else {
+    *req.mutable_action() = step.action;
+  }
+  req.set_suction_on(step.action.suction_on());
+  v1::ExecuteResponse resp;
+  // With actor steps still to come, a dead actor is noticed during this motion.
+  const bool watch_actor = !expert_ && step.index + 1 < static_cast<int>(behaviors_.size());
+  std::string actor_lost;
+  const auto t0 = Clock::now();
+  Status st = Call("bridge", "Execute", options_.execute_deadline_ms, [&](grpc::ClientContext* c) {
+    return ExecuteWatchingPeer(clients_.bridge.get(), c, req, &resp, watch_actor ? clients_.actor_ch : nullptr,
+                               &actor_lost);
+  });
+  step.timings["execute"] = MsSince(t0);
+  if (!actor_lost.empty()) {
+    orch_.metrics_->CountServiceFailure("actor");
+    st = UnavailableError("actor: went away while the bridge executed step " + std::to_string(step.index + 1) +
+                          " (health check: " + actor_lost + "); " +
+                          (st.ok() ? "the motion completed" : "the motion was stopped") + " and the job cannot go on");
+  }
+  if (!st.ok()) return st;
+  step.result = {{"position_error_m", resp.position_error_m()},
+                 {"orientation_error_rad", resp.orientation_error_rad()},
+                 {"suction_on", resp.suction_on()},
+                 {"holding", resp.holding()},
+                 {"waypoints", resp.waypoints()},
+                 {"reached_pose", PoseToJson(resp.reached_pose())},
+                 {"bridge_timings_ms",
+                  {{"ik", resp.timings().ik_ms()},
+                   {"planning", resp.timings().planning_ms()},
+                   {"motion", resp.timings().motion_ms()},
+                   {"total", resp.timings().total_ms()}}}};
+  return st;
+}
+
+void Orchestrator::JobRun::FailStep(const Step& step, Status st) {
+  if (StopIfCancelled()) return;
+  // The bridge reports a dead arm as its own failure; say when the sim behind it is gone.
+  if (st.message().rfind("bridge:", 0) == 0 &&
+      (st.code() == StatusCode::kUnavailable || st.code() == StatusCode::kDeadlineExceeded ||
+       st.code() == StatusCode::kAborted)) {
+    const Status sim = orch_.ProbeSim();
+    if (!sim.ok()) st = Status(StatusCode::kUnavailable, sim.message() + "; " + st.message());
+  }
+  orch_.Update(id_, [&](JobRecord& j) { j.steps[step.index].timings_ms = step.timings; });
+  orch_.Fail(id_, st, step.index);
+  WriteCorrections(false);
+}
+
+void Orchestrator::JobRun::AddCorrection(const Step& step) {
+  auto observation = wire::FromProto(step.observed.observation());
+  if (!observation.ok()) {
+    log::Warn("correction_step_dropped", {{"id", id_}, {"step", step.index}, {"error", observation.status().message()}});
+    return;
+  }
+  demos::Keyframe k;
+  k.index = static_cast<int>(corrections_.keyframes.size());
+  k.behavior = step.behavior;
+  k.observation = std::move(*observation);
+  k.action = wire::FromProto(step.action);
+  k.target.suction_on = k.action.suction_on;
+  if (auto pose = wire::FromProto(step.expert_pose); pose.ok()) k.target.T_base_tool = *pose;
+  corrections_.keyframes.push_back(std::move(k));
+}
+
+void Orchestrator::JobRun::WriteCorrections(bool success) {
+  if (!record_ || corrections_.keyframes.empty()) return;
+  corrections_.success = success;
+  Status w = demos::WriteEpisode(options_.corrections_dir, corrections_);
+  if (w.ok()) w = demos::AddToIndex(options_.corrections_dir, corrections_.name);
+  if (!w.ok()) log::Error("corrections_write_failed", {{"id", id_}, {"error", w.message()}});
+}
+
+void Orchestrator::JobRun::Finish() {
+  nlohmann::json check;
+  if (clients_.sim) {
+    v1::CheckSuccessRequest req;
+    v1::CheckSuccessResponse resp;
+    const Status cs = Call("sim", "CheckSuccess", options_.expert_deadline_ms,
+                           [&](grpc::ClientContext* c) { return clients_.sim->CheckSuccess(c, req, &resp); });
+    check = cs.ok() ? nlohmann::json{{"success", resp.success()}, {"reason", resp.reason()}}
+                    : nlohmann::json{{"error", cs.message()}};
+  }
+  WriteCorrections(check.is_object() && check.value("success", false));
+  orch_.Update(id_, [&](JobRecord& j) {
+    j.status = JobStatus::kSucceeded;
+    j.check = check;
+  });
+}
+
+}  // namespace behact::gateway
