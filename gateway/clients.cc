@@ -84,17 +84,20 @@ bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std:
 // looked at, and when it has left READY a health probe decides.
 grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx,
                                  const v1::ExecuteRequest& req, v1::ExecuteResponse* resp,
-                                 const std::shared_ptr<grpc::Channel>& peer, std::string* peer_lost) {
+                                 const std::shared_ptr<grpc::Channel>& peer, std::string* peer_lost,
+                                 const std::shared_ptr<grpc::Channel>& arm, bool* arm_dropped) {
   constexpr int kWatchTickMs = 50, kProbeMs = 300;
   grpc::CompletionQueue cq;
   grpc::Status status;
   auto rpc = bridge->AsyncExecute(ctx, req, &cq);
   rpc->Finish(resp, &status, reinterpret_cast<void*>(1));
   bool watching = peer != nullptr && peer->GetState(false) == GRPC_CHANNEL_READY;
+  const bool watching_arm = arm != nullptr && arm_dropped != nullptr && arm->GetState(false) == GRPC_CHANNEL_READY;
   for (;;) {
     void* tag = nullptr;
     bool ok = false;
     const auto next = cq.AsyncNext(&tag, &ok, std::chrono::system_clock::now() + std::chrono::milliseconds(kWatchTickMs));
+    if (watching_arm && arm->GetState(false) != GRPC_CHANNEL_READY) *arm_dropped = true;
     if (next != grpc::CompletionQueue::TIMEOUT) break;  // the call finished (or the queue is gone)
     if (!watching || peer->GetState(false) == GRPC_CHANNEL_READY) continue;
     std::string why;

@@ -32,7 +32,8 @@ class Orchestrator::JobRun {
     nlohmann::json action_json;
     v1::Pose expert_pose;
     bool has_expert_pose = false;
-    nlohmann::json result;  // the bridge's outcome of Execute
+    nlohmann::json result;     // the bridge's outcome of Execute
+    bool sim_dropped = false;  // the sim's connection broke during Execute
   };
 
   bool Reset();
@@ -307,7 +308,7 @@ Status Orchestrator::JobRun::Execute(Step& step) {
   const auto t0 = Clock::now();
   Status st = Call("bridge", "Execute", options_.execute_deadline_ms, [&](grpc::ClientContext* c) {
     return ExecuteWatchingPeer(clients_.bridge.get(), c, req, &resp, watch_actor ? clients_.actor_ch : nullptr,
-                               &actor_lost);
+                               &actor_lost, clients_.sim_ch, &step.sim_dropped);
   });
   step.timings["execute"] = MsSince(t0);
   if (!actor_lost.empty()) {
@@ -338,7 +339,12 @@ void Orchestrator::JobRun::FailStep(const Step& step, Status st) {
       (st.code() == StatusCode::kUnavailable || st.code() == StatusCode::kDeadlineExceeded ||
        st.code() == StatusCode::kAborted)) {
     const Status sim = orch_.ProbeSim();
-    if (!sim.ok()) st = Status(StatusCode::kUnavailable, sim.message() + "; " + st.message());
+    if (!sim.ok()) {
+      st = Status(StatusCode::kUnavailable, sim.message() + "; " + st.message());
+    } else if (step.sim_dropped) {
+      st = Status(StatusCode::kUnavailable, "sim: its connection broke during the motion (restarted since); " +
+                                                st.message());
+    }
   }
   orch_.Update(id_, [&](JobRecord& j) { j.steps[step.index].timings_ms = step.timings; });
   orch_.Fail(id_, st, step.index);
