@@ -18,6 +18,7 @@
 #include "gateway/http_api.h"
 #include "gateway/job_store.h"
 #include "gateway/orchestrator.h"
+#include "services/common/cli.h"
 
 using namespace behact;
 using namespace behact::gateway;
@@ -36,12 +37,14 @@ double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(
 
 int main(int argc, char** argv) {
   int jobs = 300, plan_requests = 20000, threads = 8;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    std::string a = argv[i];
-    if (a == "--jobs") jobs = std::atoi(argv[i + 1]);
-    if (a == "--plan-requests") plan_requests = std::atoi(argv[i + 1]);
-    if (a == "--threads") threads = std::atoi(argv[i + 1]);
-  }
+  CLI::App app(
+      "The gateway's own cost against in-process fakes: per job step vs direct gRPC calls, and POST /v1/plan "
+      "throughput vs direct gRPC Plan calls.",
+      "bench_gateway");
+  cli::AddPositive(app, "--jobs", &jobs, "jobs of 3 behaviors through the orchestrator");
+  cli::AddPositive(app, "--plan-requests", &plan_requests, "POST /v1/plan requests, over all client threads");
+  cli::AddPositive(app, "--threads", &threads, "client threads (HTTP, then gRPC)");
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
   testing::FakeStack fakes;
   std::string dir = std::filesystem::temp_directory_path().string() + "/behact_bench_gateway_" + std::to_string(getpid());
   std::filesystem::create_directories(dir);

@@ -3,7 +3,7 @@
 //      answered by an echoing fake arm in another process) vs `ddsperf ping`/`pong`;
 //  (b) OMPL (RRTConnect) planning time for table-top motions between random reachable
 //      top-down tool poses in the workspace.
-// Usage: bench_bridge [--round-trips N] [--plans N] [--ddsperf-s S]; the last lines are the figures.
+// The last lines are the figures (`bench_bridge --help` lists the flags).
 // Also printed: context switches per round trip (bridge process, echo arm, ddsperf ping).
 #include <dirent.h>
 #include <signal.h>
@@ -15,7 +15,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
+#include <limits>
 #include <memory>
 #include <random>
 #include <string>
@@ -28,6 +28,7 @@
 #include "robot_bridge/testing/fake_arm.h"
 #include "services/common/cell_config.h"
 #include "services/common/child_process.h"
+#include "services/common/cli.h"
 #include "services/dds/participant.h"
 #include "services/kinematics/ik_solver.h"
 
@@ -329,17 +330,26 @@ StatusOr<PlanningFigures> PlanningBench(int pairs) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc == 3 && !std::strcmp(argv[1], "--echo-arm")) return EchoArmMain(static_cast<uint32_t>(std::atoi(argv[2])));
-  int round_trips = 6000, plans = 200, ddsperf_s = 3;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--round-trips")) round_trips = std::max(10, std::atoi(argv[i + 1]));
-    else if (!std::strcmp(argv[i], "--plans")) plans = std::max(1, std::atoi(argv[i + 1]));
-    else if (!std::strcmp(argv[i], "--ddsperf-s")) ddsperf_s = std::max(2, std::atoi(argv[i + 1]));
-    else {
-      std::fprintf(stderr, "usage: bench_bridge [--round-trips N] [--plans N] [--ddsperf-s S]\n");
-      return 2;
-    }
-  }
+  int round_trips = 6000, plans = 200, ddsperf_s = 3, echo_arm_domain = -1;
+  CLI::App app(
+      "The bridge's two quality bars against their baselines: command -> state round trip over DDS vs "
+      "ddsperf ping/pong, and OMPL planning time for table-top motions; the last lines are the figures.",
+      "bench_bridge");
+  // Smaller values are raised to the least that gives a median.
+  const auto at_least = [](int lo) { return CLI::Bound(lo, std::numeric_limits<int>::max()).description(""); };
+  app.add_option("--round-trips", round_trips, "command -> state round trips over 3 interleaved rounds (at least 10)")
+      ->transform(at_least(10))
+      ->capture_default_str();
+  app.add_option("--plans", plans, "table-top motions to plan (at least 1)")
+      ->transform(at_least(1))
+      ->capture_default_str();
+  app.add_option("--ddsperf-s", ddsperf_s, "seconds of ddsperf per round (at least 2)")
+      ->transform(at_least(2))
+      ->capture_default_str();
+  // The echoing arm: this binary started as its own child process (not for users, so not in --help).
+  app.add_option("--echo-arm", echo_arm_domain)->check(CLI::Range(0, 232))->group("");
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
+  if (echo_arm_domain >= 0) return EchoArmMain(static_cast<uint32_t>(echo_arm_domain));
   const uint32_t domain = 200 + static_cast<uint32_t>(getpid() % 30);
   auto rt = RoundTrips(domain, round_trips, 3, ddsperf_s);
   if (!rt.ok()) {

@@ -6,113 +6,45 @@
 
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
-#include <cstring>
 #include <string>
 
 #include <grpcpp/grpcpp.h>
 
 #include "robot_bridge/bridge.h"
-#include "services/common/process.h"
+#include "services/common/cli.h"
 #include "services/common/log.h"
-
-namespace {
-
-constexpr char kUsage[] =
-    "usage: behact-bridge [options]\n"
-    "  --listen HOST:PORT       gRPC address (default 127.0.0.1:50054; port 0 = ephemeral)\n"
-    "  --dds-domain N           DDS domain of the arm (default 0)\n"
-    "  --cell PATH              cell file (default configs/cell.json)\n"
-    "  --planner NAME           default OMPL planner (default RRTConnect)\n"
-    "  --planning-time-s S      planning time limit, seconds (default 1.0)\n"
-    "  --speed-fraction F       fraction of the URDF joint velocity limits, (0, 1] (default 1.0)\n"
-    "  --max-accel-rad-s2 A     joint acceleration limit, rad/s^2 (default 4.0)\n"
-    "  --goal-tolerance-rad T   arrival tolerance per joint, rad (default 0.005)\n"
-    "  --always-plan            plan with OMPL even when the straight joint motion is free\n"
-    "  --log-level LEVEL        debug, info, warn or error (default info)\n"
-    "  --help                   this text\n";
-
-int BadFlag(const std::string& message) {
-  std::fprintf(stderr, "behact-bridge: %s (see --help)\n", message.c_str());
-  return 2;
-}
-
-bool ParseDouble(const std::string& s, double* out) {
-  char* end = nullptr;
-  *out = std::strtod(s.c_str(), &end);
-  return !s.empty() && end && *end == '\0' && std::isfinite(*out);
-}
-
-}  // namespace
+#include "services/common/process.h"
 
 int main(int argc, char** argv) {
   using namespace behact;
   std::string listen = "127.0.0.1:50054";
   std::string log_level = "info";
   bridge::BridgeOptions options;
-  for (int i = 1; i < argc; ++i) {
-    std::string flag = argv[i];
-    std::string value;
-    const size_t eq = flag.find('=');
-    bool has_value = false;
-    if (flag.rfind("--", 0) == 0 && eq != std::string::npos) {
-      value = flag.substr(eq + 1);
-      flag = flag.substr(0, eq);
-      has_value = true;
-    }
-    const auto need = [&](std::string* out) {
-      if (has_value) {
-        *out = value;
-        return true;
-      }
-      if (i + 1 >= argc) return false;
-      *out = argv[++i];
-      return true;
-    };
-    if (flag == "--help" || flag == "-h") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    } else if (flag == "--always-plan") {
-      options.executor.planner.direct_first = false;
-    } else if (flag == "--listen" || flag == "--cell" || flag == "--planner" || flag == "--log-level" ||
-               flag == "--dds-domain" || flag == "--planning-time-s" || flag == "--speed-fraction" ||
-               flag == "--max-accel-rad-s2" || flag == "--goal-tolerance-rad") {
-      std::string v;
-      if (!need(&v)) return BadFlag(flag + " needs a value");
-      if (flag == "--listen") {
-        if (v.find(':') == std::string::npos) return BadFlag("--listen expects HOST:PORT, got '" + v + "'");
-        listen = v;
-      } else if (flag == "--cell") {
-        options.cell_path = v;
-      } else if (flag == "--planner") {
-        if (!bridge::MotionPlanner::IsKnownPlanner(v)) return BadFlag("unknown planner '" + v + "'");
-        options.executor.planner.planner = v;
-      } else if (flag == "--log-level") {
-        log_level = v;
-      } else if (flag == "--dds-domain") {
-        char* end = nullptr;
-        const long d = std::strtol(v.c_str(), &end, 10);
-        if (v.empty() || *end != '\0' || d < 0 || d > 232) return BadFlag("--dds-domain expects 0..232, got '" + v + "'");
-        options.dds_domain = static_cast<uint32_t>(d);
-      } else {
-        double d;
-        if (!ParseDouble(v, &d) || d <= 0.0) return BadFlag(flag + " expects a positive number, got '" + v + "'");
-        if (flag == "--planning-time-s") {
-          options.executor.planner.planning_time_s = d;
-        } else if (flag == "--speed-fraction") {
-          if (d > 1.0) return BadFlag("--speed-fraction must be in (0, 1]");
-          options.executor.velocity_fraction = d;
-        } else if (flag == "--goal-tolerance-rad") {
-          options.executor.goal_tolerance_rad = d;
-        } else {
-          options.executor.max_acceleration_rad_s2 = d;
-        }
-      }
-    } else {
-      return BadFlag("unknown flag '" + flag + "'");
-    }
-  }
-  if (Status s = log::Init("behact-bridge", log_level); !s.ok()) return BadFlag(s.message());
+  int dds_domain = static_cast<int>(options.dds_domain);
+  bool always_plan = false;
+  bridge::ExecutorOptions& ex = options.executor;
+
+  CLI::App app(
+      "Serves behact.v1.RobotBridge over gRPC and drives an arm (a real cell's driver or behact-sim) "
+      "over Cyclone DDS.",
+      "behact-bridge");
+  cli::AddListen(app, &listen, "gRPC");
+  cli::AddDdsDomain(app, &dds_domain, "DDS domain of the arm");
+  cli::AddCell(app, &options.cell_path);
+  cli::OneOf(app.add_option("--planner", ex.planner.planner, "default OMPL planner"),
+             bridge::MotionPlanner::KnownPlanners())
+      ->capture_default_str();
+  cli::AddPositive(app, "--planning-time-s", &ex.planner.planning_time_s, "planning time limit, seconds");
+  cli::AddPositive(app, "--speed-fraction", &ex.velocity_fraction, "fraction of the URDF joint velocity limits, (0, 1]")
+      ->check(CLI::Range(0.0, 1.0));
+  cli::AddPositive(app, "--max-accel-rad-s2", &ex.max_acceleration_rad_s2, "joint acceleration limit, rad/s^2");
+  cli::AddPositive(app, "--goal-tolerance-rad", &ex.goal_tolerance_rad, "arrival tolerance per joint, rad");
+  app.add_flag("--always-plan", always_plan, "plan with OMPL even when the straight joint motion is free");
+  cli::AddLogLevel(app, &log_level);
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
+  options.dds_domain = static_cast<uint32_t>(dds_domain);
+  if (always_plan) ex.planner.direct_first = false;
+  if (Status s = log::Init("behact-bridge", log_level); !s.ok()) return cli::BadFlag("behact-bridge", s.message());
 
   // Signals are taken by sigwait below; block them before any thread starts.
   process::BlockShutdownSignals();

@@ -6,11 +6,17 @@
 #include <cstdio>
 
 #include "services/common/cell_config.h"
+#include "services/common/cli.h"
 #include "sim/sim_core.h"
 
-int main() {
+int main(int argc, char** argv) {
   using namespace behact;
   using Clock = std::chrono::steady_clock;
+  CLI::App app(
+      "The simulator's real-time factor and the render time of one camera frame, each against a baseline "
+      "measured in the same run; the last lines are the figures.",
+      "bench_sim");
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
   auto cell = LoadCellConfig(DefaultCellConfigPath());
   auto vars = sim::LoadTaskVariations(sim::DefaultTasksPath());
   if (!cell.ok() || !vars.ok()) {

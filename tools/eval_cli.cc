@@ -24,6 +24,7 @@
 
 #include "behact/v1/robot_bridge.grpc.pb.h"
 #include "behact/v1/sim.grpc.pb.h"
+#include "services/common/cli.h"
 #include "tools/eval_report.h"
 #include "tools/up_cli.h"
 
@@ -32,50 +33,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 using nlohmann::json;
-
-constexpr const char* kUsage = R"(usage: behact eval [options]
-
-Evaluates a policy through the whole stack (sim, bridge, actor, brain, gateway on loopback,
-started and stopped by this command) on the variations of configs/tasks.json, and prints a
-Table I-shaped table (task families x seen / unseen success), a failure summary and, last,
-`seen_success=<fraction> unseen_success=<fraction> episodes=<count>`. Progress goes to stderr.
-
-  --policy behact|peract|c2farm
-                        behact (default): the brain decomposes each command into behaviors;
-                        peract / c2farm: the baselines, the whole command is the actor's
-                        instruction at every step (no brain)
-  --model PATH          actor checkpoint (default models/behact_cpu.pt, models/peract_cpu.pt or
-                        models/c2farm_cpu.pt by policy, under the project root); PATH,PATH,...
-                        serves an ensemble of runs of the same network (behact-actor --model)
-  --episodes N          episodes per variation (default 10)
-  --variations SEL      seen | unseen | all (default) | ID1,ID2,...
-  --families LIST       only these task families, e.g. "Put in,Stack"
-  --seed-base N         episode seed = N + 1000 * variation index + episode (default 100000;
-                        demonstrations use seeds below 10000)
-  --out DIR             also write DIR/<policy>_episodes.csv, _table.md and _summary.json
-  --threads N           LibTorch threads of the actor (passed to behact-actor)
-  --translation-decode M
-                        local_mean (default) | argmax: how the actor turns its translation
-                        Q map into a position (passed to behact-actor)
-  --episode-timeout-s S bound on one episode (default 120)
-  --no-failures         leave out the failure summary (printed by default; --failures)
-  --expert-actions      plumbing check of the harness, never a result: the sim's scripted
-                        expert acts instead of the actor (BehAct's brain still plans);
-                        reported as policy "expert_check"
-  --tasks PATH          task variations (default configs/tasks.json)
-  --kb PATH             the brain's knowledge base (default: the brain's default)
-  --cell PATH           cell config passed to every service
-  --dds-domain N        DDS domain of sim and bridge (default 200 + pid % 30)
-  --log-level LEVEL     the services' log level (default warn)
-  --bin-dir DIR         where the service binaries are (default: next to behact)
-  --startup-timeout-s N per service (default 180)
-  --help                this text
-
-Unseen variations the behavior library cannot express are reported in a separate
-"Not expressible" row and left out of unseen_success (BehAct's brain refuses them; the
-baselines run them with as many steps as the longest breakdown of their family).
-Exit 0 when the evaluation ran, 1 when it could not, 2 for bad flags.
-)";
 
 struct Flags {
   std::string policy = "behact";
@@ -96,105 +53,60 @@ struct Flags {
   int startup_timeout_s = 180;
 };
 
-/// -1 to go on, else the exit code.
-int ParseFlags(int argc, char** argv, Flags* f) {
-  for (int i = 1; i < argc; ++i) {
-    std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    }
-    if (a == "--failures" || a == "--no-failures") {
-      f->failures = a == "--failures";
-      continue;
-    }
-    if (a == "--expert-actions") {
-      f->expert_actions = true;
-      continue;
-    }
-    static const char* const kValued[] = {"--policy", "--model", "--episodes", "--variations", "--families",
-                                          "--seed-base", "--out", "--threads", "--episode-timeout-s", "--tasks",
-                                          "--kb", "--cell", "--dds-domain", "--log-level", "--bin-dir",
-                                          "--startup-timeout-s", "--translation-decode"};
-    std::string v;
-    size_t eq = a.find('=');
-    if (a.rfind("--", 0) == 0 && eq != std::string::npos) {
-      v = a.substr(eq + 1);
-      a = a.substr(0, eq);
-    }
-    if (std::find(std::begin(kValued), std::end(kValued), a) == std::end(kValued)) {
-      std::fprintf(stderr, "eval: unknown %s %s (see --help)\n", a.rfind("--", 0) == 0 ? "option" : "argument",
-                   a.c_str());
-      return 2;
-    }
-    if (eq == std::string::npos) {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "eval: missing value for %s (see --help)\n", a.c_str());
-        return 2;
-      }
-      v = argv[++i];
-    }
-    auto to_int = [&](int* out, long lo, long hi) {
-      char* end = nullptr;
-      long x = std::strtol(v.c_str(), &end, 10);
-      if (v.empty() || *end || x < lo || x > hi) return false;
-      *out = static_cast<int>(x);
-      return true;
-    };
-    bool ok = true;
-    if (a == "--policy") {
-      ok = v == "behact" || v == "peract" || v == "c2farm";
-      f->policy = v;
-    } else if (a == "--model") {
-      ok = !v.empty();
-      f->model = v;
-    } else if (a == "--episodes") {
-      ok = to_int(&f->episodes, 1, 100000);
-    } else if (a == "--variations") {
-      ok = !v.empty();
-      f->variations = v;
-    } else if (a == "--families") {
-      f->families = v;
-    } else if (a == "--seed-base") {
-      char* end = nullptr;
-      unsigned long long x = std::strtoull(v.c_str(), &end, 10);
-      ok = !v.empty() && !*end && v[0] != '-';
-      f->seed_base = x;
-    } else if (a == "--out") {
-      ok = !v.empty();
-      f->out = v;
-    } else if (a == "--threads") {
-      ok = to_int(&f->threads, 1, 256);
-    } else if (a == "--translation-decode") {
-      ok = v == "local_mean" || v == "argmax";
-      f->translation_decode = v;
-    } else if (a == "--episode-timeout-s") {
-      ok = to_int(&f->episode_timeout_s, 1, 3600);
-    } else if (a == "--tasks") {
-      f->tasks = v;
-    } else if (a == "--kb") {
-      f->kb = v;
-    } else if (a == "--cell") {
-      f->cell = v;
-    } else if (a == "--dds-domain") {
-      ok = to_int(&f->dds_domain, 0, 232);
-    } else if (a == "--log-level") {
-      ok = v == "debug" || v == "info" || v == "warn" || v == "error";
-      f->log_level = v;
-    } else if (a == "--bin-dir") {
-      f->bin_dir = v;
-    } else if (a == "--startup-timeout-s") {
-      ok = to_int(&f->startup_timeout_s, 1, 3600);
-    } else {
-      std::fprintf(stderr, "eval: unknown option %s (see --help)\n", a.c_str());
-      return 2;
-    }
-    if (!ok) {
-      std::fprintf(stderr, "eval: bad value '%s' for %s (see --help)\n", v.c_str(), a.c_str());
-      return 2;
-    }
-  }
-  return -1;
+// Defines the flags of `behact eval` on `app`, bound to `f`.
+void AddFlags(CLI::App& app, Flags* f) {
+  cli::OneOf(app.add_option("--policy", f->policy,
+                            "behact: the brain decomposes each command into behaviors; peract / c2farm: the "
+                            "baselines, the whole command is the actor's instruction at every step (no brain)"),
+             {"behact", "peract", "c2farm"})
+      ->capture_default_str();
+  app.add_option("--model", f->model,
+                 "actor checkpoint (default models/behact_cpu.pt, models/peract_cpu.pt or models/c2farm_cpu.pt by "
+                 "policy, under the project root); PATH,PATH,... serves an ensemble of runs of the same network "
+                 "(behact-actor --model)")
+      ->type_name("PATH")
+      ->check(cli::NonEmpty());
+  app.add_option("--episodes", f->episodes, "episodes per variation")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  app.add_option("--variations", f->variations, "seen | unseen | all | ID1,ID2,...")
+      ->type_name("SEL")
+      ->check(cli::NonEmpty())
+      ->capture_default_str();
+  app.add_option("--families", f->families, "only these task families, e.g. \"Put in,Stack\"")->type_name("LIST");
+  app.add_option("--seed-base", f->seed_base,
+                 "episode seed = N + 1000 * variation index + episode (demonstrations use seeds below 10000)")
+      ->check(cli::NonNegative())
+      ->capture_default_str();
+  app.add_option("--out", f->out, "also write DIR/<policy>_episodes.csv, _table.md and _summary.json")
+      ->type_name("DIR")
+      ->check(cli::NonEmpty());
+  app.add_option("--threads", f->threads, "LibTorch threads of the actor (passed to behact-actor)")
+      ->check(CLI::Range(1, 256));
+  cli::OneOf(app.add_option("--translation-decode", f->translation_decode,
+                            "how the actor turns its translation Q map into a position (passed to behact-actor)"),
+             {"local_mean", "argmax"})
+      ->capture_default_str();
+  app.add_option("--episode-timeout-s", f->episode_timeout_s, "bound on one episode, seconds")
+      ->check(CLI::Range(1, 3600))
+      ->capture_default_str();
+  app.add_flag("--failures,!--no-failures", f->failures, "print the failure summary (the default)");
+  app.add_flag("--expert-actions", f->expert_actions,
+               "plumbing check of the harness, never a result: the sim's scripted expert acts instead of the actor "
+               "(BehAct's brain still plans); reported as policy \"expert_check\"");
+  app.add_option("--tasks", f->tasks, "task variations")->type_name("PATH")->capture_default_str();
+  app.add_option("--kb", f->kb, "the brain's knowledge base (default: the brain's default)")->type_name("PATH");
+  cli::AddCell(app, &f->cell, "cell config passed to every service");
+  cli::AddDdsDomain(app, &f->dds_domain, "DDS domain of sim and bridge (default 200 + pid % 30)");
+  cli::AddLogLevel(app, &f->log_level, "the services' log level");
+  app.add_option("--bin-dir", f->bin_dir, "where the service binaries are (default: next to behact)")->type_name("DIR");
+  app.add_option("--startup-timeout-s", f->startup_timeout_s, "per service")
+      ->check(CLI::Range(1, 3600))
+      ->capture_default_str();
+  app.footer(
+      "Unseen variations the behavior library cannot express are reported in a separate \"Not expressible\" row and "
+      "left out of unseen_success (BehAct's brain refuses them; the baselines run them with as many steps as the "
+      "longest breakdown of their family).\nExit 0 when the evaluation ran, 1 when it could not, 2 for bad flags.");
 }
 
 std::string DefaultModel(const std::string& policy) {
@@ -444,7 +356,14 @@ bool WriteFile(const std::filesystem::path& p, const std::string& text) {
 
 int EvalMain(int argc, char** argv) {
   Flags f;
-  if (int rc = ParseFlags(argc, argv, &f); rc >= 0) return rc;
+  CLI::App app(
+      "Evaluates a policy through the whole stack (sim, bridge, actor, brain, gateway on loopback, started "
+      "and stopped by this command) on the variations of configs/tasks.json, and prints a Table I-shaped "
+      "table (task families x seen / unseen success), a failure summary and, last, "
+      "`seen_success=<fraction> unseen_success=<fraction> episodes=<count>`. Progress goes to stderr.",
+      "behact eval");
+  AddFlags(app, &f);
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
 
   // Variations.
   auto tasks = LoadJsonFile(ResolveProjectPath(f.tasks));
@@ -458,22 +377,15 @@ int EvalMain(int argc, char** argv) {
     return 1;
   }
   auto selected = SelectEvalVariations(*all, f.variations, f.families);
-  if (!selected.ok()) {
-    std::fprintf(stderr, "eval: %s (see --help)\n", selected.status().message().c_str());
-    return 2;
-  }
+  if (!selected.ok()) return cli::BadFlag(app.get_name(), selected.status().message());
 
   // The model.
   if (f.expert_actions && f.policy != "behact") {
-    std::fprintf(stderr, "eval: --expert-actions goes with --policy behact (the expert acts per behavior)\n");
-    return 2;
+    return cli::BadFlag(app.get_name(), "--expert-actions goes with --policy behact (the expert acts per behavior)");
   }
   // --model PATH or PATH,PATH,... (an ensemble, served by one actor): each resolved and checked.
   const auto models = ResolveProjectPathList(f.model.empty() ? DefaultModel(f.policy) : f.model);
-  if (!models.ok()) {
-    std::fprintf(stderr, "eval: --model: %s (see --help)\n", models.status().message().c_str());
-    return 2;
-  }
+  if (!models.ok()) return cli::BadFlag(app.get_name(), "--model: " + models.status().message());
   bool have_model = true;
   for (const std::string& m : *models) {
     if (std::filesystem::exists(m)) continue;

@@ -1,8 +1,6 @@
 // `behact`: the project's command-line tool. Each subcommand composes service libraries; this
 // file only dispatches.
-#include <cstdio>
-#include <cstring>
-
+#include "services/common/cli.h"
 #include "tools/episodes.h"
 #include "tools/eval_cli.h"
 #include "tools/plan_cli.h"
@@ -34,23 +32,19 @@ constexpr Subcommand kSubcommands[] = {
      behact::tools::ProbeMain},
 };
 
-void Usage(FILE* out) {
-  std::fprintf(out, "usage: behact <command> [options]\n\ncommands:\n");
-  for (const Subcommand& s : kSubcommands) std::fprintf(out, "  %-13s %s\n", s.name, s.help);
-  std::fprintf(out, "\n`behact <command> --help` describes a command's options.\n");
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h")) {
-    Usage(argc < 2 ? stderr : stdout);
-    return argc < 2 ? 2 : 0;
-  }
+  CLI::App app("The project's command-line tool.", "behact");
   for (const Subcommand& s : kSubcommands) {
-    if (!std::strcmp(argv[1], s.name)) return s.main(argc - 1, argv + 1);
+    // Each subcommand parses its own flags (and its own --help) from argv + 1.
+    app.add_subcommand(s.name, s.help)->prefix_command()->allow_extras()->set_help_flag();
   }
-  std::fprintf(stderr, "behact: unknown command '%s'\n", argv[1]);
-  Usage(stderr);
-  return 2;
+  app.footer("`behact <command> --help` describes a command's options.");
+  if (auto code = behact::cli::Parse(app, argc, argv)) return *code;
+  // Nothing but --help may come before the command, so the command is argv[1].
+  for (const Subcommand& s : kSubcommands) {
+    if (app.got_subcommand(s.name)) return s.main(argc - 1, argv + 1);
+  }
+  return behact::cli::BadFlag("behact", "no command given");
 }

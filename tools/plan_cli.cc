@@ -1,26 +1,23 @@
 #include "tools/plan_cli.h"
 
-#include <cstdio>
-#include <cstring>
 #include <iostream>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 #include "services/brain/brain.h"
+#include "services/common/cli.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
 
 namespace behact::tools {
-namespace {
 
-constexpr const char* kUsage =
-    "usage: behact plan [options] \"<command>\"\n"
-    "  --kb PATH        knowledge base (default configs/knowledge_base.json)\n"
-    "  --db PATH        SQLite database (default: in-memory, nothing written)\n"
-    "  --config PATH    brain configuration (default: built-in; e.g. configs/brain.json)\n"
-    "  --planner NAME   embedded | llm (default: the configuration's)\n"
-    "  --top-k N        retrieved context items (default 8)\n";
+using brain::Brain;
+using brain::BrainConfig;
+using brain::BrainOptions;
+using brain::ContextItem;
+using brain::PlanRequestIn;
+namespace {
 
 void PrintError(const std::string& code, const std::string& message) {
   nlohmann::json j = {{"error", {{"code", code}, {"message", message}}}};
@@ -33,47 +30,26 @@ int PlanMain(int argc, char** argv) {
   BrainOptions options;
   PlanRequestIn request;
   std::string config_path;
-  bool have_command = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](std::string* out) {
-      if (i + 1 >= argc) return false;
-      *out = argv[++i];
-      return true;
-    };
-    std::string v;
-    if (a == "--help" || a == "-h") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    } else if (a == "--kb") {
-      if (!value(&options.kb_path)) return PrintError("usage", "--kb needs a value"), 2;
-    } else if (a == "--db") {
-      if (!value(&options.db_path)) return PrintError("usage", "--db needs a value"), 2;
-    } else if (a == "--config") {
-      if (!value(&config_path)) return PrintError("usage", "--config needs a value"), 2;
-    } else if (a == "--planner") {
-      if (!value(&request.planner)) return PrintError("usage", "--planner needs a value"), 2;
-    } else if (a == "--top-k") {
-      if (!value(&v)) return PrintError("usage", "--top-k needs a value"), 2;
-      char* end = nullptr;
-      request.top_k = static_cast<int>(std::strtol(v.c_str(), &end, 10));
-      if (!end || *end) return PrintError("usage", "--top-k needs an integer"), 2;
-    } else if (a.rfind("--", 0) == 0 && a.size() > 2) {
-      std::fprintf(stderr, "behact plan: unknown option '%s'\n%s", a.c_str(), kUsage);
-      PrintError("usage", "unknown option '" + a + "'");
-      return 2;
-    } else if (have_command) {
-      PrintError("usage", "give the command as one argument, in quotes");
-      return 2;
-    } else {
-      request.command = a;
-      have_command = true;
-    }
+  CLI::App app(
+      "Plans a command into behaviors with the default brain and prints one JSON object: the behaviors, "
+      "or {\"error\": {\"code\", \"message\"}}. Exit 0, 3 when the command is infeasible or invalid, 2 "
+      "for bad flags.",
+      "behact plan");
+  CLI::Option* command = app.add_option("command", request.command, "the command, as one argument in quotes");
+  app.add_option("--kb", options.kb_path, "knowledge base")->type_name("PATH")->capture_default_str();
+  app.add_option("--db", options.db_path, "SQLite database (default: in-memory, nothing written)")->type_name("PATH");
+  app.add_option("--config", config_path, "brain configuration (default: built-in; e.g. configs/brain.json)")
+      ->type_name("PATH");
+  app.add_option("--planner", request.planner, "embedded | llm (default: the configuration's)")->type_name("NAME");
+  app.add_option("--top-k", request.top_k, "retrieved context items (default: the configuration's)")->type_name("N");
+  std::string error;
+  if (auto code = cli::Parse(app, argc, argv, &error)) {
+    if (*code != 0) PrintError("usage", error);
+    return *code;
   }
-  if (!have_command) {
-    std::fputs(kUsage, stderr);
+  if (command->count() == 0) {
     PrintError("usage", "no command given");
-    return 2;
+    return cli::BadFlag("behact plan", "no command given");
   }
   (void)log::Init("behact-plan", "warn");
   if (!config_path.empty()) {
@@ -89,9 +65,12 @@ int PlanMain(int argc, char** argv) {
   auto result = (*brain)->Plan(request);
   if (!result.ok()) {
     const Status& s = result.status();
-    const bool infeasible = s.code() == StatusCode::kFailedPrecondition && s.message().rfind("infeasible: ", 0) == 0;
-    PrintError(infeasible ? "infeasible" : std::string(StatusCodeName(s.code())), s.message());
-    return infeasible || s.code() == StatusCode::kInvalidArgument ? 3 : 1;
+    PrintError(std::string(StatusCodeName(s.code())), s.message());
+    return s.code() == StatusCode::kInvalidArgument ? 3 : 1;
+  }
+  if (result->outcome == brain::PlanOutcome::kInfeasible) {
+    PrintError("infeasible", "infeasible: " + result->infeasible_reason);
+    return 3;
   }
   nlohmann::json context = nlohmann::json::array();
   for (const ContextItem& c : result->context) {

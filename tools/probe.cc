@@ -2,13 +2,13 @@
 
 #include <chrono>
 #include <cstdio>
-#include <cstring>
 #include <string>
 
 #include <grpcpp/grpcpp.h>
 #include <httplib.h>
 
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "services/common/cli.h"
 
 namespace behact::tools {
 namespace {
@@ -60,21 +60,14 @@ int ProbeHttp(const std::string& rest, int timeout_ms) {
 int ProbeMain(int argc, char** argv) {
   int timeout_ms = 2000;
   std::string url;
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--timeout-ms") && i + 1 < argc) {
-      timeout_ms = std::atoi(argv[++i]);
-    } else if (!std::strcmp(argv[i], "--help")) {
-      std::printf("usage: behact probe [--timeout-ms N] grpc://HOST:PORT[/SERVICE] | http://HOST:PORT/PATH\n");
-      return 0;
-    } else {
-      url = argv[i];
-    }
-  }
-  if (timeout_ms <= 0) timeout_ms = 2000;
+  CLI::App app("Health probe: exit 0 when the gRPC health service answers SERVING, or the HTTP GET answers 2xx.",
+               "behact probe");
+  app.add_option("url", url, "grpc://HOST:PORT[/SERVICE] or http://HOST:PORT/PATH")->type_name("URL");
+  cli::AddPositive(app, "--timeout-ms", &timeout_ms, "connection and answer timeout, ms");
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
   if (url.rfind("grpc://", 0) == 0) return ProbeGrpc(url.substr(7), timeout_ms);
   if (url.rfind("http://", 0) == 0) return ProbeHttp(url.substr(7), timeout_ms);
-  std::fprintf(stderr, "probe: expected grpc://HOST:PORT or http://HOST:PORT/PATH, got '%s'\n", url.c_str());
-  return 2;
+  return cli::BadFlag(app.get_name(), "expected grpc://HOST:PORT or http://HOST:PORT/PATH, got '" + url + "'");
 }
 
 }  // namespace behact::tools

@@ -4,35 +4,19 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <set>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include "services/charts/charts.h"
+#include "services/common/cli.h"
 
 namespace behact::tools {
 namespace {
 namespace fs = std::filesystem;
-
-constexpr const char* kUsage = R"(usage: behact report --dir DIR [options]
-
-Reads DIR/<policy>_episodes.csv (written by `behact eval --out DIR`) and writes
-DIR/table1.md, DIR/table1.csv and DIR/table1.png.
-
-  --dir DIR              folder with the episode CSVs (required)
-  --policies LIST        comma-separated, in column order (default behact,peract,c2farm; missing ones skipped)
-  --curve FILE           also chart a success CSV: x first (e.g. step), then one or more success
-                         columns in [0, 1] (columns named episodes or *_episodes are counts) ...
-  --curve-out FILE       ... into this PNG (default DIR/fig3_put_in_curve.png)
-  --curve-title TEXT     the chart's title
-  --curve-xlabel TEXT    the x axis label (default "training steps")
-  --help                 this text
-)";
 
 // The paper's row order.
 const std::vector<std::string> kFamilies = {"Put in", "Move", "Stack", "Cover", "Uncover", "Close",
@@ -261,51 +245,30 @@ bool WriteCurve(const fs::path& csv, const fs::path& png, const std::string& tit
   return s.ok();
 }
 
-std::vector<std::string> Split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) if (!item.empty()) out.push_back(item);
-  return out;
-}
-
 }  // namespace
 
 int ReportMain(int argc, char** argv) {
   std::string dir, curve, curve_out, curve_title = "Put in: success vs training steps (BehAct)";
   std::string curve_xlabel = "training steps";
   std::vector<std::string> policies = {"behact", "peract", "c2farm"};
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> const char* {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "behact report: %s needs a value\n", a.c_str());
-        return nullptr;
-      }
-      return argv[++i];
-    };
-    const char* v = nullptr;
-    if (a == "--help" || a == "-h") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    } else if (a == "--dir" || a == "--policies" || a == "--curve" || a == "--curve-out" || a == "--curve-title" ||
-               a == "--curve-xlabel") {
-      if (!(v = value())) return 2;
-      if (a == "--dir") dir = v;
-      else if (a == "--policies") policies = Split(v);
-      else if (a == "--curve") curve = v;
-      else if (a == "--curve-out") curve_out = v;
-      else if (a == "--curve-xlabel") curve_xlabel = v;
-      else curve_title = v;
-    } else {
-      std::fprintf(stderr, "behact report: unknown flag '%s'\n%s", a.c_str(), kUsage);
-      return 2;
-    }
-  }
-  if (dir.empty()) {
-    std::fprintf(stderr, "behact report: --dir is required\n");
-    return 2;
-  }
+  CLI::App app(
+      "Reads DIR/<policy>_episodes.csv (written by `behact eval --out DIR`) and writes DIR/table1.md, "
+      "DIR/table1.csv and DIR/table1.png.",
+      "behact report");
+  app.add_option("--dir", dir, "folder with the episode CSVs")->type_name("DIR")->required()->check(cli::NonEmpty());
+  app.add_option("--policies", policies, "comma-separated, in column order (missing ones skipped)")
+      ->type_name("LIST")
+      ->delimiter(',')
+      ->allow_extra_args(false)
+      ->capture_default_str();
+  app.add_option("--curve", curve,
+                 "also chart a success CSV: x first (e.g. step), then one or more success columns in [0, 1] (columns "
+                 "named episodes or *_episodes are counts) ...")
+      ->type_name("FILE");
+  app.add_option("--curve-out", curve_out, "... into this PNG (default DIR/fig3_put_in_curve.png)")->type_name("FILE");
+  app.add_option("--curve-title", curve_title, "the chart's title")->type_name("TEXT")->capture_default_str();
+  app.add_option("--curve-xlabel", curve_xlabel, "the x axis label")->type_name("TEXT")->capture_default_str();
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
   std::vector<PolicyResult> rs;
   for (const auto& p : policies) {
     const fs::path csv = fs::path(dir) / (p + "_episodes.csv");

@@ -11,8 +11,6 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
-#include <cstring>
 #include <string>
 #include <thread>
 #include <vector>
@@ -22,6 +20,7 @@
 #include "behact/v1/actor.grpc.pb.h"
 #include "services/actor/actor_service.h"
 #include "services/actor/synthetic_scene.h"
+#include "services/common/cli.h"
 #include "services/common/config.h"
 #include "services/common/process.h"
 #include "services/wire/wire.h"
@@ -102,14 +101,19 @@ RunResult Run(Policy* policy, int max_batch, int callers, int per_caller, const 
 
 int main(int argc, char** argv) {
   // 30 requests per caller and mode (480): the p99 is then the 5th-slowest request rather than the
-  // 2nd-slowest of 160, which the start, when all 16 callers send at once, decided (session 15).
+  // 2nd-slowest of 160, which the start, when all 16 callers send at once, decided.
   int threads = process::UsableCpus(), callers = 16, per_caller = 30;
   std::string preset = "configs/actor_cpu.json";
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--per-caller")) per_caller = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--preset")) preset = argv[i + 1];
-  }
+  CLI::App app(
+      "The cpu preset (random weights) served in-process over gRPC to 16 concurrent callers, batched vs "
+      "unbatched; the last line is batched_throughput_ratio=<x> p99_latency_ratio=<y> "
+      "model_gflops_fraction=<z>.",
+      "bench_actor");
+  app.add_option("--threads", threads, "cores the actor computes on (default: the CPUs it may run on)")
+      ->check(cli::Positive());
+  cli::AddPositive(app, "--per-caller", &per_caller, "requests each caller sends, one after another");
+  app.add_option("--preset", preset, "actor preset")->type_name("FILE")->capture_default_str();
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
   auto cfg = LoadActorConfig(preset);
   if (!cell.ok() || !cfg.ok()) {

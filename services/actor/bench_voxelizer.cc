@@ -6,12 +6,9 @@
 // alone on the uncropped cloud.
 // Ours and CropBox+VoxelGrid are timed in alternating blocks (the same load for both).
 // Last line: voxelizer_speedup_vs_pcl=<the smaller of the two frame sizes' ratios vs CropBox+VoxelGrid>.
-// Usage: bench_voxelizer, or bench_voxelizer --loop-ours N: only our voxelizer on the 128x128 cloud,
-// N times, for a profiler or a `time` comparison of two builds.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
 #include <string>
 #include <utility>
 #include <vector>
@@ -23,6 +20,7 @@
 
 #include "services/actor/synthetic_scene.h"
 #include "services/actor/voxelizer.h"
+#include "services/common/cli.h"
 #include "services/common/config.h"
 
 using namespace behact;
@@ -66,13 +64,17 @@ std::pair<double, double> InterleavedMedianMs(A&& a, B&& b, int reps) {
 }
 
 int main(int argc, char** argv) {
-  // --loop-ours N: only our voxelizer on the 128x128 frame, N times (for a profiler).
   long loop_ours = 0;
-  if (argc == 3 && std::string(argv[1]) == "--loop-ours") loop_ours = std::atol(argv[2]);
-  if (argc != 1 && loop_ours <= 0) {
-    std::fprintf(stderr, "usage: bench_voxelizer [--loop-ours N]\n");
-    return 2;
-  }
+  CLI::App app(
+      "The same point clouds through our single-pass voxelizer and through PCL (CropBox + VoxelGrid) onto "
+      "the 100^3 cell grid; the last line is voxelizer_speedup_vs_pcl=<x>.",
+      "bench_voxelizer");
+  app.add_option("--loop-ours", loop_ours,
+                 "only our voxelizer on the 128x128 cloud, N times, for a profiler or a `time` comparison of two "
+                 "builds")
+      ->type_name("N")
+      ->check(cli::Positive());
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
   if (!cell.ok()) {
     std::fprintf(stderr, "%s\n", cell.status().ToString().c_str());

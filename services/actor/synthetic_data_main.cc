@@ -2,39 +2,25 @@
 // synthetic behact-demos/1 dataset (coloured boxes, "get <colour> box") for trying the actor
 // without the simulator.
 #include <cstdio>
-#include <cstdlib>
 #include <string>
 
 #include "services/actor/synthetic_scene.h"
+#include "services/common/cli.h"
 #include "services/common/config.h"
 
 int main(int argc, char** argv) {
+  namespace cli = behact::cli;
   std::string out, cell_path = "configs/cell.json";
   behact::actor::SyntheticOptions opt;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help") {
-      std::puts("usage: actor_synthetic_data --out DIR [--episodes N] [--seed S] [--cell FILE]");
-      return 0;
-    }
-    if (i + 1 >= argc) {
-      std::fprintf(stderr, "actor_synthetic_data: %s needs a value\n", a.c_str());
-      return 2;
-    }
-    const char* v = argv[++i];
-    if (a == "--out") out = v;
-    else if (a == "--episodes") opt.episodes = std::atoi(v);
-    else if (a == "--seed") opt.seed = std::strtoull(v, nullptr, 10);
-    else if (a == "--cell") cell_path = v;
-    else {
-      std::fprintf(stderr, "actor_synthetic_data: unknown flag '%s'\n", a.c_str());
-      return 2;
-    }
-  }
-  if (out.empty() || opt.episodes < 1) {
-    std::fprintf(stderr, "actor_synthetic_data: --out DIR and --episodes >= 1 are required\n");
-    return 2;
-  }
+  CLI::App app(
+      "Writes a small synthetic behact-demos/1 dataset (coloured boxes, \"get <colour> box\") for trying "
+      "the actor without the simulator.",
+      "actor_synthetic_data");
+  app.add_option("--out", out, "output folder")->type_name("DIR")->required();
+  cli::AddPositive(app, "--episodes", &opt.episodes, "episodes to write");
+  app.add_option("--seed", opt.seed, "scene seed")->check(cli::NonNegative())->capture_default_str();
+  cli::AddCell(app, &cell_path);
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
   auto cell = behact::LoadCellConfig(behact::ResolveProjectPath(cell_path));
   if (!cell.ok()) {
     std::fprintf(stderr, "actor_synthetic_data: %s\n", cell.status().ToString().c_str());

@@ -5,7 +5,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <ctime>
 #include <string>
 #include <vector>
@@ -17,6 +16,7 @@
 #include "services/brain/brain.h"
 #include "services/brain/embedder.h"
 #include "services/brain/retriever.h"
+#include "services/common/cli.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
 
@@ -62,13 +62,16 @@ int main(int argc, char** argv) {
   using namespace behact;
   using namespace behact::brain;
   int docs_n = 100000, queries_n = 500, rounds = 20, threads = 2, ef = HnswOptions().ef_search;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--docs")) docs_n = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--queries")) queries_n = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--rounds")) rounds = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
-    else if (!std::strcmp(argv[i], "--ef")) ef = std::atoi(argv[i + 1]);
-  }
+  CLI::App app(
+      "Embedded planning latency with the default knowledge base, and retrieval over synthetic documents "
+      "(HNSW vs exact search in the same run); the last lines are the figures.",
+      "bench_brain");
+  cli::AddPositive(app, "--docs", &docs_n, "synthetic documents to index");
+  cli::AddPositive(app, "--queries", &queries_n, "retrieval queries");
+  cli::AddPositive(app, "--rounds", &rounds, "passes over the dev-set commands");
+  cli::AddPositive(app, "--threads", &threads, "threads building the HNSW index");
+  cli::AddPositive(app, "--ef", &ef, "HNSW ef at search time");
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
   (void)log::Init("bench_brain", "error");
 
   // 1. Embedded planning through the Brain (validation + retrieval of 8 context items +

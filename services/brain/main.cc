@@ -8,57 +8,34 @@
 
 #include "services/brain/brain.h"
 #include "services/brain/brain_service.h"
-#include "services/common/process.h"
+#include "services/common/cli.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
-
-namespace {
-
-constexpr const char* kUsage =
-    "usage: behact-brain [--listen HOST:PORT] [--kb PATH] [--db PATH] [--config PATH]\n"
-    "                    [--cell PATH] [--log-level debug|info|warn|error]\n"
-    "  --listen     gRPC address (default 127.0.0.1:50051; port 0 = ephemeral)\n"
-    "  --kb         knowledge base (default configs/knowledge_base.json)\n"
-    "  --db         SQLite database, persists admin changes (default: in-memory)\n"
-    "  --config     brain configuration (default: built-in defaults; see configs/brain.json)\n"
-    "  --cell       accepted for uniformity with the other services (unused)\n"
-    "Environment: BEHACT_LLM_BASE_URL (+ BEHACT_LLM_MODEL, key in BEHACT_LLM_API_KEY) selects the\n"
-    "LLM planner on that OpenAI-compatible endpoint, overriding --config.\n";
-
-int BadFlag(const std::string& msg) {
-  std::fprintf(stderr, "behact-brain: %s\n", msg.c_str());
-  return 2;
-}
-
-}  // namespace
+#include "services/common/process.h"
 
 int main(int argc, char** argv) {
   using namespace behact;
-  std::string listen = "127.0.0.1:50051", log_level = "info", config_path;
+  std::string listen = "127.0.0.1:50051", log_level = "info", config_path, unused_cell;
   brain::BrainOptions options;
-  for (int i = 1; i < argc; ++i) {
-    const std::string flag = argv[i];
-    if (flag == "--help" || flag == "-h") {
-      std::fputs(kUsage, stdout);
-      return 0;
-    }
-    std::string* target = nullptr;
-    std::string ignored;
-    if (flag == "--listen") target = &listen;
-    else if (flag == "--kb") target = &options.kb_path;
-    else if (flag == "--db") target = &options.db_path;
-    else if (flag == "--config") target = &config_path;
-    else if (flag == "--log-level") target = &log_level;
-    else if (flag == "--cell") target = &ignored;
-    else return BadFlag("unknown flag '" + flag + "' (see --help)");
-    if (i + 1 >= argc) return BadFlag(flag + " needs a value");
-    *target = argv[++i];
-  }
-  if (listen.find(':') == std::string::npos) return BadFlag("--listen expects HOST:PORT, got '" + listen + "'");
-  if (Status s = log::Init("behact-brain", log_level); !s.ok()) return BadFlag(s.message());
+
+  CLI::App app("Serves the Brain over gRPC: plans commands into library behaviors.", "behact-brain");
+  cli::AddListen(app, &listen, "gRPC");
+  app.add_option("--kb", options.kb_path, "knowledge base")->type_name("PATH")->capture_default_str();
+  app.add_option("--db", options.db_path, "SQLite database, persists admin changes (default: in-memory)")
+      ->type_name("PATH");
+  app.add_option("--config", config_path, "brain configuration (default: built-in defaults; see configs/brain.json)")
+      ->type_name("PATH");
+  cli::AddCell(app, &unused_cell, "accepted for uniformity with the other services (unused)");
+  cli::AddLogLevel(app, &log_level);
+  app.footer(
+      "Environment: BEHACT_LLM_BASE_URL (+ BEHACT_LLM_MODEL, key in BEHACT_LLM_API_KEY) selects the LLM planner on "
+      "that OpenAI-compatible endpoint, overriding --config.");
+  if (auto code = cli::Parse(app, argc, argv)) return *code;
+  const auto bad_flag = [](const std::string& message) { return cli::BadFlag("behact-brain", message); };
+  if (Status s = log::Init("behact-brain", log_level); !s.ok()) return bad_flag(s.message());
   if (!config_path.empty()) {
     auto config = brain::BrainConfig::LoadFile(ResolveProjectPath(config_path));
-    if (!config.ok()) return BadFlag(config.status().ToString());
+    if (!config.ok()) return bad_flag(config.status().ToString());
     options.config = *config;
   }
   // Containers point the LLM planner at an endpoint through the environment
