@@ -20,17 +20,17 @@ int main(int argc, char** argv) {
   bool realtime = false;
 
   CLI::App app("Serves the simulated cell: SimControl on gRPC, the arm driver on DDS.", "behact-sim");
-  app.add_option("--listen", listen, "gRPC address; port 0 = ephemeral")->check(cli::HostPort())->capture_default_str();
-  app.add_option("--cell", cell_path, "cell file")->capture_default_str();
+  cli::AddListen(app, &listen, "gRPC");
+  cli::AddCell(app, &cell_path);
   app.add_option("--tasks", tasks_path, "task variations")->capture_default_str();
-  app.add_option("--dds-domain", domain, "DDS domain")->check(CLI::Range(0, 232))->capture_default_str();
+  cli::AddDdsDomain(app, &domain);
   app.add_flag("--realtime", realtime, "pace the simulation at wall-clock speed");
   app.add_option("--variation", variation, "initial scene")->capture_default_str();
-  app.add_option("--seed", seed, "scene seed")->capture_default_str();
+  app.add_option("--seed", seed, "scene seed")->check(cli::NonNegative())->capture_default_str();
   app.add_option("--distractors", distractors, "distractor objects per scene")
       ->check(CLI::Range(0, 8))
       ->capture_default_str();
-  app.add_option("--log-level", log_level, "debug, info, warn or error")->capture_default_str();
+  cli::AddLogLevel(app, &log_level);
   if (auto code = cli::Parse(app, argc, argv)) return *code;
   if (Status s = log::Init("behact-sim", log_level); !s.ok()) return cli::BadFlag("behact-sim", s.message());
 

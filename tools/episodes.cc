@@ -285,18 +285,17 @@ struct CommonFlags {
   int dds_domain = -1;
 
   void Add(CLI::App& app) {
-    app.add_option("--cell", cell_path, "cell file")->capture_default_str();
+    cli::AddCell(app, &cell_path);
     app.add_option("--tasks", tasks_path, "task variations")->capture_default_str();
     app.add_option("--bridge", bridge_path, "the bridge binary (default: behact-bridge next to this binary)");
     app.add_option("--variations", variations, "only these variation ids (comma-separated)")->delimiter(',');
     app.add_flag("--seen-only", seen_only, "only the seen variations");
-    app.add_option("--seed", seed, "the first scene seed")->capture_default_str();
+    app.add_option("--seed", seed, "the first scene seed")->check(cli::NonNegative())->capture_default_str();
     app.add_option("--distractors", distractors, "distractor objects per scene")
         ->check(CLI::Range(0, 8))
         ->capture_default_str();
-    app.add_option("--dds-domain", dds_domain, "DDS domain of the cell (default: 30 + pid % 60)")
-        ->check(CLI::Range(0, 232));
-    app.add_option("--log-level", log_level, "debug, info, warn or error")->capture_default_str();
+    cli::AddDdsDomain(app, &dds_domain, "DDS domain of the cell (default: 30 + pid % 60)");
+    cli::AddLogLevel(app, &log_level);
   }
 };
 

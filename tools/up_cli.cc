@@ -229,14 +229,12 @@ int UpMain(int argc, char** argv) {
   app.add_option("--variation", variation, "the sim's initial scene (passed to behact-sim)");
   app.add_option("--seed", seed, "the scene seed (sim and --reset-scene-per-job)");
   app.add_option("--reset-scene-per-job", reset_variation, "reset the sim to scene ID before every job");
-  app.add_option("--dds-domain", dds_domain, "DDS domain shared by sim and bridge")
-      ->check(CLI::Range(0, 232))
-      ->capture_default_str();
+  cli::AddDdsDomain(app, &dds_domain, "DDS domain shared by sim and bridge");
   app.add_option("--token", token, "API token for the gateway (or BEHACT_API_TOKEN)");
   app.add_option("--db", db, "the gateway's job database (default behact-gateway.db)");
   app.add_option("--corrections-dir", corrections, "the gateway records expert-sourced jobs there (HG-DAgger)");
-  app.add_option("--cell", cell, "cell config passed to every service");
-  app.add_option("--log-level", log_level, "passed to every service");
+  cli::AddCell(app, &cell, "cell config passed to every service");
+  cli::AddLogLevel(app, &log_level, "passed to every service");
   app.add_option("--bin-dir", bin_dir, "where the service binaries are (default: next to behact)");
   app.add_option("--startup-timeout-s", startup_timeout_s, "per service")
       ->check(CLI::Range(1, 3600))
