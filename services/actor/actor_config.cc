@@ -26,14 +26,8 @@ Status ActorConfig::Validate() const {
   if (text.tokens < 1 || text.dim < 1) return bad("text_encoder tokens/dim must be positive");
   if (text.unknown_words != "error" && text.unknown_words != "unk") return bad("text_encoder.unknown_words: error|unk");
   if (refine_channels < 0) return bad("refine_channels must be >= 0");
-  if (tool_offsets && !tool_state) return bad("tool_offsets needs tool_state");
-  if (tool_offsets_gate && !tool_offsets) return bad("tool_offsets_gate needs tool_offsets");
-  if (tool_offsets_q && (!tool_offsets || tool_offsets_gate || refine_channels < 1)) {
-    return bad("tool_offsets_q needs tool_offsets and refine_channels > 0, and excludes tool_offsets_gate");
-  }
   if (tool_prior && !tool_state) return bad("tool_prior needs tool_state");
   if (object_prior && refine_channels < 1) return bad("object_prior needs refine_channels > 0");
-  if (object_prior_map != "refined" && object_prior_map != "stem") return bad("object_prior_map must be refined or stem");
   if (!(object_prior_get_loss >= 0)) return bad("object_prior_get_loss must be >= 0");
   if (refine_levels < 0 || refine_levels > 4 || (refine_levels > 0 && grid_dims % (1 << refine_levels) != 0)) {
     return bad("refine_levels must be 0..4 with grid_dims divisible by 2^refine_levels");
@@ -47,53 +41,83 @@ Status ActorConfig::Validate() const {
 }
 
 nlohmann::json ActorConfig::ToJson() const {
-  return {{"name", name},
-          {"architecture", architecture},
-          {"c2f_grid", c2f_grid},
-          {"c2f_crop_fraction", c2f_crop_fraction},
-          {"c2f_channels", c2f_channels},
-          {"grid_dims", grid_dims},
-          {"patch", patch},
-          {"stem_channels", stem_channels},
-          {"patch_dim", patch_dim},
-          {"proprio_dim", proprio_dim},
-          {"num_latents", num_latents},
-          {"latent_dim", latent_dim},
-          {"depth", depth},
-          {"heads", heads},
-          {"up_channels", up_channels},
-          {"head_hidden", head_hidden},
-          {"refine_channels", refine_channels},
-          {"refine_levels", refine_levels},
-          {"film", film},
-          {"tool_state", tool_state},
-          {"tool_offsets", tool_offsets},
-          {"tool_offsets_gate", tool_offsets_gate},
-          {"tool_offsets_q", tool_offsets_q},
-          {"tool_prior", tool_prior},
-          {"object_prior", object_prior},
-          {"object_prior_map", object_prior_map},
-          {"object_prior_get_loss", object_prior_get_loss},
-          {"use_language", use_language},
-          {"text_encoder",
-           {{"type", text.type}, {"path", text.path}, {"tokens", text.tokens}, {"dim", text.dim},
-            {"unknown_words", text.unknown_words}}},
-          {"training",
-           {{"steps", training.steps},
-            {"batch_size", training.batch_size},
-            {"learning_rate", training.learning_rate},
-            {"weight_decay", training.weight_decay},
-            {"validate_every", training.validate_every},
-            {"checkpoint_every", training.checkpoint_every},
-            {"augment", training.augment},
-            {"augment_translation_fraction", training.augment_translation_fraction},
-            {"augment_yaw_deg", training.augment_yaw_deg},
-            {"val_fraction", training.val_fraction},
-            {"lr_schedule", training.lr_schedule},
-            {"warmup_steps", training.warmup_steps},
-            {"snapshot_every", training.snapshot_every},
-            {"augment_no_yaw", training.augment_no_yaw}}}};
+  nlohmann::json j = {{"name", name},
+                      {"architecture", architecture},
+                      {"c2f_grid", c2f_grid},
+                      {"c2f_crop_fraction", c2f_crop_fraction},
+                      {"c2f_channels", c2f_channels},
+                      {"grid_dims", grid_dims},
+                      {"patch", patch},
+                      {"stem_channels", stem_channels},
+                      {"patch_dim", patch_dim},
+                      {"proprio_dim", proprio_dim},
+                      {"num_latents", num_latents},
+                      {"latent_dim", latent_dim},
+                      {"depth", depth},
+                      {"heads", heads},
+                      {"up_channels", up_channels},
+                      {"head_hidden", head_hidden},
+                      {"refine_channels", refine_channels},
+                      {"refine_levels", refine_levels},
+                      {"film", film},
+                      {"tool_state", tool_state},
+                      {"tool_prior", tool_prior},
+                      {"object_prior", object_prior},
+                      {"object_prior_get_loss", object_prior_get_loss},
+                      {"use_language", use_language},
+                      {"text_encoder",
+                       {{"type", text.type},
+                        {"path", text.path},
+                        {"tokens", text.tokens},
+                        {"dim", text.dim},
+                        {"unknown_words", text.unknown_words}}},
+                      {"training",
+                       {{"steps", training.steps},
+                        {"batch_size", training.batch_size},
+                        {"learning_rate", training.learning_rate},
+                        {"weight_decay", training.weight_decay},
+                        {"validate_every", training.validate_every},
+                        {"checkpoint_every", training.checkpoint_every},
+                        {"augment", training.augment},
+                        {"augment_translation_fraction", training.augment_translation_fraction},
+                        {"augment_yaw_deg", training.augment_yaw_deg},
+                        {"val_fraction", training.val_fraction},
+                        {"lr_schedule", training.lr_schedule},
+                        {"warmup_steps", training.warmup_steps},
+                        {"snapshot_every", training.snapshot_every},
+                        {"augment_no_yaw", training.augment_no_yaw}}}};
+  // The one supported anchor map, named so that the checkpoint says what its network reads.
+  if (object_prior) j["object_prior_map"] = "stem";
+  return j;
 }
+
+namespace {
+
+// Options of network variants that no shipped model uses: a preset or checkpoint that turns one on
+// names a network this build cannot construct, so it is refused rather than silently built without it.
+Status RefuseUnsupportedOptions(const ConfigReader& r, const ActorConfig& c) {
+  for (const char* key : {"tool_offsets", "tool_offsets_gate", "tool_offsets_q"}) {
+    Status e;
+    if (r.GetBoolOr(key, false, &e)) {
+      return r.Error(key, "the tool-offset channels are not supported (no shipped model uses them); set it false or "
+                          "remove it");
+    }
+    if (!e.ok()) return e;
+  }
+  if (c.object_prior) {
+    // Absent, the key meant the anchor map over the refined features.
+    Status e;
+    const std::string map = r.GetStringOr("object_prior_map", "refined", &e);
+    if (!e.ok()) return e;
+    if (map != "stem") {
+      return r.Error("object_prior_map", "'" + map + "' is not supported: the object prior's anchor map reads the "
+                                         "stem features (\"stem\", what the shipped models use)");
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
 
 StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::string& source) {
   ConfigReader r(j, source);
@@ -119,12 +143,8 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   c.refine_levels = r.GetIntOr("refine_levels", 0, &e);
   c.film = r.GetBoolOr("film", false, &e);
   c.tool_state = r.GetBoolOr("tool_state", false, &e);
-  c.tool_offsets = r.GetBoolOr("tool_offsets", false, &e);
-  c.tool_offsets_gate = r.GetBoolOr("tool_offsets_gate", false, &e);
-  c.tool_offsets_q = r.GetBoolOr("tool_offsets_q", false, &e);
   c.tool_prior = r.GetBoolOr("tool_prior", false, &e);
   c.object_prior = r.GetBoolOr("object_prior", false, &e);
-  c.object_prior_map = r.GetStringOr("object_prior_map", "refined", &e);
   c.object_prior_get_loss = r.GetDoubleOr("object_prior_get_loss", 0.0, &e);
   c.use_language = r.GetBoolOr("use_language", c.use_language, &e);
   c.text.type = r.GetStringOr("text_encoder.type", c.text.type, &e);
@@ -154,6 +174,7 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
     t.augment_no_yaw = list->get<std::vector<std::string>>();
   }
   if (!e.ok()) return e;
+  BEHACT_RETURN_IF_ERROR(RefuseUnsupportedOptions(r, c));
   BEHACT_RETURN_IF_ERROR(c.Validate());
   return c;
 }

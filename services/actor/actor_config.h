@@ -73,7 +73,7 @@ struct ActorConfig {
   int head_hidden = 128;    ///< rotation / suction MLP width
   /// Width of the translation head's local refinement: a per-voxel mix of the upsampled
   /// decoder features and the (language-modulated) stem features, then two 3x3x3
-  /// convolutions at full resolution. 0 = the plain per-voxel head (linear, as in early runs).
+  /// convolutions at full resolution. 0 = a plain per-voxel linear head.
   int refine_channels = 8;
   /// Downsampling levels of the refinement (a small 3-D U-Net: stride-2 convolutions to
   /// grid/2^levels, the instruction FiLMed in at the bottom, transposed convolutions back with
@@ -89,24 +89,6 @@ struct ActorConfig {
   /// behaviors ("pull up", "move left", "rotate") are offsets from something the network sees.
   /// False (what checkpoints without the key hold): the suction state only.
   bool tool_state = false;
-  /// With tool_state: four more voxel channels, each voxel's offset from the tool tip (x, y, z in
-  /// the proprio vector's normalised coordinates) and a Gaussian of its horizontal distance (the
-  /// vertical line through the tool), so that targets far from the tip along a fixed direction
-  /// ("drop down" is 27 voxels below it) are a per-voxel feature. False in checkpoints without the key.
-  bool tool_offsets = false;
-  /// With tool_offsets: the four offset channels get a stem layer of their own, whose output the
-  /// pooled instruction gates per channel (a sigmoid of a linear map), before it joins the other
-  /// stem features. A behavior whose target is tool-relative ("drop down", "move left") can use
-  /// the offsets and one whose target is an object ("above button") can shut them out, which
-  /// the shared stem of plain tool_offsets could not (session 6: it fixed "drop down" and cost
-  /// Stack, Press and Push). False in checkpoints without the key.
-  bool tool_offsets_gate = false;
-  /// With tool_offsets (instead of tool_offsets_gate): the four offset channels bypass the stem and
-  /// feed a second translation Q map only, a per-voxel MLP over them and the refined features; the
-  /// instruction mixes the two maps with one weight per item, so that an object target ("drop box")
-  /// can keep the map without offsets while "drop down" takes the other. Needs refine_channels > 0.
-  /// False in checkpoints without the key.
-  bool tool_offsets_q = false;
   /// With tool_state: a Gaussian over each voxel's offset from the tool tip whose mean and per-axis
   /// width come from the pooled instruction (a linear map), its log-density added to the
   /// translation Q. It sees no scene, so it can only say "about this far from the tool along this
@@ -114,29 +96,21 @@ struct ActorConfig {
   /// object target ("above oil"), where it stays flat and the Q map of the scene decides. Starts
   /// flat (five times the bounds wide). False in checkpoints without the key.
   bool tool_prior = false;
-  /// In the cpu preset since session 10 (docs/results/README.md). With refine_channels > 0: a
-  /// second Gaussian, over each voxel's offset from an object the network locates itself: the
-  /// anchor is a soft-argmax over the occupied voxels of an anchor map (object_prior_map), and the
-  /// mean and per-axis width of the offset come from the pooled instruction, as for tool_prior. It
-  /// is meant for targets fixed relative to another object ("above oil": over it; "right of blue
-  /// block": beside it), which the tool prior cannot express. The anchor map starts at zero (the
-  /// anchor is the centroid of what is seen) and the Gaussian flat. False in checkpoints without
-  /// the key.
+  /// With refine_channels > 0: a second Gaussian, over each voxel's offset from an object the
+  /// network locates itself: the anchor is a soft-argmax over the occupied voxels of an anchor map
+  /// (the full-resolution stem features, colour and position after the instruction's FiLM, weighed
+  /// by a per-instruction vector that starts at zero), and the mean and per-axis width of the offset
+  /// come from the pooled instruction, as for tool_prior. It is meant for targets fixed relative to
+  /// another object ("above oil": over it; "right of blue block": beside it), which the tool prior
+  /// cannot express. At the start the anchor is the centroid of what is seen and the Gaussian flat.
+  /// In the cpu preset and the shipped models, whose configs say `"object_prior_map": "stem"`
+  /// (ActorConfigFromJson); false in checkpoints without the key.
   bool object_prior = false;
-  /// object_prior: what the anchor map reads. "refined" (session 9's first run): one linear map,
-  /// the same for every instruction, of the refined features; "stem": the full-resolution stem
-  /// features (colour and position after the instruction's FiLM) weighed by a per-instruction
-  /// vector (a linear map of the pooled instruction, zero at the start), so that "above oil" can
-  /// select the oil's voxels directly. "refined" in checkpoints without the key.
-  std::string object_prior_map = "refined";
-  bool object_map_from_stem() const { return object_prior_map == "stem"; }
   /// object_prior: weight of an auxiliary training loss that gives the anchor a signal of its own:
   /// on keyframes whose instruction is "get X" (behavior conditioning) the target lies on X's top,
   /// so the anchor map's cross-entropy over the occupied voxels (and the target's voxel) toward the
   /// target is added to the loss. 0 (none) in checkpoints without the key.
   double object_prior_get_loss = 0.0;
-  /// Offset channels the stem does not see (they go to the gated stem layer or the second Q map).
-  bool offsets_outside_stem() const { return tool_offsets_gate || tool_offsets_q; }
   /// c2farm: voxels per axis of each level (level 1 over the cell bounds, level 2 over a box
   /// centred on the chosen level-1 voxel).
   int c2f_grid = 32;
@@ -156,14 +130,18 @@ struct ActorConfig {
   int tokens_per_axis() const { return grid_dims / patch; }
   int token_dim() const { return patch_dim + proprio_dim; }
   int proprio_inputs() const { return tool_state ? kToolStateInputs : kSuctionOnlyInputs; }
-  /// Voxel channels the perceiver adds to the voxelizer's 10: 0, 1 (tool tip) or 5 (and offsets).
-  int tool_channels() const { return tool_state ? (tool_offsets ? 5 : 1) : 0; }
+  /// Voxel channels the perceiver adds to the voxelizer's 10: 1 (the tool tip) with tool_state.
+  int tool_channels() const { return tool_state ? 1 : 0; }
 
   Status Validate() const;
   nlohmann::json ToJson() const;
 };
 
-/// Parses a preset; errors name the file and the key.
+/// Parses a preset or a checkpoint's config; errors name the file and the key. Network options that
+/// no shipped model uses are not supported (git history has them): the tool-offset channels
+/// (`tool_offsets`, `tool_offsets_gate`, `tool_offsets_q`) and any object-prior anchor map but
+/// `"object_prior_map": "stem"` (a config with object_prior and without that key means the
+/// unsupported "refined" map). A config that turns one on is INVALID_ARGUMENT naming the option.
 StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::string& source);
 StatusOr<ActorConfig> LoadActorConfig(const std::string& path);
 

@@ -24,9 +24,9 @@
 namespace behact::actor {
 
 struct BatcherOptions {
-  // 8: on the 2-core development VM a batch of 16 cost 3% less per item than one of 8, but with 16
-  // callers it let two groups of requests merge into one batch, which lowered throughput and
-  // doubled the slowest requests' wait (bench_actor, session 15). More cores take larger batches.
+  // 8: on the 2-core development VM a batch of 16 costs 3% less per item than one of 8, but with
+  // 16 callers it lets two groups of requests merge into one batch, which lowers throughput and
+  // doubles the slowest requests' wait (bench_actor). More cores take larger batches.
   int max_batch_size = 8;
   double max_queue_delay_ms = 2.0;
   int max_queue_size = 256;

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
-#include "services/actor/model_internal.h"
+#include "services/actor/c2farm.h"
+
+#include "services/actor/policy_impl.h"
 
 namespace behact::actor {
 

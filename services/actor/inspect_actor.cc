@@ -23,7 +23,7 @@
 #include <string>
 
 #include "services/demos/demo_format.h"
-#include "services/actor/model_internal.h"
+#include "services/actor/policy_impl.h"
 #include "services/actor/policy.h"
 #include "services/actor/tool_state.h"
 #include "services/common/config.h"

@@ -13,7 +13,8 @@
 
 #include "behact/v1/actor.grpc.pb.h"
 #include "services/actor/actor_service.h"
-#include "services/actor/model_internal.h"
+#include "services/actor/checkpoint.h"
+#include "services/actor/policy_impl.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
 #include "services/wire/wire.h"
@@ -282,45 +283,6 @@ TEST_F(PolicyTest, ToolStateNeedsJointPositionsAndReadsThem) {
   EXPECT_TRUE(plain->Predict({{&no_joints, "get red box"}})[0].ok());
 }
 
-// tool_offsets adds the four offset channels to the stem; it needs tool_state.
-TEST_F(PolicyTest, ToolOffsetsPredictAndRoundTrip) {
-  ActorConfig c = TinyUNetConfig();
-  c.tool_offsets = true;
-  EXPECT_FALSE(c.Validate().ok());
-  c.tool_state = true;
-  ASSERT_TRUE(c.Validate().ok());
-  EXPECT_EQ(c.tool_channels(), 5);
-  ExpectPredictsAndRoundTrips(c, "tool_offsets.pt", [](const ActorConfig& l) { return l.tool_offsets; });
-}
-
-// tool_offsets_gate moves the offsets into a stem layer of their own, gated by the instruction;
-// it needs tool_offsets, and its checkpoints load with the gate.
-TEST_F(PolicyTest, GatedToolOffsetsPredictAndRoundTrip) {
-  ActorConfig c = TinyUNetConfig();
-  c.tool_state = true;
-  c.tool_offsets_gate = true;
-  EXPECT_FALSE(c.Validate().ok());
-  c.tool_offsets = true;
-  ASSERT_TRUE(c.Validate().ok());
-  ExpectPredictsAndRoundTrips(c, "tool_offsets_gate.pt", [](const ActorConfig& l) { return l.tool_offsets_gate; });
-}
-
-// tool_offsets_q feeds the offsets to a second translation Q map mixed per instruction; it needs
-// tool_offsets and the refinement, and excludes the gated stem.
-TEST_F(PolicyTest, ToolOffsetsQMapPredictsAndRoundTrips) {
-  ActorConfig c = TinyUNetConfig();
-  c.tool_state = true;
-  c.tool_offsets_q = true;
-  EXPECT_FALSE(c.Validate().ok());
-  c.tool_offsets = true;
-  c.tool_offsets_gate = true;
-  EXPECT_FALSE(c.Validate().ok());
-  c.tool_offsets_gate = false;
-  ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
-  ExpectPredictsAndRoundTrips(c, "tool_offsets_q.pt",
-                              [](const ActorConfig& l) { return l.tool_offsets_q && !l.tool_offsets_gate; });
-}
-
 // tool_prior needs tool_state and starts flat; made sharp, it puts the translation argmax at the
 // tool tip plus its mean, whatever the scene's Q map says.
 TEST_F(PolicyTest, ToolPriorPeaksAtTheToolPlusItsMean) {
@@ -357,65 +319,59 @@ TEST_F(PolicyTest, ToolPriorPeaksAtTheToolPlusItsMean) {
   EXPECT_EQ(voxel_for_mean(0.0, 0.3), at_tool + Eigen::Vector3i(0, 0, 3));
 }
 
-// object_prior needs the refinement features and starts flat, its anchor map at zero (either
-// map); made sharp, it puts the translation argmax at the anchor plus its mean. With a zero map the
-// anchor is the centroid of the occupied voxels, here a single one, then two; anchor logits that
-// favour one of the two move the anchor there.
+// object_prior needs the refinement features and starts flat, its anchor map at zero; made sharp,
+// it puts the translation argmax at the anchor plus its mean. With a zero map the anchor is the
+// centroid of the occupied voxels, here a single one, then two; anchor logits that favour one of
+// the two move the anchor there.
 TEST_F(PolicyTest, ObjectPriorPeaksAtTheLocatedObjectPlusItsMean) {
   ActorConfig c = TinyConfig();
   c.refine_channels = 0;
   c.object_prior = true;
   EXPECT_FALSE(c.Validate().ok());
-  for (const std::string map : {"refined", "stem"}) {
-    SCOPED_TRACE(map);
-    c = TinyUNetConfig();
-    c.object_prior = true;
-    c.object_prior_map = "other";
-    EXPECT_FALSE(c.Validate().ok());
-    c.object_prior_map = map;
-    c.object_prior_get_loss = -1;
-    EXPECT_FALSE(c.Validate().ok());
-    c.object_prior_get_loss = map == "stem" ? 0.5 : 0.0;  // a training weight, kept in the checkpoint
-    ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
-    ExpectPredictsAndRoundTrips(c, "object_prior_" + map + ".pt", [&](const ActorConfig& l) {
-      return l.object_prior && l.object_prior_map == map && l.object_prior_get_loss == c.object_prior_get_loss;
-    });
+  c = TinyUNetConfig();
+  c.object_prior = true;
+  c.object_prior_get_loss = -1;
+  EXPECT_FALSE(c.Validate().ok());
+  c.object_prior_get_loss = 0.5;  // a training weight, kept in the checkpoint
+  ASSERT_TRUE(c.Validate().ok()) << c.Validate().ToString();
+  ExpectPredictsAndRoundTrips(c, "object_prior.pt", [&](const ActorConfig& l) {
+    return l.object_prior && l.object_prior_get_loss == c.object_prior_get_loss;
+  });
 
-    torch::manual_seed(3);
-    ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
-    net->eval();
-    ASSERT_TRUE(net->object_prior);
-    torch::nn::Linear& m = map == "stem" ? net->object_readout : net->object_map;
-    ASSERT_TRUE(m);
-    EXPECT_EQ(net->object_prior->weight.abs().sum().item<float>() + m->weight.abs().sum().item<float>(), 0.f);
-    const int64_t D = c.grid_dims, N = D * D * D;
-    auto flat = [&](int x, int y, int z) { return (int64_t(x) * D + y) * D + z; };
-    auto voxels = torch::zeros({1, N, 10});
-    voxels[0][flat(6, 7, 3)][9] = 1.f;  // one occupied voxel
-    const auto suction = torch::zeros({1, c.proprio_inputs()});
-    const auto text = torch::ones({1, c.text.tokens}, torch::kInt64);
-    torch::NoGradGuard no_grad;
-    auto argmax_for_mean = [&](double mean_x, double mean_z) {
-      net->object_prior->bias.zero_();
-      net->object_prior->bias[0] = mean_x / 4;  // scaled by 4 (kPriorGain), as tool_prior
-      net->object_prior->bias[2] = mean_z / 4;
-      net->object_prior->bias.narrow(0, 3, 3).fill_(10.0);  // sharpness at its cap
-      return net->forward(voxels, suction, text).translation.argmax(1).item<int64_t>();
-    };
-    // A voxel of the 20^3 grid is 0.1 in the normalised coordinates.
-    EXPECT_EQ(argmax_for_mean(0.0, 0.0), flat(6, 7, 3));
-    EXPECT_EQ(argmax_for_mean(0.2, 0.3), flat(8, 7, 6));
-    // A second occupied voxel: the zero map puts the anchor half way between the two.
-    voxels[0][flat(12, 7, 3)][9] = 1.f;
-    EXPECT_EQ(argmax_for_mean(0.0, 0.0), flat(9, 7, 3));
-    const auto anchor = net->ObjectAnchor(torch::zeros({1, N}), voxels);
-    EXPECT_NEAR(anchor[0][0].item<float>(), 0.5f * ((6.5f + 12.5f) * 0.1f - 2.f), 1e-5);
-    auto logits = torch::zeros({1, N});
-    logits[0][flat(12, 7, 3)] = 50.f;
-    const auto moved = net->ObjectAnchor(logits, voxels);
-    EXPECT_NEAR(moved[0][0].item<float>(), 12.5f * 0.1f - 1.f, 1e-4);
-    EXPECT_NEAR(moved[0][2].item<float>(), 3.5f * 0.1f - 1.f, 1e-4);
-  }
+  torch::manual_seed(3);
+  ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
+  net->eval();
+  ASSERT_TRUE(net->object_prior);
+  torch::nn::Linear& m = net->object_readout;
+  ASSERT_TRUE(m);
+  EXPECT_EQ(net->object_prior->weight.abs().sum().item<float>() + m->weight.abs().sum().item<float>(), 0.f);
+  const int64_t D = c.grid_dims, N = D * D * D;
+  auto flat = [&](int x, int y, int z) { return (int64_t(x) * D + y) * D + z; };
+  auto voxels = torch::zeros({1, N, 10});
+  voxels[0][flat(6, 7, 3)][9] = 1.f;  // one occupied voxel
+  const auto suction = torch::zeros({1, c.proprio_inputs()});
+  const auto text = torch::ones({1, c.text.tokens}, torch::kInt64);
+  torch::NoGradGuard no_grad;
+  auto argmax_for_mean = [&](double mean_x, double mean_z) {
+    net->object_prior->bias.zero_();
+    net->object_prior->bias[0] = mean_x / 4;  // scaled by 4 (kPriorGain), as tool_prior
+    net->object_prior->bias[2] = mean_z / 4;
+    net->object_prior->bias.narrow(0, 3, 3).fill_(10.0);  // sharpness at its cap
+    return net->forward(voxels, suction, text).translation.argmax(1).item<int64_t>();
+  };
+  // A voxel of the 20^3 grid is 0.1 in the normalised coordinates.
+  EXPECT_EQ(argmax_for_mean(0.0, 0.0), flat(6, 7, 3));
+  EXPECT_EQ(argmax_for_mean(0.2, 0.3), flat(8, 7, 6));
+  // A second occupied voxel: the zero map puts the anchor half way between the two.
+  voxels[0][flat(12, 7, 3)][9] = 1.f;
+  EXPECT_EQ(argmax_for_mean(0.0, 0.0), flat(9, 7, 3));
+  const auto anchor = net->ObjectAnchor(torch::zeros({1, N}), voxels);
+  EXPECT_NEAR(anchor[0][0].item<float>(), 0.5f * ((6.5f + 12.5f) * 0.1f - 2.f), 1e-5);
+  auto logits = torch::zeros({1, N});
+  logits[0][flat(12, 7, 3)] = 50.f;
+  const auto moved = net->ObjectAnchor(logits, voxels);
+  EXPECT_NEAR(moved[0][0].item<float>(), 12.5f * 0.1f - 1.f, 1e-4);
+  EXPECT_NEAR(moved[0][2].item<float>(), 3.5f * 0.1f - 1.f, 1e-4);
 }
 
 // The tool-state features: the position normalised over the bounds, the rotation's first two
@@ -457,14 +413,9 @@ TEST_F(PolicyTest, InferenceMatchesTheTrainingPath) {
   shipped_like.tool_state = true;
   shipped_like.tool_prior = true;
   shipped_like.object_prior = true;
-  shipped_like.object_prior_map = "stem";
-  ActorConfig offsets = shipped_like;  // the experimental tool offsets: no per-axis Gaussians
-  offsets.tool_offsets = true;
-  ActorConfig gated = offsets;  // ... and a stem of their own: FiLM is not folded into the stem
-  gated.tool_offsets_gate = true;
   ActorConfig eight = shipped_like;  // 8 refinement channels: the last convolution's own kernel
   eight.refine_channels = 8;
-  for (const ActorConfig& c : {TinyUNetConfig(), shipped_like, offsets, gated, eight}) {
+  for (const ActorConfig& c : {TinyUNetConfig(), shipped_like, eight}) {
     ASSERT_TRUE(c.Validate().ok());
     torch::manual_seed(7);
     ActorNet net(c, c.text.tokens, c.text.dim, /*vocab=*/10, /*bins=*/72);
@@ -481,11 +432,9 @@ TEST_F(PolicyTest, InferenceMatchesTheTrainingPath) {
         torch::NoGradGuard guard;
         no_grad = net->forward(voxels, state, text, torch::Tensor());
       }
-      const std::string where = std::string(c.tool_offsets_gate       ? "gated offsets"
-                                            : c.tool_offsets          ? "offsets"
-                                            : c.refine_channels == 8  ? "8 refinement channels"
-                                            : c.object_prior          ? "priors"
-                                                                      : "U-Net") +
+      const std::string where = std::string(c.refine_channels == 8 ? "8 refinement channels"
+                                            : c.object_prior         ? "priors"
+                                                                     : "U-Net") +
                                 ", batch ";
       EXPECT_TRUE(torch::allclose(with_grad.translation.detach(), no_grad.translation, 1e-4, 1e-5)) << where << B;
       EXPECT_TRUE(torch::allclose(with_grad.rotation.detach(), no_grad.rotation, 1e-4, 1e-5)) << where << B;
@@ -597,6 +546,61 @@ TEST_F(PolicyTest, PresetsWithoutArchitectureAreThePerceiver) {
   auto cpu = LoadActorConfig("configs/actor_cpu.json");
   ASSERT_TRUE(cpu.ok());
   EXPECT_EQ(preset->ToJson()["training"], cpu->ToJson()["training"]);  // same training budget
+}
+
+// Network options that no shipped model uses are refused by name, in a preset and in a
+// checkpoint's metadata, while their "off" values (which the shipped checkpoints carry) and the
+// kept presets load.
+TEST_F(PolicyTest, UnsupportedOptionsAreRefusedByName) {
+  const nlohmann::json base = TinyUNetConfig().ToJson();
+  for (const char* key : {"tool_offsets", "tool_offsets_gate", "tool_offsets_q"}) {
+    SCOPED_TRACE(key);
+    nlohmann::json j = base;
+    j[key] = false;
+    EXPECT_TRUE(ActorConfigFromJson(j, "old checkpoint").ok());
+    j[key] = true;
+    auto r = ActorConfigFromJson(j, "preset");
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(r.status().message().find(std::string("'") + key + "'"), std::string::npos) << r.status().message();
+  }
+  nlohmann::json prior = base;
+  prior["tool_state"] = true;
+  prior["object_prior"] = true;
+  prior["object_prior_map"] = "stem";
+  EXPECT_TRUE(ActorConfigFromJson(prior, "cpu-like").ok());
+  for (const bool absent : {false, true}) {
+    nlohmann::json j = prior;
+    if (absent) {
+      j.erase("object_prior_map");  // what the refined map's checkpoints hold
+    } else {
+      j["object_prior_map"] = "refined";
+    }
+    auto r = ActorConfigFromJson(j, "refined");
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(r.status().message().find("object_prior_map"), std::string::npos) << r.status().message();
+  }
+  nlohmann::json no_prior = base;
+  no_prior["object_prior_map"] = "refined";  // unused without object_prior
+  EXPECT_TRUE(ActorConfigFromJson(no_prior, "tool-state run").ok());
+  for (const char* preset : {"configs/actor_cpu.json", "configs/actor_paper.json", "configs/actor_c2farm.json"}) {
+    EXPECT_TRUE(LoadActorConfig(preset).ok()) << preset << ": " << LoadActorConfig(preset).status().ToString();
+  }
+
+  // A checkpoint of a network with the tool offsets.
+  auto p = Make(TinyUNetConfig());
+  ASSERT_TRUE(p);
+  const std::string good = dir_ + "/supported.pt", bad = dir_ + "/tool_offsets.pt";
+  ASSERT_TRUE(p->Save(good).ok());
+  auto ck = ReadCheckpointFile(good);
+  ASSERT_TRUE(ck.ok()) << ck.status().ToString();
+  ck->meta["config"]["tool_state"] = true;
+  ck->meta["config"]["tool_offsets"] = true;
+  ASSERT_TRUE(WriteCheckpointFile(bad, ck->meta, ck->model_bytes, ck->optimizer_bytes).ok());
+  auto loaded = Policy::Load(bad, cell_);
+  ASSERT_FALSE(loaded.ok());
+  EXPECT_EQ(loaded.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(loaded.status().message().find("'tool_offsets'"), std::string::npos) << loaded.status().message();
+  EXPECT_NE(loaded.status().message().find("tool_offsets.pt"), std::string::npos) << loaded.status().message();
 }
 
 // The presets list the base-frame direction behaviors augmented without yaw; the list round-trips
@@ -735,6 +739,99 @@ TEST_F(PolicyTest, ServesOverGrpcWithPerItemErrors) {
   EXPECT_NE(metrics.find("behact_actor_requests_total 7"), std::string::npos) << metrics;
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
   service.Shutdown(std::chrono::steady_clock::now() + std::chrono::seconds(5));
+}
+
+// What each shipped checkpoint (models/) predicts on one fixed synthetic scene (RenderSyntheticScene,
+// seed 5), one batch per model on one thread, so that refactoring the actor cannot change what a
+// shipped model does. The rows were recorded on the 2-core development VM from this test's own
+// output: a row that does not match is printed as the model now predicts it. A deliberate change
+// of the network code or of a shipped model must re-record them. Voxels, bins and suction are
+// exact; confidences and positions get a tolerance for other CPUs' kernels (another summation
+// order).
+struct GoldenPrediction {
+  const char* model;
+  const char* instruction;
+  Eigen::Vector3i voxel, actor_voxel, rotation_bins;
+  bool suction_on;
+  float translation_confidence, rotation_confidence, suction_confidence;
+  Eigen::Vector3d position_m;
+};
+
+const std::vector<GoldenPrediction>& ShippedModelGoldens() {
+  static const std::vector<GoldenPrediction> kGoldens = {
+      {"models/behact_cpu.pt", "get blue box", {25, 24, 25}, {10, 9, 10}, {0, 36, 45}, true,
+       0.0680279285f, 0.0673808977f, 0.999891043f, {-0.174275282, -0.628864637, 0.0820479887}},
+      {"models/behact_cpu.pt", "get green box", {25, 23, 26}, {10, 9, 10}, {0, 36, 45}, true,
+       0.560534894f, 0.0654364005f, 0.999991298f, {-0.173047637, -0.630884899, 0.0835159289}},
+      {"models/behact_cpu.pt", "move left", {45, 23, 98}, {18, 9, 39}, {0, 36, 54}, true,
+       0.0629671589f, 0.2949242f, 0.997187316f, {-0.029464457, -0.633664907, 0.301248444}},
+      {"models/behact_cpu.pt", "drop down", {18, 23, 40}, {7, 9, 16}, {0, 36, 51}, false,
+       0.123941816f, 0.423041433f, 0.999751508f, {-0.218425984, -0.631094681, 0.127607633}},
+      {"models/behact_cpu.pt", "above button", {63, 25, 4}, {25, 10, 1}, {0, 36, 54}, false,
+       0.034397386f, 0.237551972f, 0.83357352f, {0.0956546553, -0.623366957, 0.0186167754}},
+      {"models/peract_cpu.pt", "pick up the blue box", {61, 23, 23}, {24, 9, 9}, {0, 36, 51}, true,
+       0.163405925f, 0.151370779f, 0.966221571f, {0.0838134502, -0.630043586, 0.0740709452}},
+      {"models/peract_cpu.pt", "press the button", {61, 22, 13}, {24, 8, 5}, {0, 36, 45}, false,
+       0.136471733f, 0.568727195f, 0.99895978f, {0.0831998246, -0.639933193, 0.046634272}},
+      {"models/peract_cpu.pt", "push the green block left", {62, 23, 13}, {24, 9, 5}, {0, 36, 53}, false,
+       0.375414342f, 0.118248485f, 0.801550865f, {0.0858721258, -0.633542247, 0.0456935373}},
+      {"models/c2farm_cpu.pt", "pick up the blue box", {28, 81, 16}, {9, 26, 5}, {0, 36, 45}, false,
+       0.0109006437f, 0.95510751f, 0.974818885f, {-0.148995869, -0.340555531, 0.0534142689}},
+      {"models/c2farm_cpu.pt", "press the button", {28, 75, 13}, {9, 24, 4}, {0, 36, 45}, false,
+       0.00677619921f, 0.999963999f, 0.999999881f, {-0.148434059, -0.371220276, 0.0441590485}},
+      {"models/c2farm_cpu.pt", "push the green block left", {40, 81, 10}, {12, 26, 4}, {0, 36, 45}, true,
+       0.00853902474f, 0.868512452f, 0.711037993f, {-0.0693655042, -0.340806804, 0.0366636332}},
+  };
+  return kGoldens;
+}
+
+TEST_F(PolicyTest, ShippedModelsPredictTheRecordedActions) {
+  const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
+      {"models/behact_cpu.pt", {"get blue box", "get green box", "move left", "drop down", "above button"}},
+      {"models/peract_cpu.pt", {"pick up the blue box", "press the button", "push the green block left"}},
+      {"models/c2farm_cpu.pt", {"pick up the blue box", "press the button", "push the green block left"}},
+  };
+  const auto& goldens = ShippedModelGoldens();
+  for (const auto& [model, instructions] : cases) {
+    SCOPED_TRACE(model);
+    auto p = Policy::Load(ResolveProjectPath(model), cell_);
+    ASSERT_TRUE(p.ok()) << p.status().ToString();
+    std::vector<PredictInput> in;
+    for (const std::string& s : instructions) in.push_back({&obs_, s});
+    const auto out = (*p)->Predict(in);
+    for (size_t i = 0; i < instructions.size(); ++i) {
+      SCOPED_TRACE(instructions[i]);
+      ASSERT_TRUE(out[i].ok()) << out[i].status().ToString();
+      const Prediction& r = *out[i];
+      char row[512];
+      std::snprintf(row, sizeof(row),
+                    "{\"%s\", \"%s\", {%d, %d, %d}, {%d, %d, %d}, {%d, %d, %d}, %s,\n"
+                    " %.9gf, %.9gf, %.9gf, {%.9g, %.9g, %.9g}},",
+                    model.c_str(), instructions[i].c_str(), r.action.voxel.x(), r.action.voxel.y(),
+                    r.action.voxel.z(), r.actor_voxel.x(), r.actor_voxel.y(), r.actor_voxel.z(),
+                    r.action.rotation_bins.x(), r.action.rotation_bins.y(), r.action.rotation_bins.z(),
+                    r.action.suction_on ? "true" : "false", r.translation_confidence, r.rotation_confidence,
+                    r.suction_confidence, r.position_m.x(), r.position_m.y(), r.position_m.z());
+      const auto g = std::find_if(goldens.begin(), goldens.end(), [&](const GoldenPrediction& e) {
+        return model == e.model && instructions[i] == e.instruction;
+      });
+      if (g == goldens.end()) {
+        ADD_FAILURE() << "no recorded prediction; this one is\n" << row;
+        continue;
+      }
+      const bool failed_before = HasFailure();
+      EXPECT_EQ(r.action.voxel, g->voxel);
+      EXPECT_EQ(r.actor_voxel, g->actor_voxel);
+      EXPECT_EQ(r.action.rotation_bins, g->rotation_bins);
+      EXPECT_EQ(r.action.suction_on, g->suction_on);
+      auto near = [](float got, float want) { return std::abs(got - want) <= 1e-3f * want + 1e-6f; };
+      EXPECT_TRUE(near(r.translation_confidence, g->translation_confidence)) << r.translation_confidence;
+      EXPECT_TRUE(near(r.rotation_confidence, g->rotation_confidence)) << r.rotation_confidence;
+      EXPECT_TRUE(near(r.suction_confidence, g->suction_confidence)) << r.suction_confidence;
+      EXPECT_LT((r.position_m - g->position_m).norm(), 1e-4) << r.position_m.transpose();
+      if (!failed_before && HasFailure()) std::cerr << "this prediction is\n" << row << "\n";
+    }
+  }
 }
 
 TEST_F(PolicyTest, AnEnsembleAveragesItsMembersAndRefusesMismatches) {

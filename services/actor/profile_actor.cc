@@ -24,7 +24,7 @@
 #include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/torch.h>
 
-#include "services/actor/model_internal.h"
+#include "services/actor/policy_impl.h"
 #include "services/actor/policy.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"

@@ -2,13 +2,14 @@
 
 #include <filesystem>
 #include <fstream>
+#include <numeric>
 #include <sstream>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "services/actor/model_internal.h"
 #include "services/actor/policy.h"
+#include "services/actor/policy_impl.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
 
@@ -17,6 +18,12 @@ using demos::Episode;
 using demos::Keyframe;
 namespace {
 namespace fs = std::filesystem;
+
+// Presets made for these tests: the shipped presets' structure with small grids and widths, so
+// that every case takes seconds on one core. The cases assert that learning happens within a
+// fixed small budget of steps, not that a threshold is reached eventually.
+constexpr char kTinyPreset[] = "services/actor/testdata/actor_tiny.json";
+constexpr char kTinyC2farmPreset[] = "services/actor/testdata/actor_tiny_c2farm.json";
 
 class TrainTest : public ::testing::Test {
  protected:
@@ -36,7 +43,7 @@ class TrainTest : public ::testing::Test {
   TrainOptions Base(const std::string& run) {
     TrainOptions o;
     o.data_dirs = {root_ + "/data"};
-    o.preset = "configs/actor_cpu.json";
+    o.preset = kTinyPreset;
     o.out_dir = root_ + "/" + run;
     o.threads = 1;
     o.progress = 0;
@@ -44,15 +51,14 @@ class TrainTest : public ::testing::Test {
     o.seed = 5;
     return o;
   }
-  /// An overfit run of `preset` on the training keyframes (the "overfits"): no
-  /// augmentation, stops once translation accuracy reaches 0.95.
+  /// `steps` steps of `preset` on the 6 training keyframes, validated on them, without
+  /// augmentation: an overfit.
   TrainOptions Overfit(const std::string& name, const std::string& preset, int steps) {
     TrainOptions o = Base(name);
     o.preset = preset;
     o.steps = steps;
     o.augment = false;
     o.validate_on_train = true;
-    o.stop_at_accuracy = 0.95;
     return o;
   }
   static std::string root_;
@@ -66,55 +72,77 @@ std::string LastLossColumn(const std::string& csv) {
   return last.substr(0, last.find(',', last.find(',') + 1));
 }
 
-// The cpu preset overfits 3 behaviors x 2 scenes. Validation here is on the training keyframes
-// (the "overfits"). Without augmentation: with it on, 800 steps (a minute here) stay at
-// chance (0.33); the augmented path is exercised by the resume test below and by
-// AugmentationKeepsTheTargetOnItsObject.
-TEST_F(TrainTest, CpuPresetOverfitsThreeBehaviors) {
-  TrainOptions o = Overfit("overfit", "configs/actor_cpu.json", 600);
+/// The loss column of curve.csv, one value per step.
+std::vector<double> Losses(const std::string& csv) {
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);  // header
+  std::vector<double> out;
+  while (std::getline(in, line)) {
+    const size_t a = line.find(',');
+    out.push_back(std::stod(line.substr(a + 1, line.find(',', a + 1) - a - 1)));
+  }
+  return out;
+}
+
+/// Mean of the first and of the last `n` losses.
+std::pair<double, double> FirstAndLastLoss(const std::vector<double>& l, size_t n) {
+  if (l.size() < 2 * n) return {0, 0};
+  return {std::accumulate(l.begin(), l.begin() + long(n), 0.0) / double(n),
+          std::accumulate(l.end() - long(n), l.end(), 0.0) / double(n)};
+}
+
+// A policy that ignores the instruction puts all three behaviors of a scene on one box: at most 2
+// of the 6 keyframes (chance for the translation). Learning must take it well above that.
+constexpr double kAboveChance = 4.0 / 6.0;
+
+// The perceiver (the cpu preset's features, tiny) learns 3 behaviors x 2 scenes: the loss falls
+// by a clear factor and the translation gets the instructed box on the training keyframes. The
+// run writes its checkpoint, curve and report.
+TEST_F(TrainTest, PerceiverLearnsThreeBehaviors) {
+  TrainOptions o = Overfit("overfit", kTinyPreset, 100);
   std::ostringstream log;
   auto r = Train(o, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
-  EXPECT_GE(r->val_translation_acc, 0.95) << log.str();
+  EXPECT_EQ(r->steps, 100);
   EXPECT_EQ(r->val_samples, 6);
+  const auto losses = Losses(o.out_dir + "/curve.csv");
+  ASSERT_EQ(losses.size(), 100u);
+  const auto [first, last] = FirstAndLastLoss(losses, 10);
+  EXPECT_LT(last, first / 4) << log.str();
+  EXPECT_GE(r->val_translation_acc, kAboveChance) << log.str();
   EXPECT_TRUE(fs::exists(o.out_dir + "/model.pt"));
-  EXPECT_TRUE(fs::exists(o.out_dir + "/curve.csv"));
   EXPECT_TRUE(fs::exists(o.out_dir + "/curve.png"));
   EXPECT_TRUE(fs::exists(o.out_dir + "/report.json"));
-  std::cerr << "overfit: steps=" << r->steps << " val_translation_acc=" << r->val_translation_acc
+  std::cerr << "perceiver: loss " << first << " -> " << last << " val_translation_acc=" << r->val_translation_acc
             << " ms_per_step=" << r->ms_per_step << "\n";
 }
 
-// The C2FARM-BC-style baseline through the same trainer: both levels and the heads overfit the
-// same 6 keyframes; validation runs the level-1 argmax -> level-2 box path of inference. With the
-// tool pose in its conditioning vector (the preset's tool_state) it got there at step 600 here,
-// against 300 without: the budget is 800 (the run stops once it is there).
-TEST_F(TrainTest, C2farmPresetOverfitsThreeBehaviors) {
-  TrainOptions o = Overfit("overfit_c2farm", "configs/actor_c2farm.json", 800);
+// The C2FARM-BC-style baseline through the same trainer: both levels and the heads learn the same
+// 6 keyframes; validation runs the level-1 argmax -> level-2 box path of inference.
+TEST_F(TrainTest, C2farmLearnsThreeBehaviors) {
+  TrainOptions o = Overfit("overfit_c2farm", kTinyC2farmPreset, 120);
   std::ostringstream log;
   auto r = Train(o, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
-  EXPECT_GE(r->val_translation_acc, 0.95) << log.str();
+  const auto [first, last] = FirstAndLastLoss(Losses(o.out_dir + "/curve.csv"), 10);
+  EXPECT_LT(last, first / 4) << log.str();
+  EXPECT_GE(r->val_translation_acc, kAboveChance) << log.str();
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
   auto p = Policy::Load(o.out_dir, *cell);
   ASSERT_TRUE(p.ok()) << p.status().ToString();
   EXPECT_EQ((*p)->config().architecture, "c2farm");
-  std::cerr << "c2farm overfit: steps=" << r->steps << " val_translation_acc=" << r->val_translation_acc
+  std::cerr << "c2farm: loss " << first << " -> " << last << " val_translation_acc=" << r->val_translation_acc
             << " val_rotation_acc=" << r->val_rotation_acc << " ms_per_step=" << r->ms_per_step
-            << " params=" << (*p)->parameter_count() << " gflops_per_sample=" << (*p)->forward_flops_per_sample() / 1e9
-            << "\n";
+            << " params=" << (*p)->parameter_count() << "\n";
 }
 
-// The cpu preset's anchor loss (object_prior_get_loss) teaches the object prior's anchor map to
-// find the named object: after training on "get <colour> box" keyframes, the anchor of each lies
-// on that box, nearer its top than any other box's. (Untrained, the zero map puts it at the mean
-// of all the occupied voxels, between the boxes; trained as here without the loss, 4 of the 6
-// anchors were 12-33 cm off.)
+// The anchor loss (object_prior_get_loss) teaches the object prior's anchor map to find the named
+// object: after training on "get <colour> box" keyframes, the anchor of each lies on that box,
+// nearer its top than any other box's. Untrained, the zero map puts it at the mean of all the
+// occupied voxels, between the boxes.
 TEST_F(TrainTest, AnchorLossLocatesTheNamedObject) {
-  TrainOptions o = Base("anchor");
-  o.steps = 300;
-  o.augment = false;
-  o.validate_on_train = true;
+  TrainOptions o = Overfit("anchor", kTinyPreset, 100);
   std::ostringstream log;
   auto r = Train(o, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();

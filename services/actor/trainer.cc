@@ -15,7 +15,7 @@
 #include <sstream>
 
 #include "services/actor/augmentation.h"
-#include "services/actor/model_internal.h"
+#include "services/actor/policy_impl.h"
 #include "services/charts/charts.h"
 #include "services/demos/demo_format.h"
 #include "services/common/config.h"
@@ -122,9 +122,44 @@ class TrainerImpl {
  public:
   TrainerImpl(const TrainOptions& o, std::ostream& log) : o_(o), log_(log) {}
 
+  /// The run's steps in order: OpenRun, ResolveConfig, PrepareSamples, RestoreOptimizer,
+  /// TrainLoop, WriteReport.
   StatusOr<TrainReport> Run();
 
  private:
+  struct StepLosses {
+    double total = 0, translation = 0, rotation = 0, suction = 0;
+  };
+  /// RUN/curve.csv (appended to on resume) and the points of this process's plots.
+  struct Curve {
+    std::ofstream csv;
+    std::vector<std::array<double, 3>> loss_pts, acc_pts;
+  };
+
+  /// Checks the options, creates the run directory, reads a resumed run's run.json and copies
+  /// corrections in: sets cell_, run_, model_path_, resume_ and dirs_.
+  Status OpenRun();
+  /// The config from the checkpoint being resumed or from the preset with the options' overrides;
+  /// the start and target steps; the run.json fields; the tool-state encoder.
+  Status ResolveConfig();
+  /// Loads the keyframes, creates a fresh policy (its vocabulary from their instructions), marks
+  /// the no-yaw behaviors, encodes the instructions and splits train / validation.
+  Status PrepareSamples();
+  /// A resumed run's optimizer state from its checkpoint.
+  Status RestoreOptimizer(torch::optim::Optimizer& opt);
+  /// Steps from start_step_ to target_steps_ (or until stop_at_accuracy), validating, logging
+  /// and checkpointing on the way.
+  StatusOr<TrainReport> TrainLoop(torch::optim::Optimizer& opt);
+  /// One optimizer step on a batch drawn for `step`.
+  StepLosses TrainStep(torch::optim::Optimizer& opt, int64_t step, int64_t schedule_start);
+  void AppendCurve(Curve* curve, int64_t done, const StepLosses& l, const std::array<double, 3>* acc, double elapsed);
+  bool ProgressBar() const;
+  /// `acc`: the last validation, if any; `val_now`: it ran at this step.
+  void LogProgress(int64_t done, double ema, const std::array<double, 3>* acc, bool val_now, double elapsed);
+  /// model.pt, run.json, the plots and a snapshot when one is due.
+  Status SaveCheckpoint(torch::optim::Optimizer& opt, int64_t done, Curve* curve);
+  /// RUN/report.json.
+  void WriteReport(const TrainReport& rep) const;
   Status LoadSamples(const std::vector<std::string>& dirs);
   Labels MakeLabels(const Eigen::Vector3d& p, const Eigen::Quaterniond& q, bool suction) const;
   void BuildBatch(const std::vector<int>& idx, bool augment, std::mt19937_64& rng, Batch* b);
@@ -142,8 +177,11 @@ class TrainerImpl {
   PolicyImpl* m_ = nullptr;
   std::vector<Sample> samples_;
   std::vector<int> train_idx_, val_idx_;
-  fs::path run_;
+  fs::path run_, model_path_;
   json run_json_;
+  bool resume_ = false;
+  std::vector<std::string> dirs_;
+  int64_t start_step_ = 0, target_steps_ = 0;
   PointCloud scratch_;
   SparseVoxels sparse_;
   /// The last validation per instruction: {instruction: [translation ok, rotation ok, suction ok, n]}.
@@ -339,6 +377,21 @@ Status TrainerImpl::Checkpoint(torch::optim::Optimizer& opt, int64_t step) {
 }
 
 StatusOr<TrainReport> TrainerImpl::Run() {
+  BEHACT_RETURN_IF_ERROR(OpenRun());
+  BEHACT_RETURN_IF_ERROR(ResolveConfig());
+  BEHACT_RETURN_IF_ERROR(PrepareSamples());
+  torch::optim::AdamW opt(m_->module().parameters(), torch::optim::AdamWOptions(cfg_.training.learning_rate)
+                                                     .weight_decay(cfg_.training.weight_decay));
+  BEHACT_RETURN_IF_ERROR(RestoreOptimizer(opt));
+  log::Info("actor_train_start", {{"samples", int64_t(samples_.size())}, {"train", int64_t(train_idx_.size())},
+                                  {"val", int64_t(val_idx_.size())}, {"from_step", start_step_},
+                                  {"to_step", target_steps_}, {"params", policy_->parameter_count()}});
+  BEHACT_ASSIGN_OR_RETURN(TrainReport rep, TrainLoop(opt));
+  WriteReport(rep);
+  return rep;
+}
+
+Status TrainerImpl::OpenRun() {
   if (o_.out_dir.empty()) return InvalidArgumentError("--out RUN_DIR is required");
   if (o_.condition != "behavior" && o_.condition != "command") {
     return InvalidArgumentError("--condition must be behavior or command");
@@ -348,31 +401,34 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   fs::create_directories(run_, ec);
   if (ec) return InternalError("cannot create " + run_.string() + ": " + ec.message());
   BEHACT_ASSIGN_OR_RETURN(cell_, LoadCellConfig(ResolveProjectPath(o_.cell)));
-  const fs::path model_path = run_ / "model.pt";
-  bool resume = o_.resume || !o_.append_corrections.empty();
-  std::vector<std::string> dirs = o_.data_dirs;
-  if (resume && fs::exists(run_ / "run.json")) {
+  model_path_ = run_ / "model.pt";
+  resume_ = o_.resume || !o_.append_corrections.empty();
+  dirs_ = o_.data_dirs;
+  if (resume_ && fs::exists(run_ / "run.json")) {
+    // A resumed run keeps its data, conditioning and no-yaw list unless the options name them.
     BEHACT_ASSIGN_OR_RETURN(run_json_, LoadJsonFile((run_ / "run.json").string()));
-    if (dirs.empty()) dirs = run_json_.value("data", std::vector<std::string>{});
+    if (dirs_.empty()) dirs_ = run_json_.value("data", std::vector<std::string>{});
     o_.condition = run_json_.value("condition", o_.condition);
     if (o_.augment_no_yaw.empty()) o_.augment_no_yaw = run_json_.value("augment_no_yaw", std::vector<std::string>{});
   }
-  int64_t target_steps = o_.steps;
   if (!o_.append_corrections.empty()) {
-    if (!fs::exists(model_path)) return FailedPreconditionError("--append-corrections needs " + model_path.string());
-    BEHACT_RETURN_IF_ERROR(CopyCorrections(o_.append_corrections, run_, &dirs));
+    if (!fs::exists(model_path_)) return FailedPreconditionError("--append-corrections needs " + model_path_.string());
+    BEHACT_RETURN_IF_ERROR(CopyCorrections(o_.append_corrections, run_, &dirs_));
   }
-  if (dirs.empty()) return InvalidArgumentError("--data DIR is required");
-  for (auto& d : dirs) d = fs::absolute(d).string();
+  if (dirs_.empty()) return InvalidArgumentError("--data DIR is required");
+  for (auto& d : dirs_) d = fs::absolute(d).string();
+  return Status::Ok();
+}
 
-  int64_t start_step = 0;
-  if (resume && fs::exists(model_path)) {
-    BEHACT_ASSIGN_OR_RETURN(policy_, Policy::Load(model_path.string(), cell_));
+Status TrainerImpl::ResolveConfig() {
+  target_steps_ = o_.steps;
+  if (resume_ && fs::exists(model_path_)) {
+    BEHACT_ASSIGN_OR_RETURN(policy_, Policy::Load(model_path_.string(), cell_));
     cfg_ = policy_->config();
-    start_step = policy_->training_steps();
+    start_step_ = policy_->training_steps();
     if (!o_.append_corrections.empty()) {
       const int extra = o_.extra_steps > 0 ? o_.extra_steps : std::max(1, cfg_.training.steps / 4);
-      target_steps = start_step + extra;
+      target_steps_ = start_step_ + extra;
     }
   } else {
     if (!o_.append_corrections.empty()) return FailedPreconditionError("no checkpoint to continue from");
@@ -386,17 +442,20 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   // The flag (or a resumed run's run.json) replaces the preset's list; the checkpoint records it.
   if (o_.augment_no_yaw.empty()) o_.augment_no_yaw = cfg_.training.augment_no_yaw;
   cfg_.training.augment_no_yaw = o_.augment_no_yaw;
-  if (target_steps < 0) target_steps = cfg_.training.steps;
+  if (target_steps_ < 0) target_steps_ = cfg_.training.steps;
   Policy::SetThreads(o_.threads);
-  run_json_["data"] = dirs;
+  run_json_["data"] = dirs_;
   run_json_["condition"] = o_.condition;
   if (!o_.augment_no_yaw.empty()) run_json_["augment_no_yaw"] = o_.augment_no_yaw;
   run_json_["preset"] = o_.preset;
   run_json_["seed"] = o_.seed;
-
   BEHACT_ASSIGN_OR_RETURN(tool_, ToolStateEncoder::Create(cell_, cfg_.tool_state));
+  return Status::Ok();
+}
+
+Status TrainerImpl::PrepareSamples() {
   // Instructions first: a fresh policy's vocabulary comes from them.
-  BEHACT_RETURN_IF_ERROR(LoadSamples(dirs));
+  BEHACT_RETURN_IF_ERROR(LoadSamples(dirs_));
   if (!policy_) {
     std::vector<std::string> texts;
     for (auto& s : samples_) texts.push_back(s.instruction);
@@ -432,127 +491,164 @@ StatusOr<TrainReport> TrainerImpl::Run() {
     (held ? val_idx_ : train_idx_).push_back(int(i));
   }
   if (o_.validate_on_train || val_idx_.empty()) val_idx_ = train_idx_;
+  return Status::Ok();
+}
 
-  torch::optim::AdamW opt(m_->module().parameters(), torch::optim::AdamWOptions(cfg_.training.learning_rate)
-                                                     .weight_decay(cfg_.training.weight_decay));
-  if (start_step > 0 && !m_->optimizer_bytes.empty()) {
-    try {
-      torch::serialize::InputArchive ar;
-      std::istringstream is(m_->optimizer_bytes);
-      ar.load_from(is);
-      opt.load(ar);
-    } catch (const std::exception& e) {
-      return DataLossError(model_path.string() + ": cannot load optimizer state: " + e.what());
-    }
+Status TrainerImpl::RestoreOptimizer(torch::optim::Optimizer& opt) {
+  if (start_step_ == 0 || m_->optimizer_bytes.empty()) return Status::Ok();
+  try {
+    torch::serialize::InputArchive ar;
+    std::istringstream is(m_->optimizer_bytes);
+    ar.load_from(is);
+    opt.load(ar);
+  } catch (const std::exception& e) {
+    return DataLossError(model_path_.string() + ": cannot load optimizer state: " + e.what());
   }
-  log::Info("actor_train_start", {{"samples", int64_t(samples_.size())}, {"train", int64_t(train_idx_.size())},
-                                  {"val", int64_t(val_idx_.size())}, {"from_step", start_step},
-                                  {"to_step", target_steps}, {"params", policy_->parameter_count()}});
+  return Status::Ok();
+}
 
-  const bool bar = o_.progress == 1 || (o_.progress < 0 && ::isatty(STDERR_FILENO));
+StatusOr<TrainReport> TrainerImpl::TrainLoop(torch::optim::Optimizer& opt) {
   const fs::path csv_path = run_ / "curve.csv";
-  const bool new_csv = start_step == 0 || !fs::exists(csv_path);
-  std::ofstream csv(csv_path, new_csv ? std::ios::trunc : std::ios::app);
-  if (new_csv) csv << "step,loss,translation_loss,rotation_loss,suction_loss,val_translation_acc,val_rotation_acc,val_suction_acc,elapsed_s\n";
-  std::vector<std::array<double, 3>> loss_pts, acc_pts;
+  const bool new_csv = start_step_ == 0 || !fs::exists(csv_path);
+  Curve curve;
+  curve.csv.open(csv_path, new_csv ? std::ios::trunc : std::ios::app);
+  if (new_csv) {
+    curve.csv << "step,loss,translation_loss,rotation_loss,suction_loss,val_translation_acc,val_rotation_acc,"
+                 "val_suction_acc,elapsed_s\n";
+  }
   TrainReport rep;
   rep.train_samples = int(train_idx_.size());
   rep.val_samples = int(val_idx_.size());
   const auto t0 = Clock::now();
   m_->module().train();
   double ema = -1;
-  const int64_t total = target_steps - start_step;
-  const int plain_every = int(std::max<int64_t>(1, total / 20));
   std::array<double, 3> acc = {0, 0, 0};
   bool have_acc = false;
   // Corrections restart the schedule (warm-up, decay) over their extra steps.
-  const int64_t schedule_start = o_.append_corrections.empty() ? 0 : start_step;
-  for (int64_t step = start_step; step < target_steps; ++step) {
-    std::mt19937_64 rng(o_.seed * 0x9E3779B97F4A7C15ull + uint64_t(step) * 0xBF58476D1CE4E5B9ull);
-    std::uniform_int_distribution<size_t> pick(0, train_idx_.size() - 1);
-    std::vector<int> idx;
-    for (int b = 0; b < cfg_.training.batch_size; ++b) idx.push_back(train_idx_[pick(rng)]);
-    Batch b;
-    BuildBatch(idx, cfg_.training.augment, rng, &b);
-    const double lr_now = LearningRate(cfg_.training, step - schedule_start, target_steps - schedule_start);
-    for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr_now);
-    NetOutput out;
-    torch::Tensor lt;
-    if (cfg_.c2farm()) {
-      // Level 1 over the cell bounds, level 2 over the box around the label's level-1 voxel.
-      auto l1 = m_->c2f->Level1(b.voxels, b.proprio, b.text, b.trans);
-      out = m_->c2f->Level2(b.voxels2, l1, b.trans2);
-      lt = torch::nn::functional::cross_entropy(l1.q, b.trans) +
-           torch::nn::functional::cross_entropy(out.translation, b.trans2);
-    } else {
-      out = m_->net->forward(b.voxels, b.proprio, b.text, b.trans);
-      lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
-      if (cfg_.object_prior && cfg_.object_prior_get_loss > 0) lt = lt + AnchorLoss(idx, b, out);
-    }
-    auto lr = torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;
-    auto ls = torch::nn::functional::cross_entropy(out.suction, b.suc);
-    auto loss = lt + lr + ls;
-    opt.zero_grad();
-    loss.backward();
-    opt.step();
-    const double l = loss.item<double>();
-    ema = ema < 0 ? l : 0.9 * ema + 0.1 * l;
+  const int64_t schedule_start = o_.append_corrections.empty() ? 0 : start_step_;
+  const int val_every = o_.stop_at_accuracy > 0 ? std::min(25, std::max(1, cfg_.training.validate_every))
+                                                : cfg_.training.validate_every;
+  for (int64_t step = start_step_; step < target_steps_; ++step) {
+    const StepLosses l = TrainStep(opt, step, schedule_start);
+    ema = ema < 0 ? l.total : 0.9 * ema + 0.1 * l.total;
     const int64_t done = step + 1;
     const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-    const double eta = elapsed / double(done - start_step) * double(target_steps - done);
-    const int val_every = o_.stop_at_accuracy > 0 ? std::min(25, std::max(1, cfg_.training.validate_every)) : cfg_.training.validate_every;
-    const bool val_now = (val_every > 0 && done % val_every == 0) || done == target_steps;
+    const bool val_now = (val_every > 0 && done % val_every == 0) || done == target_steps_;
     if (val_now) acc = Validate(), have_acc = true;
     const bool early = val_now && o_.stop_at_accuracy > 0 && acc[0] >= o_.stop_at_accuracy;
-    csv << done << ',' << l << ',' << lt.item<double>() << ',' << lr.item<double>() << ',' << ls.item<double>() << ',';
-    if (val_now) csv << acc[0] << ',' << acc[1] << ',' << acc[2];
-    else csv << ",,";
-    csv << ',' << elapsed << '\n';
-    loss_pts.push_back({double(done), l, 0});
-    if (val_now) acc_pts.push_back({double(done), acc[0], 0});
-    if (bar) {
-      const int width = 30, fill = int(width * double(done) / double(target_steps));
-      log_ << "\r[" << std::string(size_t(fill), '#') << std::string(size_t(width - fill), '-') << "] " << done << '/'
-           << target_steps << " loss " << std::fixed << std::setprecision(3) << ema;
-      if (have_acc) log_ << " val_t " << std::setprecision(2) << acc[0];
-      log_ << " ETA " << FormatDuration(eta) << "   " << std::flush;
-      if (done == target_steps) log_ << '\n';
-    } else if (done % plain_every == 0 || done == target_steps || val_now) {
-      log_ << "step " << done << '/' << target_steps << " loss " << std::fixed << std::setprecision(4) << ema;
-      if (val_now) log_ << " val_translation_acc " << acc[0] << " val_rotation_acc " << acc[1] << " val_suction_acc " << acc[2];
-      log_ << " elapsed " << FormatDuration(elapsed) << " eta " << FormatDuration(eta) << '\n' << std::flush;
+    AppendCurve(&curve, done, l, val_now ? &acc : nullptr, elapsed);
+    LogProgress(done, ema, have_acc ? &acc : nullptr, val_now, elapsed);
+    if ((cfg_.training.checkpoint_every > 0 && done % cfg_.training.checkpoint_every == 0) || done == target_steps_ ||
+        early) {
+      BEHACT_RETURN_IF_ERROR(SaveCheckpoint(opt, done, &curve));
     }
-    if ((cfg_.training.checkpoint_every > 0 && done % cfg_.training.checkpoint_every == 0) || done == target_steps || early) {
-      csv.flush();
-      BEHACT_RETURN_IF_ERROR(Checkpoint(opt, done));
-      WritePlots(run_, loss_pts, acc_pts);
-      const int snap = cfg_.training.snapshot_every;
-      if (snap > 0 && done % snap == 0) {
-        std::error_code sec;
-        fs::create_directories(run_ / "snapshots", sec);
-        fs::copy_file(model_path, run_ / "snapshots" / ("model_" + std::to_string(done) + ".pt"),
-                      fs::copy_options::overwrite_existing, sec);
-        if (sec) log::Warn("actor_snapshot_failed", {{"step", done}, {"error", sec.message()}});
-      }
-    }
-    rep.final_loss = l;
+    rep.final_loss = l.total;
     rep.steps = done;
     if (early) {
-      if (bar) log_ << '\n';
+      if (ProgressBar()) log_ << '\n';
       log_ << "reached val_translation_acc " << acc[0] << " at step " << done << "; stopping\n";
       break;
     }
   }
-  if (total <= 0) {
+  if (target_steps_ <= start_step_) {
     acc = Validate();
-    BEHACT_RETURN_IF_ERROR(Checkpoint(opt, start_step));
+    BEHACT_RETURN_IF_ERROR(Checkpoint(opt, start_step_));
+    rep.steps = start_step_;
   }
-  if (total <= 0) rep.steps = start_step;
   rep.val_translation_acc = acc[0];
   rep.val_rotation_acc = acc[1];
   rep.val_suction_acc = acc[2];
   rep.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-  rep.ms_per_step = rep.steps > start_step ? 1000.0 * rep.seconds / double(rep.steps - start_step) : 0;
+  rep.ms_per_step = rep.steps > start_step_ ? 1000.0 * rep.seconds / double(rep.steps - start_step_) : 0;
+  return rep;
+}
+
+TrainerImpl::StepLosses TrainerImpl::TrainStep(torch::optim::Optimizer& opt, int64_t step, int64_t schedule_start) {
+  // The step's RNG depends on the seed and the step only, so that a resumed run repeats a straight one.
+  std::mt19937_64 rng(o_.seed * 0x9E3779B97F4A7C15ull + uint64_t(step) * 0xBF58476D1CE4E5B9ull);
+  std::uniform_int_distribution<size_t> pick(0, train_idx_.size() - 1);
+  std::vector<int> idx;
+  for (int b = 0; b < cfg_.training.batch_size; ++b) idx.push_back(train_idx_[pick(rng)]);
+  Batch b;
+  BuildBatch(idx, cfg_.training.augment, rng, &b);
+  const double lr_now = LearningRate(cfg_.training, step - schedule_start, target_steps_ - schedule_start);
+  for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr_now);
+  NetOutput out;
+  torch::Tensor lt;
+  if (cfg_.c2farm()) {
+    // Level 1 over the cell bounds, level 2 over the box around the label's level-1 voxel.
+    auto l1 = m_->c2f->Level1(b.voxels, b.proprio, b.text, b.trans);
+    out = m_->c2f->Level2(b.voxels2, l1, b.trans2);
+    lt = torch::nn::functional::cross_entropy(l1.q, b.trans) +
+         torch::nn::functional::cross_entropy(out.translation, b.trans2);
+  } else {
+    out = m_->net->forward(b.voxels, b.proprio, b.text, b.trans);
+    lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
+    if (cfg_.object_prior && cfg_.object_prior_get_loss > 0) lt = lt + AnchorLoss(idx, b, out);
+  }
+  auto lr = torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;
+  auto ls = torch::nn::functional::cross_entropy(out.suction, b.suc);
+  auto loss = lt + lr + ls;
+  opt.zero_grad();
+  loss.backward();
+  opt.step();
+  return {loss.item<double>(), lt.item<double>(), lr.item<double>(), ls.item<double>()};
+}
+
+void TrainerImpl::AppendCurve(Curve* curve, int64_t done, const StepLosses& l, const std::array<double, 3>* acc,
+                              double elapsed) {
+  curve->csv << done << ',' << l.total << ',' << l.translation << ',' << l.rotation << ',' << l.suction << ',';
+  if (acc) {
+    curve->csv << (*acc)[0] << ',' << (*acc)[1] << ',' << (*acc)[2];
+  } else {
+    curve->csv << ",,";
+  }
+  curve->csv << ',' << elapsed << '\n';
+  curve->loss_pts.push_back({double(done), l.total, 0});
+  if (acc) curve->acc_pts.push_back({double(done), (*acc)[0], 0});
+}
+
+bool TrainerImpl::ProgressBar() const { return o_.progress == 1 || (o_.progress < 0 && ::isatty(STDERR_FILENO)); }
+
+void TrainerImpl::LogProgress(int64_t done, double ema, const std::array<double, 3>* acc, bool val_now,
+                              double elapsed) {
+  const double eta = elapsed / double(done - start_step_) * double(target_steps_ - done);
+  if (ProgressBar()) {
+    const int width = 30, fill = int(width * double(done) / double(target_steps_));
+    log_ << "\r[" << std::string(size_t(fill), '#') << std::string(size_t(width - fill), '-') << "] " << done << '/'
+         << target_steps_ << " loss " << std::fixed << std::setprecision(3) << ema;
+    if (acc) log_ << " val_t " << std::setprecision(2) << (*acc)[0];
+    log_ << " ETA " << FormatDuration(eta) << "   " << std::flush;
+    if (done == target_steps_) log_ << '\n';
+    return;
+  }
+  const int plain_every = int(std::max<int64_t>(1, (target_steps_ - start_step_) / 20));
+  if (done % plain_every == 0 || done == target_steps_ || val_now) {
+    log_ << "step " << done << '/' << target_steps_ << " loss " << std::fixed << std::setprecision(4) << ema;
+    if (val_now) {
+      log_ << " val_translation_acc " << (*acc)[0] << " val_rotation_acc " << (*acc)[1] << " val_suction_acc "
+           << (*acc)[2];
+    }
+    log_ << " elapsed " << FormatDuration(elapsed) << " eta " << FormatDuration(eta) << '\n' << std::flush;
+  }
+}
+
+Status TrainerImpl::SaveCheckpoint(torch::optim::Optimizer& opt, int64_t done, Curve* curve) {
+  curve->csv.flush();
+  BEHACT_RETURN_IF_ERROR(Checkpoint(opt, done));
+  WritePlots(run_, curve->loss_pts, curve->acc_pts);
+  const int snap = cfg_.training.snapshot_every;
+  if (snap > 0 && done % snap == 0) {
+    std::error_code ec;
+    fs::create_directories(run_ / "snapshots", ec);
+    fs::copy_file(model_path_, run_ / "snapshots" / ("model_" + std::to_string(done) + ".pt"),
+                  fs::copy_options::overwrite_existing, ec);
+    if (ec) log::Warn("actor_snapshot_failed", {{"step", done}, {"error", ec.message()}});
+  }
+  return Status::Ok();
+}
+
+void TrainerImpl::WriteReport(const TrainReport& rep) const {
   json report = {{"steps", rep.steps}, {"final_loss", rep.final_loss}, {"val_translation_acc", rep.val_translation_acc},
                  {"val_rotation_acc", rep.val_rotation_acc}, {"val_suction_acc", rep.val_suction_acc},
                  {"train_samples", rep.train_samples}, {"val_samples", rep.val_samples},
@@ -565,7 +661,6 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   }
   report["val_by_instruction"] = per;
   std::ofstream(run_ / "report.json") << report.dump(1) << '\n';
-  return rep;
 }
 
 }  // namespace
