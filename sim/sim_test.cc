@@ -1,5 +1,7 @@
 #include <cmath>
 
+#include <set>
+
 #include <gtest/gtest.h>
 
 #include "services/common/cell_config.h"
@@ -272,15 +274,20 @@ TEST(DynamicsTest, EmptyTrajectoryStopsAndBadOnesAreRefused) {
   EXPECT_LT((c.Snapshot().q - stopped).cwiseAbs().maxCoeff(), 2e-3);
 }
 
-TEST(ExpertTest, SolvesEveryExpressibleVariationInProcess) {
+// One expressible variation per task family, each on a seed of its own; every variation x 10
+// seeds through the bridge is `behact expert-eval`'s job (tools/README.md).
+TEST(ExpertTest, SolvesAVariationOfEveryTaskFamilyInProcess) {
   CellConfig cell = Cell();
   auto core = SimCore::Create(cell, Variations());
   ASSERT_TRUE(core.ok()) << core.status().ToString();
   SimCore& c = **core;
   int total = 0, ok = 0;
-  for (const auto& v : c.variations()) {
-    if (!v.expressible) continue;
-    for (uint64_t seed = 0; seed < 2; ++seed) {
+  std::set<std::string> families;
+  for (size_t i = 0; i < c.variations().size(); ++i) {
+    const auto& v = c.variations()[i];
+    if (!v.expressible || !families.insert(v.task_family).second) continue;
+    {
+      const uint64_t seed = i;
       ASSERT_TRUE(c.ResetScene(v.id, seed, 2).ok());
       bool executed = true;
       for (const auto& b : v.behaviors) {
@@ -300,6 +307,7 @@ TEST(ExpertTest, SolvesEveryExpressibleVariationInProcess) {
     }
   }
   EXPECT_EQ(ok, total);
+  EXPECT_GE(families.size(), 8u);
 }
 
 }  // namespace
