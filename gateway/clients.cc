@@ -145,7 +145,24 @@ StatusOr<PlanResult> PlanFromProto(const v1::PlanResponse& resp) {
   }
   r.latency_ms = resp.latency_ms();
   r.fallback_reason = resp.fallback_reason();
+  r.confidence = resp.confidence();
+  r.candidates.assign(resp.candidates().begin(), resp.candidates().end());
+  r.not_understood.assign(resp.not_understood().begin(), resp.not_understood().end());
+  r.rationale = resp.rationale();
   return r;
+}
+
+nlohmann::json PlanDetailJson(const PlanResult& plan) {
+  nlohmann::json d = nlohmann::json::object();
+  if (plan.feasible) {
+    d["confidence"] = plan.confidence;
+    d["rationale"] = plan.rationale;
+    if (!plan.fallback_reason.empty()) d["fallback_reason"] = plan.fallback_reason;
+  } else {
+    d["candidates"] = plan.candidates;
+  }
+  if (!plan.not_understood.empty()) d["not_understood"] = plan.not_understood;
+  return d;
 }
 
 }  // namespace behact::gateway

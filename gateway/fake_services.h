@@ -71,9 +71,11 @@ class FakeBrain final : public v1::Brain::Service {
     if (c.find("cover") != std::string::npos) {
       resp->set_outcome(v1::PLAN_OUTCOME_INFEASIBLE);
       resp->set_infeasible_reason("the library has no behavior to cover an object");
+      resp->add_candidates("uncover the poker");
       return grpc::Status::OK;
     }
     resp->set_outcome(v1::PLAN_OUTCOME_PLANNED);
+    resp->set_confidence(0.9);
     for (const char* b : {"get poker", "pull up", "drop box"}) resp->add_behaviors(b);
     auto* ctx = resp->add_context();
     ctx->set_id("example/put_in_poker_box");

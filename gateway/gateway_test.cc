@@ -270,6 +270,9 @@ TEST(Gateway, InfeasibleCommandFailsJobAndAnswers422OnPlan) {
   const std::string message = "infeasible: the library has no behavior to cover an object";
   EXPECT_EQ(job["error"]["message"], message);
   EXPECT_TRUE(job["steps"].empty());
+  // The brain's "did you mean" candidates stay with the job, for the web page to offer.
+  EXPECT_EQ(job["plan"]["candidates"], json({"uncover the poker"})) << job.dump();
+  EXPECT_EQ(h.WaitTerminal(h.Submit("put the poker in the box"))["plan"]["confidence"], 0.9);
 
   auto r = h.client->Post("/v1/plan", R"({"text": "cover the poker"})", "application/json");
   ASSERT_TRUE(r);

@@ -341,14 +341,19 @@ void HttpApi::Routes() {
     }
     if (!plan->feasible) {
       const ErrorInfo e = ErrorInfo::Infeasible(plan->infeasible_reason);
-      SendError(res, 422, e.code, e.message);
+      nlohmann::json err = {{"code", e.code}, {"message", e.message}, {"candidates", plan->candidates}};
+      if (!plan->not_understood.empty()) err["not_understood"] = plan->not_understood;
+      SendJson(res, 422, {{"error", err}});
       return;
     }
     nlohmann::json out = {{"behaviors", plan->behaviors},
                           {"planner", plan->planner},
                           {"context", plan->context},
-                          {"latency_ms", plan->latency_ms}};
+                          {"latency_ms", plan->latency_ms},
+                          {"confidence", plan->confidence},
+                          {"rationale", plan->rationale}};
     if (!plan->fallback_reason.empty()) out["fallback_reason"] = plan->fallback_reason;
+    if (!plan->not_understood.empty()) out["not_understood"] = plan->not_understood;
     SendJson(res, 200, out);
   });
   svr.Get("/v1/behaviors", [this](const Request&, Response& res) {

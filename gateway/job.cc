@@ -87,6 +87,7 @@ nlohmann::json JobToJson(const JobRecord& job) {
           {"requested_steps", job.requested_steps},
           {"status", JobStatusName(job.status)},
           {"planner", job.planner},
+          {"plan", job.plan},
           {"behaviors", job.behaviors},
           {"steps", std::move(steps)},
           {"error", ErrorToJson(job.error)},

@@ -82,6 +82,10 @@ struct JobRecord {
   int requested_steps = 0;
   JobStatus status = JobStatus::kQueued;
   std::string planner;
+  /// How the brain planned it: {confidence, rationale, fallback_reason?, not_understood?} for a
+  /// plan, {candidates, not_understood?} for an infeasible command ("did you mean ..."); null
+  /// before planning and for command-conditioned jobs.
+  nlohmann::json plan;
   std::vector<std::string> behaviors;
   std::vector<StepRecord> steps;
   ErrorInfo error;

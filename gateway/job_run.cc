@@ -156,6 +156,7 @@ bool Orchestrator::JobRun::Reset() {
 
 bool Orchestrator::JobRun::Plan() {
   std::string planner;
+  nlohmann::json plan_detail;
   if (command_steps_ > 0) {
     // Command conditioning: the brain is bypassed; every step's instruction is the command.
     behaviors_.assign(command_steps_, text_);
@@ -177,7 +178,9 @@ bool Orchestrator::JobRun::Plan() {
       orch_.Fail(id_, plan.status(), -1);
       return false;
     }
+    plan_detail = PlanDetailJson(*plan);
     if (!plan->feasible) {
+      orch_.Update(id_, [&](JobRecord& j) { j.plan = plan_detail; });
       FailUnlessCancelled(ErrorInfo::Infeasible(plan->infeasible_reason));
       return false;
     }
@@ -186,6 +189,7 @@ bool Orchestrator::JobRun::Plan() {
   }
   orch_.Update(id_, [&](JobRecord& j) {
     j.planner = planner;
+    j.plan = plan_detail;
     j.behaviors = behaviors_;
     j.steps.clear();
     for (const std::string& b : j.behaviors) {

@@ -2,6 +2,9 @@
 
 #include <sqlite3.h>
 
+#include <set>
+#include <utility>
+
 #include "services/common/sqlite_statement.h"
 
 namespace behact::gateway {
@@ -79,16 +82,21 @@ Status JobStore::Exec(const char* sql) {
 
 Status JobStore::AddMissingColumns() {
   // Columns added after the first schema; databases written before them still open.
-  bool has_conditioning = false;
+  std::set<std::string> columns;
   {
     Stmt s(db_, "PRAGMA table_info(jobs)");
     if (!s.ok()) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
-    while (s.Step() == SQLITE_ROW) has_conditioning |= s.ColText(1) == "conditioning";
+    while (s.Step() == SQLITE_ROW) columns.insert(s.ColText(1));
   }
-  if (has_conditioning) return Status::Ok();
-  return Exec(
-      "ALTER TABLE jobs ADD COLUMN conditioning TEXT NOT NULL DEFAULT 'behavior';"
-      "ALTER TABLE jobs ADD COLUMN requested_steps INTEGER NOT NULL DEFAULT 0;");
+  const std::pair<const char*, const char*> added[] = {
+      {"conditioning", "ALTER TABLE jobs ADD COLUMN conditioning TEXT NOT NULL DEFAULT 'behavior';"},
+      {"requested_steps", "ALTER TABLE jobs ADD COLUMN requested_steps INTEGER NOT NULL DEFAULT 0;"},
+      {"plan_json", "ALTER TABLE jobs ADD COLUMN plan_json TEXT NOT NULL DEFAULT '';"},
+  };
+  for (const auto& [name, sql] : added) {
+    if (!columns.count(name)) BEHACT_RETURN_IF_ERROR(Exec(sql));
+  }
+  return Status::Ok();
 }
 
 Status JobStore::Save(const JobRecord& job) {
@@ -102,8 +110,8 @@ Status JobStore::Save(const JobRecord& job) {
   {
     Stmt s(db_,
            "INSERT OR REPLACE INTO jobs (id, text, dry_run, action_source, status, planner, behaviors, error_code, "
-           "error_message, check_json, created_ms, updated_ms, conditioning, requested_steps) "
-           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
+           "error_message, check_json, created_ms, updated_ms, conditioning, requested_steps, plan_json) "
+           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
     if (!s.ok()) return fail("prepare job");
     s.Text(1, job.id);
     s.Text(2, job.text);
@@ -119,6 +127,7 @@ Status JobStore::Save(const JobRecord& job) {
     s.Int(12, job.updated_ms);
     s.Text(13, std::string(ConditioningName(job.conditioning)));
     s.Int(14, job.requested_steps);
+    s.Text(15, job.plan.is_null() ? std::string() : job.plan.dump());
     if (s.Step() != SQLITE_DONE) return fail("write job");
   }
   {
@@ -152,7 +161,7 @@ Status JobStore::Save(const JobRecord& job) {
 StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   Stmt s(db_,
          "SELECT id, text, dry_run, action_source, status, planner, behaviors, error_code, error_message, check_json, "
-         "created_ms, updated_ms, conditioning, requested_steps FROM jobs WHERE id = ?");
+         "created_ms, updated_ms, conditioning, requested_steps, plan_json FROM jobs WHERE id = ?");
   if (!s.ok()) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
   s.Text(1, id);
   int rc = s.Step();
@@ -177,6 +186,7 @@ StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   job.updated_ms = s.ColInt(11);
   job.conditioning = ParseConditioning(s.ColText(12)).value_or(Conditioning::kBehavior);
   job.requested_steps = static_cast<int>(s.ColInt(13));
+  job.plan = ParseOrNull(s.ColText(14));
 
   Stmt st(db_,
           "SELECT behavior, status, action, timings, result, error_code, error_message FROM steps WHERE job_id = ? "

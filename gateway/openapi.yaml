@@ -153,14 +153,29 @@ paths:
                         text: {type: string}
                         score: {type: number}
                   latency_ms: {type: number}
-                  fallback_reason: {type: string}
+                  fallback_reason: {type: string, description: set when the configured planner failed and the embedded one answered}
+                  confidence: {type: number, description: 'the planner''s confidence, 0..1 (0: not estimated)'}
+                  rationale: {type: string, description: which example each part of the command was aligned with}
+                  not_understood: {type: array, items: {type: string}, description: words of a descriptive clause the plan does not use}
         '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '422':
-          description: 'The behavior library cannot express the command: code "infeasible", message "infeasible: <reason>"'
+          description: >-
+            The behavior library cannot express the command, or the planner is not sure enough: code
+            "infeasible", message "infeasible: <reason>", candidates ("did you mean ..." commands, best
+            first, possibly empty), not_understood (words no part of the plan uses)
           content:
             application/json:
-              schema: {$ref: '#/components/schemas/Error'}
+              schema:
+                type: object
+                properties:
+                  error:
+                    type: object
+                    properties:
+                      code: {type: string, example: infeasible}
+                      message: {type: string, example: "infeasible: not understood: 'red' (the rest reads as 'put the poker in the box')"}
+                      candidates: {type: array, items: {type: string}, example: [put the poker in the box]}
+                      not_understood: {type: array, items: {type: string}, example: [red]}
         '503': {$ref: '#/components/responses/Unavailable'}
   /v1/behaviors:
     get:
@@ -281,6 +296,20 @@ components:
         requested_steps: {type: integer, description: 'the `steps` of a command-conditioned job; 0 otherwise'}
         status: {type: string, enum: [queued, planning, executing, succeeded, failed, cancelled]}
         planner: {type: string, description: 'the brain''s planner; "none" for command conditioning'}
+        plan:
+          type: object
+          nullable: true
+          description: >
+            How the brain planned it: `confidence`, `rationale` and (when the configured planner failed
+            and the embedded one answered) `fallback_reason` for a plan; `candidates` ("did you mean")
+            for an infeasible command; `not_understood`, the words no part of the plan used. Null
+            before planning and for command conditioning.
+          properties:
+            confidence: {type: number}
+            rationale: {type: string}
+            fallback_reason: {type: string}
+            candidates: {type: array, items: {type: string}}
+            not_understood: {type: array, items: {type: string}}
         behaviors:
           type: array
           items: {type: string}

@@ -68,6 +68,10 @@ struct PlanResult {
   nlohmann::json context = nlohmann::json::array();  ///< [{id, kind, text, score}]
   double latency_ms = 0;
   std::string fallback_reason;
+  double confidence = 0;                    ///< the planner's, 0..1 (0: not estimated)
+  std::vector<std::string> candidates;      ///< "did you mean ..." commands, best first
+  std::vector<std::string> not_understood;  ///< words no part of the plan uses
+  std::string rationale;                    ///< which example each part was aligned with
 };
 
 /// The latest camera image from the bridge, PNG-encoded.

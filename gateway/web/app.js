@@ -20,15 +20,31 @@ async function api(method, path, body) {
   try { data = await res.json(); } catch (e) { data = null; }
   if (!res.ok) {
     const msg = data && data.error ? data.error.code + ': ' + data.error.message : res.status + ' ' + res.statusText;
-    throw new Error(msg);
+    const err = new Error(msg);
+    err.candidates = data && data.error && Array.isArray(data.error.candidates) ? data.error.candidates : [];
+    throw err;
   }
   return data;
 }
 
-function setBanner(cls, text) {
+function setBanner(cls, text, candidates) {
   const b = $('banner');
   b.className = 'banner ' + cls;
   b.textContent = text;
+  // "Did you mean": each candidate fills the command box and plans it, so the user picks.
+  if (candidates && candidates.length) {
+    const p = document.createElement('div');
+    p.className = 'candidates';
+    p.appendChild(document.createTextNode('Did you mean: '));
+    for (const c of candidates) {
+      const btn = document.createElement('button');
+      btn.type = 'button';
+      btn.textContent = c;
+      btn.onclick = () => { $('command').value = c; planOnly(c); };
+      p.appendChild(btn);
+    }
+    b.appendChild(p);
+  }
 }
 
 function renderPlan(behaviors, planner) {
@@ -71,7 +87,8 @@ function renderJob(job) {
   if (job.check && job.check.success !== undefined) {
     text += job.check.success ? ' \u2014 task check: success' : ' \u2014 task check: not done (' + job.check.reason + ')';
   }
-  setBanner(job.status, text);
+  const candidates = job.plan && Array.isArray(job.plan.candidates) ? job.plan.candidates : [];
+  setBanner(job.status, text, candidates);
   const terminal = ['succeeded', 'failed', 'cancelled'].includes(job.status);
   $('run-btn').disabled = !terminal;
   if (terminal) loadRecent();
@@ -138,7 +155,7 @@ async function planOnly(text) {
     renderPlan(plan.behaviors, plan.planner);
     setBanner('idle', 'plan for "' + text + '": ' + plan.behaviors.join(' \u2192 '));
   } catch (e) {
-    setBanner('failed', e.message);
+    setBanner('failed', e.message, e.candidates);
   }
 }
 

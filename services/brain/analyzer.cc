@@ -41,6 +41,9 @@ Analyzer::Analyzer(const KnowledgeBase& kb) {
   }
   for (const std::string& w : lex.stopwords) AddPhrase(w, Entry::kStop, w);
   for (const std::string& w : lex.negations) AddPhrase(w, Entry::kNegation, w);
+  // An unresolved pronoun is filler; the planner replaces resolved ones by their object.
+  for (const std::string& w : lex.pronouns) AddPhrase(w, Entry::kStop, w);
+  inverses_ = lex.inverses;
   for (const Document* o : kb.OfKind("object")) {
     object_names_.insert(o->name);
     AddPhrase(o->name, Entry::kObject, o->name);
@@ -115,6 +118,7 @@ Analysis Analyzer::Analyze(std::string_view text, bool correct_typos) const {
       std::string c = m != memo.end() ? m->second : (memo[t] = CorrectWord(t));
       if (c != t) {
         a.corrections.push_back(t + "->" + c);
+        if (!content_vocabulary_.count(c)) a.corrected_to_filler = true;
         t = c;
       }
     }
@@ -124,6 +128,9 @@ Analysis Analyzer::Analyze(std::string_view text, bool correct_typos) const {
   for (const std::string& t : a.tokens) keys.push_back(Key(t));
 
   std::string pending_relation;  // the last relation since the previous mention
+  // Where that relation is in a.relations: a relation that no object or direction follows
+  // ("use the bowl to cover", "I'd like you to put") is an infinitive marker, not a relation.
+  int pending_relation_index = -1;
   bool seen_content = false;
   std::set<std::string> mentioned;
   size_t i = 0;
@@ -170,14 +177,29 @@ Analysis Analyzer::Analyze(std::string_view text, bool correct_typos) const {
     std::string phrase = a.tokens[i];
     for (size_t m = 1; m < len; ++m) phrase += " " + a.tokens[i + m];
     if (has_negation) a.negated = true;
+    if (!as_object && (has_action || has_goal) && !has_relation && pending_relation_index >= 0) {
+      a.relations.erase(a.relations.begin() + pending_relation_index);
+      pending_relation.clear();
+      pending_relation_index = -1;
+    }
     if (as_object) {
       for (const Entry& e : *entries) {
         if (e.kind != Entry::kObject) continue;
         std::string role = "theme";
         if (pending_relation == "in" || pending_relation == "on" || pending_relation == "to") role = "goal";
         if (pending_relation == "with") role = "with";
-        a.mentions.push_back({e.value, role, i});
+        std::string relation = role == "goal" ? pending_relation : "";
+        if (auto inv = inverses_.find(pending_relation); inv != inverses_.end()) {
+          // "X under Y" states "Y on X": Y is what is placed, X where it goes.
+          for (Mention& m : a.mentions) {
+            if (m.role != "theme") continue;
+            m.role = "goal";
+            m.relation = inv->second;
+          }
+        }
+        a.mentions.push_back({e.value, role, i, relation});
         pending_relation.clear();
+        pending_relation_index = -1;
         break;  // one object per phrase
       }
       seen_content = true;
@@ -186,17 +208,42 @@ Analysis Analyzer::Analyze(std::string_view text, bool correct_typos) const {
         seen_content = true;
         a.first_content_word = phrase;
       }
+      ActionWord word{phrase, {}};
+      // A direction right before "in" is a particle of the verb ("put it back in the box").
+      bool particle = false;
+      if (has_direction && i + len < keys.size()) {
+        auto next = phrases_.find(keys[i + len]);
+        if (next != phrases_.end()) {
+          for (const Entry& e : next->second) particle |= e.kind == Entry::kRelation && e.value == "in";
+        }
+      }
       for (const Entry& e : *entries) {
-        if (e.kind == Entry::kAction) a.actions.push_back(e.value);
+        if (e.kind == Entry::kAction) {
+          a.actions.push_back(e.value);
+          word.concepts.push_back(e.value);
+        }
         if (e.kind == Entry::kRelation) {
-          a.relations.push_back(e.value);
+          // Of two relations in a row only the one next to the object counts ("to end up on").
+          if (e.value != "and" && pending_relation_index >= 0) {
+            a.relations.erase(a.relations.begin() + pending_relation_index);
+            pending_relation_index = -1;
+          }
+          auto inv = inverses_.find(e.value);
+          a.relations.push_back(inv != inverses_.end() ? inv->second : e.value);
           pending_relation = e.value == "and" ? "" : e.value;
+          pending_relation_index = pending_relation.empty() ? -1 : static_cast<int>(a.relations.size()) - 1;
         }
         if (e.kind == Entry::kDirection) {
+          if (particle) break;
           a.directions.push_back(e.value);
+          // The direction is where the relation points ("to the left"), not an object's place.
+          if (pending_relation_index >= 0) a.relations.erase(a.relations.begin() + pending_relation_index);
+          pending_relation.clear();
+          pending_relation_index = -1;
           break;
         }
       }
+      if (!word.concepts.empty()) a.action_words.push_back(std::move(word));
       if (has_goal) {
         for (const Entry& e : *entries) {
           if (e.kind != Entry::kGoalVerb) continue;

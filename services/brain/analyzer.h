@@ -23,6 +23,15 @@ struct Mention {
   /// "theme" (what is acted on), "goal" (after in/on/to...), "with" (after with/using).
   std::string role;
   size_t position = 0;  // token index of the first word
+  /// The relation concept that attaches a "goal" to the theme ("in" for "in the box"); for
+  /// an inverse relation the one it states ("on" for "under").
+  std::string relation;
+};
+
+/// An action word or phrase of a command with the concepts it may mean.
+struct ActionWord {
+  std::string phrase;
+  std::vector<std::string> concepts;
 };
 
 struct Analysis {
@@ -30,6 +39,7 @@ struct Analysis {
   std::vector<Mention> mentions;          // in command order
   std::vector<std::string> directions;    // canonical, in order
   std::vector<std::string> actions;       // action concepts (a word may give several)
+  std::vector<ActionWord> action_words;   // the same, per word, in command order
   std::vector<std::string> relations;     // relation concepts
   std::vector<std::string> unknown;       // content words the lexicon does not know
   std::vector<std::string> corrections;   // "pokr->poker"
@@ -37,6 +47,9 @@ struct Analysis {
   std::string first_content_word;         // the word in verb position
   bool first_content_unknown = false;
   bool negated = false;
+  /// A typo fix turned a word into a stopword ("pour" -> "our"): the word may be a verb the
+  /// lexicon lacks, so the command is not read as a bare outcome.
+  bool corrected_to_filler = false;
 };
 
 class Analyzer {
@@ -70,6 +83,7 @@ class Analyzer {
   std::set<std::string> content_vocabulary_;  // the same without stopwords and negations
   std::set<std::string> object_names_;
   std::map<std::string, std::vector<std::pair<std::vector<std::string>, std::string>>> goals_;  // object -> (verbs, cmd)
+  std::map<std::string, std::string> inverses_;  // relation -> relation with the objects swapped
   // Typo corrections already computed (bounded; guarded by cache_mu_).
   mutable std::mutex cache_mu_;
   mutable std::unordered_map<std::string, std::string> correction_cache_;

@@ -75,7 +75,7 @@ int main(int argc, char** argv) {
   (void)log::Init("bench_brain", "error");
 
   // 1. Embedded planning through the Brain (validation + retrieval of 8 context items +
-  //    planner), over every dev-set command, `rounds` times.
+  //    planner), over every command of the dev sets, `rounds` times.
   auto brain = Brain::Create(BrainOptions{});
   if (!brain.ok()) {
     std::fprintf(stderr, "bench_brain: %s\n", brain.status().ToString().c_str());
@@ -88,6 +88,15 @@ int main(int argc, char** argv) {
   }
   std::vector<std::string> commands;
   for (const auto& item : (*dev)["items"]) commands.push_back(item["command"]);
+  // The free-form commands too: composed ones plan several clauses.
+  for (const char* path : {"services/brain/testdata/devset_free.json", "services/brain/testdata/devset_free_heldout.json"}) {
+    auto free_set = LoadJsonFile(ResolveProjectPath(path));
+    if (!free_set.ok()) {
+      std::fprintf(stderr, "bench_brain: %s\n", free_set.status().ToString().c_str());
+      return 1;
+    }
+    for (const auto& item : (*free_set)["items"]) commands.push_back(item["command"]);
+  }
   std::vector<double> plan_ms, plan_cpu_ms;
   for (int r = 0; r < rounds; ++r) {
     for (const std::string& c : commands) {

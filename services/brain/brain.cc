@@ -6,7 +6,6 @@
 #include <nlohmann/json.hpp>
 
 #include "services/brain/analyzer.h"
-#include "services/brain/embedded_planner.h"
 #include "services/brain/text.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
@@ -24,6 +23,7 @@ StatusOr<BrainConfig> BrainConfig::FromJson(const json& j, const std::string& so
   c.planner = r.GetStringOr("planner", c.planner, &err);
   c.fallback_to_embedded = r.GetBoolOr("fallback_to_embedded", c.fallback_to_embedded, &err);
   c.top_k = r.GetIntOr("top_k", c.top_k, &err);
+  c.embedded.min_confidence = r.GetDoubleOr("embedded.min_confidence", c.embedded.min_confidence, &err);
   c.embedder = r.GetStringOr("retrieval.embedder", c.embedder, &err);
   c.dim = r.GetIntOr("retrieval.dim", c.dim, &err);
   c.retrieval.exact_max = r.GetIntOr("retrieval.exact_max", c.retrieval.exact_max, &err);
@@ -35,6 +35,9 @@ StatusOr<BrainConfig> BrainConfig::FromJson(const json& j, const std::string& so
   BEHACT_RETURN_IF_ERROR(err);
   if (c.planner != "embedded" && c.planner != "llm") return r.Error("planner", "expected \"embedded\" or \"llm\"");
   if (c.top_k < 0 || c.top_k > 50) return r.Error("top_k", "expected 0..50");
+  if (!(c.embedded.min_confidence >= 0 && c.embedded.min_confidence <= 1)) {
+    return r.Error("embedded.min_confidence", "expected 0..1");
+  }
   if (c.embedder != "hashed" && c.embedder != "openai") return r.Error("retrieval.embedder", "expected \"hashed\" or \"openai\"");
   if (c.dim < 16 || c.dim > 4096) return r.Error("retrieval.dim", "expected 16..4096");
   if (const json* l = r.Find("llm")) {
@@ -125,7 +128,7 @@ Status Brain::Rebuild() {
     texts.push_back(d.RetrievalText());
   }
   BEHACT_ASSIGN_OR_RETURN(state->retriever, Retriever::Build(texts, embedder, features, config_.retrieval));
-  state->embedded = std::make_unique<EmbeddedPlanner>(state->kb);
+  state->embedded = std::make_unique<EmbeddedPlanner>(state->kb, config_.embedded);
   if (config_.llm) state->llm = std::make_unique<LlmPlanner>(state->kb, *config_.llm);
   std::lock_guard<std::mutex> lock(state_mu_);
   state_ = std::move(state);
@@ -178,6 +181,9 @@ StatusOr<PlanResult> Brain::Plan(const PlanRequestIn& request) const {
     result.behaviors = std::move(out->behaviors);
   }
   result.rationale = std::move(out->rationale);
+  result.confidence = out->confidence;
+  result.candidates = std::move(out->candidates);
+  result.not_understood = std::move(out->not_understood);
   result.context = std::move(input.context);
   result.latency_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
   return result;

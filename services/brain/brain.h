@@ -4,6 +4,7 @@
 ///
 /// Configuration (configs/brain.json, every key optional):
 ///   planner "embedded" | "llm", fallback_to_embedded (bool), top_k (int),
+///   embedded {min_confidence (0..1: plans less sure are answered infeasible with candidates)},
 ///   retrieval {embedder "hashed" | "openai", dim, exact_max, rrf_k, candidates,
 ///              hnsw {m, ef_construction, ef_search}},
 ///   llm {base_url, model, api_key_env, timeout_ms, max_retries, backoff_ms, repair_retries,
@@ -20,6 +21,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include "services/brain/document_store.h"
+#include "services/brain/embedded_planner.h"
 #include "services/brain/knowledge_base.h"
 #include "services/brain/llm_planner.h"
 #include "services/brain/planner.h"
@@ -37,6 +39,7 @@ struct BrainConfig {
   std::string embedder = "hashed";
   int dim = 256;
   RetrieverOptions retrieval;
+  EmbeddedPlannerOptions embedded;
   std::optional<LlmPlannerOptions> llm;
   std::optional<EndpointConfig> embeddings;
   int embeddings_dim = 0;
@@ -71,6 +74,12 @@ struct PlanResult {
   double latency_ms = 0;
   std::string fallback_reason;
   std::string rationale;
+  /// The planner's confidence in the plan, 0..1 (see PlanOutput::confidence).
+  double confidence = 0;
+  /// "Did you mean ..." commands, best first; set mostly when infeasible.
+  std::vector<std::string> candidates;
+  /// Words of the command no part of the plan accounts for.
+  std::vector<std::string> not_understood;
 };
 
 class Brain {

@@ -90,11 +90,16 @@ grpc::Status BrainService::Plan(grpc::ServerContext* ctx, const v1::PlanRequest*
   }
   resp->set_latency_ms(r->latency_ms);
   resp->set_fallback_reason(r->fallback_reason);
+  resp->set_confidence(r->confidence);
+  for (const std::string& c : r->candidates) resp->add_candidates(c);
+  for (const std::string& w : r->not_understood) resp->add_not_understood(w);
+  resp->set_rationale(r->rationale);
   if (infeasible) {
-    log::Info("brain.plan_infeasible", {{"planner", r->planner}, {"reason", r->infeasible_reason}});
+    log::Info("brain.plan_infeasible", {{"planner", r->planner}, {"reason", r->infeasible_reason},
+                                        {"candidates", static_cast<int>(r->candidates.size())}});
   } else {
     log::Info("brain.plan", {{"planner", r->planner}, {"behaviors", static_cast<int>(r->behaviors.size())},
-                             {"latency_ms", r->latency_ms}});
+                             {"confidence", r->confidence}, {"latency_ms", r->latency_ms}});
   }
   return grpc::Status::OK;
 }

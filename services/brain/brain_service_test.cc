@@ -72,6 +72,28 @@ TEST_F(BrainServiceTest, InfeasibleIsAnOutcomeWithItsReason) {
   EXPECT_EQ(resp.behaviors_size(), 0);
 }
 
+TEST_F(BrainServiceTest, AnswersCarryConfidenceRationaleAndCandidates) {
+  v1::PlanRequest req;
+  req.set_command("put the poker in the box and then press the button");
+  v1::PlanResponse resp;
+  auto c1 = Ctx();
+  ASSERT_TRUE(stub_->Plan(c1.get(), req, &resp).ok());
+  EXPECT_EQ(resp.outcome(), v1::PLAN_OUTCOME_PLANNED);
+  EXPECT_EQ(resp.behaviors_size(), 5);
+  EXPECT_GT(resp.confidence(), 0.0);
+  EXPECT_NE(resp.rationale().find("example/press/button"), std::string::npos) << resp.rationale();
+
+  req.set_command("put the poker in the red box");
+  v1::PlanResponse refused;
+  auto c2 = Ctx();
+  ASSERT_TRUE(stub_->Plan(c2.get(), req, &refused).ok());
+  EXPECT_EQ(refused.outcome(), v1::PLAN_OUTCOME_INFEASIBLE);
+  ASSERT_GE(refused.candidates_size(), 1);
+  EXPECT_EQ(refused.candidates(0), "put the poker in the box");
+  ASSERT_EQ(refused.not_understood_size(), 1);
+  EXPECT_EQ(refused.not_understood(0), "red");
+}
+
 TEST_F(BrainServiceTest, BadInputIsInvalidArgument) {
   // (Invalid UTF-8 cannot travel in a proto3 string: the client refuses to send it; the
   // Brain's own check is covered in brain_test.cc.)

@@ -121,6 +121,98 @@ TEST(BrainTest, InfeasibleNamesTheMissingBehavior) {
   EXPECT_NE(r->infeasible_reason.find("'above poker'"), std::string::npos) << r->infeasible_reason;
 }
 
+TEST(BrainTest, ComposedCommandsPlanInTheOrderOfTheWords) {
+  auto b = MakeBrain();
+  ASSERT_TRUE(b);
+  auto r = PlanText(*b, "put the poker in the box and then press the button");
+  ASSERT_TRUE(IsPlanned(r)) << (r.ok() ? r->infeasible_reason : r.status().ToString());
+  EXPECT_EQ(r->behaviors, (std::vector<std::string>{"get poker", "pull up", "drop box", "above button", "press"}));
+  EXPECT_GT(r->confidence, 0.9);
+  // Shared context: the second clause takes the verb, a pronoun the object before it.
+  r = PlanText(*b, "put the nuts in the bowl and the poker in the box");
+  ASSERT_TRUE(IsPlanned(r));
+  EXPECT_EQ(r->behaviors, (std::vector<std::string>{"get nuts", "pull up", "drop bowl", "get poker", "pull up", "drop box"}));
+  r = PlanText(*b, "rotate the oil and put it in the box");
+  ASSERT_TRUE(IsPlanned(r));
+  EXPECT_EQ(r->behaviors,
+            (std::vector<std::string>{"get oil", "pull up", "rotate", "drop down", "get oil", "pull up", "drop box"}));
+  // More than 10 behaviors is refused with the reason.
+  r = PlanText(*b, "rotate the bowl, then rotate the cover, then rotate the nuts");
+  ASSERT_TRUE(IsInfeasible(r));
+  EXPECT_NE(r->infeasible_reason.find("at most 10"), std::string::npos) << r->infeasible_reason;
+}
+
+TEST(BrainTest, OutcomeGoalsPlanTheBehaviorsThatProduceThem) {
+  auto b = MakeBrain();
+  ASSERT_TRUE(b);
+  const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
+      {"the oil should end up under the bowl", {"get bowl", "pull up", "above oil", "drop oil"}},
+      {"I need the nuts in the bowl", {"get nuts", "pull up", "drop bowl"}},
+      {"the green block belongs on top of the yellow one", {"get green block", "pull up", "above yellow block", "drop yellow block"}},
+      {"can you get the cream next to the poker", {"get cream", "move poker"}},
+      {"the lid should be on the cream", {"get cover", "pull up", "drop cover on cream", "rotate"}},
+  };
+  for (const auto& [command, plan] : cases) {
+    auto r = PlanText(*b, command);
+    ASSERT_TRUE(IsPlanned(r)) << command << ": " << (r.ok() ? r->infeasible_reason : r.status().ToString());
+    EXPECT_EQ(r->behaviors, plan) << command;
+  }
+  // An outcome the library cannot produce is refused, not approximated.
+  EXPECT_TRUE(IsInfeasible(PlanText(*b, "the nuts should be under the bowl")));
+  EXPECT_TRUE(IsInfeasible(PlanText(*b, "put the poker next to the box")));
+}
+
+TEST(BrainTest, NothingIsIgnoredInSilence) {
+  auto b = MakeBrain();
+  ASSERT_TRUE(b);
+  for (const std::string& cmd : {std::string("put the poker in the box and then throw the box at the operator"),
+                                 std::string("put the poker in the box; rm -rf /")}) {
+    auto r = PlanText(*b, cmd);
+    ASSERT_TRUE(IsInfeasible(r)) << cmd;
+    EXPECT_NE(r->infeasible_reason.find("part 2 of 2"), std::string::npos) << r->infeasible_reason;
+  }
+  std::string spaced = "put the poker in the box", glued = "put the poker in the box ";
+  for (int i = 0; i < 2000; ++i) spaced += " a";
+  glued += std::string(3000, 'a');
+  // 4 KB of distinct words cut into clauses: bounded work, refused.
+  std::string clauses;
+  for (int i = 0; clauses.size() < 4000; ++i) clauses += "qz" + std::to_string(i * 7) + "x" + (i % 3 == 2 ? ", " : " ");
+  clauses.resize(4000);
+  for (const std::string& cmd : {spaced, glued, clauses}) {
+    auto r = PlanText(*b, cmd);
+    ASSERT_TRUE(IsInfeasible(r));
+    EXPECT_FALSE(r->infeasible_reason.empty());
+    EXPECT_LT(r->infeasible_reason.size(), 400u);
+  }
+  // A word not understood in a request: refused, with the reading as a candidate.
+  auto r = PlanText(*b, "put the poker in the red box");
+  ASSERT_TRUE(IsInfeasible(r));
+  EXPECT_EQ(r->not_understood, (std::vector<std::string>{"red"}));
+  ASSERT_FALSE(r->candidates.empty());
+  EXPECT_EQ(r->candidates.front(), "put the poker in the box");
+  // A word of a clause that only describes the scene is named, and the plan goes ahead.
+  r = PlanText(*b, "the cream jar is open, close it");
+  ASSERT_TRUE(IsPlanned(r));
+  EXPECT_EQ(r->behaviors, (std::vector<std::string>{"get cover", "pull up", "drop cover on cream", "rotate"}));
+  EXPECT_EQ(r->not_understood, (std::vector<std::string>{"open"}));
+}
+
+TEST(BrainTest, UnsurePlansAreRefusedWithCandidates) {
+  BrainOptions o;
+  o.config.embedded.min_confidence = 0.99;
+  auto b = Brain::Create(o);
+  ASSERT_TRUE(b.ok()) << b.status().ToString();
+  // Aligned with "bring the cream to the poker" by its relation, not by its verb.
+  auto r = PlanText(**b, "can you get the cream next to the poker");
+  ASSERT_TRUE(IsInfeasible(r));
+  EXPECT_NE(r->infeasible_reason.find("not sure"), std::string::npos) << r->infeasible_reason;
+  ASSERT_FALSE(r->candidates.empty());
+  EXPECT_EQ(r->candidates.front(), "bring the cream to the poker");
+  EXPECT_GT(r->confidence, 0.0);
+  // An exact example stays sure.
+  EXPECT_TRUE(IsPlanned(PlanText(**b, "put the poker in the box")));
+}
+
 TEST(BrainTest, TeachingABehaviorIsADataChangeThatPersists) {
   const std::string db = (std::filesystem::temp_directory_path() / ("brain_test_" + std::to_string(getpid()) + ".db")).string();
   std::filesystem::remove(db);

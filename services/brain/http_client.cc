@@ -81,13 +81,22 @@ StatusOr<json> PostJson(const EndpointConfig& endpoint, const std::string& path,
     client.set_read_timeout(std::chrono::milliseconds(timeout_ms));
     client.set_write_timeout(std::chrono::milliseconds(timeout_ms));
     auto res = client.Post(prefix + path, headers, payload, "application/json");
+    const std::string tries = " (attempt " + std::to_string(attempt + 1) + " of " + std::to_string(endpoint.max_retries + 1) + ")";
     if (!res) {
+      // A refused connection or a read timeout is often transient (a server still loading
+      // its model, a dropped keep-alive): retried like a 503, within the deadline.
       const httplib::Error err = res.error();
       if (err == httplib::Error::Read || err == httplib::Error::ConnectionTimeout || err == httplib::Error::Write) {
-        return DeadlineExceededError("no answer from " + endpoint.base_url + path + " within " +
-                                     std::to_string(timeout_ms) + " ms (" + httplib::to_string(err) + ")");
+        last = DeadlineExceededError("no answer from " + endpoint.base_url + path + " within " +
+                                     std::to_string(timeout_ms) + " ms (" + httplib::to_string(err) + ")" + tries);
+      } else {
+        last = UnavailableError("cannot reach " + endpoint.base_url + path + ": " + httplib::to_string(err) + tries);
       }
-      return UnavailableError("cannot reach " + endpoint.base_url + path + ": " + httplib::to_string(err));
+      if (attempt == endpoint.max_retries) break;
+      if (Clock::now() + std::chrono::milliseconds(backoff_ms) >= deadline) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(backoff_ms));  // backoff, not synchronisation
+      backoff_ms *= 2;
+      continue;
     }
     const int code = res->status;
     if (code >= 200 && code < 300) {
@@ -101,7 +110,7 @@ StatusOr<json> PostJson(const EndpointConfig& endpoint, const std::string& path,
       if (code == 404) return NotFoundError(msg);
       return InvalidArgumentError(msg);
     }
-    last = code == 429 ? ResourceExhaustedError(msg) : UnavailableError(msg);
+    last = code == 429 ? ResourceExhaustedError(msg + tries) : UnavailableError(msg + tries);
     if (attempt == endpoint.max_retries) break;
     int wait_ms = backoff_ms;
     if (res->has_header("Retry-After")) {

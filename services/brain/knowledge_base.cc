@@ -168,6 +168,18 @@ StatusOr<KnowledgeBase> KnowledgeBase::FromJson(const json& j, const std::string
     BEHACT_RETURN_IF_ERROR(ReadPhraseMap(l, "directions", source, &lex.directions));
     BEHACT_RETURN_IF_ERROR(ReadStrings(l, "stopwords", source + ": lexicon", &lex.stopwords));
     BEHACT_RETURN_IF_ERROR(ReadStrings(l, "negations", source + ": lexicon", &lex.negations));
+    BEHACT_RETURN_IF_ERROR(ReadStrings(l, "pronouns", source + ": lexicon", &lex.pronouns));
+    if (l.contains("inverses")) {
+      if (!l["inverses"].is_object()) return InvalidArgumentError(source + ": key 'lexicon.inverses': expected an object");
+      for (auto it = l["inverses"].begin(); it != l["inverses"].end(); ++it) {
+        if (it.key().rfind("//", 0) == 0) continue;
+        if (!it.value().is_string() || !lex.relations.count(it.key()) || !lex.relations.count(it.value().get<std::string>())) {
+          return InvalidArgumentError(source + ": key 'lexicon.inverses." + it.key() +
+                                      "': expected the name of a relation, and a relation as the key");
+        }
+        lex.inverses[it.key()] = it.value().get<std::string>();
+      }
+    }
   }
   KnowledgeBase kb(std::move(docs), std::move(lex));
   std::set<std::string> ids;

@@ -56,6 +56,11 @@ struct Lexicon {
   std::map<std::string, std::vector<std::string>> directions;  // direction -> phrases
   std::vector<std::string> stopwords;
   std::vector<std::string> negations;
+  /// Words that stand for an object named in an earlier clause ("put it in the box").
+  std::vector<std::string> pronouns;
+  /// Relation -> the relation it states with its two objects swapped ("X under Y" is
+  /// "Y on X"); both must be relation concepts.
+  std::map<std::string, std::string> inverses;
 };
 
 /// The knowledge base: documents plus lexicon, with derived views.

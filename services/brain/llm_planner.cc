@@ -4,6 +4,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "services/common/log.h"
+
 namespace behact::brain {
 
 using nlohmann::json;
@@ -62,20 +64,44 @@ StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
   for (const ContextItem& c : input.context) user += "- [" + c.id + "] " + c.text + "\n";
   user += "\nCommand (JSON string): " + json(input.command).dump() + "\n";
 
-  json schema = {{"type", "object"},
-                 {"properties", {{"behaviors", {{"type", "array"}, {"items", {{"type", "string"}, {"enum", names_}}}, {"maxItems", 10}}}}},
-                 {"required", {"behaviors"}},
-                 {"additionalProperties", false}};
+  // Only keywords that strict structured output accepts everywhere (OpenAI strict mode
+  // rejects minItems/maxItems; llama.cpp, vLLM and Ollama take this shape): the 1..10 bound
+  // is in the prompt and checked locally.
+  const json schema = {{"type", "object"},
+                       {"properties", {{"behaviors", {{"type", "array"}, {"items", {{"type", "string"}, {"enum", names_}}}}}}},
+                       {"required", {"behaviors"}},
+                       {"additionalProperties", false}};
   json messages = json::array({{{"role", "system"}, {"content", system_prompt_}}, {{"role", "user"}, {"content", user}}});
+  log::Info("brain.llm_prompt", {{"model", options_.endpoint.model},
+                                 {"system_chars", static_cast<int64_t>(system_prompt_.size())},
+                                 {"user_chars", static_cast<int64_t>(user.size())},
+                                 {"context_items", static_cast<int64_t>(input.context.size())}});
   std::string last_error;
+  bool use_schema = true;
+  std::string schema_note;
   for (int attempt = 0; attempt <= options_.repair_retries; ++attempt) {
     json body = {{"model", options_.endpoint.model},
                  {"messages", messages},
                  {"temperature", options_.temperature},
                  {"max_tokens", options_.max_tokens},
-                 {"seed", 0},
-                 {"response_format", {{"type", "json_schema"}, {"json_schema", {{"name", "behavior_plan"}, {"strict", true}, {"schema", schema}}}}}};
-    BEHACT_ASSIGN_OR_RETURN(json answer, PostJson(options_.endpoint, "/chat/completions", body, input.deadline));
+                 {"seed", 0}};
+    if (use_schema) {
+      body["response_format"] = {{"type", "json_schema"},
+                                 {"json_schema", {{"name", "behavior_plan"}, {"strict", true}, {"schema", schema}}}};
+    }
+    StatusOr<json> posted = PostJson(options_.endpoint, "/chat/completions", body, input.deadline);
+    if (!posted.ok() && use_schema && posted.status().code() == StatusCode::kInvalidArgument) {
+      // A server that rejects structured output with a 400 still gets the request without
+      // it; the prompt asks for the same JSON and the local validation keeps it in the library.
+      log::Warn("brain.llm_schema_rejected", {{"error", posted.status().ToString()}});
+      schema_note = "; the server rejected response_format (" + posted.status().message().substr(0, 200) +
+                    "), asked without it";
+      use_schema = false;
+      body.erase("response_format");
+      posted = PostJson(options_.endpoint, "/chat/completions", body, input.deadline);
+    }
+    if (!posted.ok()) return posted.status();
+    const json& answer = *posted;
     std::string content;
     if (answer.contains("choices") && answer["choices"].is_array() && !answer["choices"].empty()) {
       const json& choice = answer["choices"][0];
@@ -93,7 +119,7 @@ StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
       if (valid.ok()) {
         PlanOutput out;
         out.behaviors = std::move(behaviors);
-        out.rationale = "answered by " + options_.endpoint.model + " after " + std::to_string(attempt) + " repair(s)";
+        out.rationale = "answered by " + options_.endpoint.model + " after " + std::to_string(attempt) + " repair(s)" + schema_note;
         return out;
       }
       error = valid.message();

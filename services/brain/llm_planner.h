@@ -6,6 +6,9 @@
 /// library names]}; since servers may ignore it, the answer is validated locally (every item
 /// in the library, 1..10 items) and, when invalid, the validator's message is sent back for
 /// at most `repair_retries` more answers. An empty list is the model saying "infeasible".
+/// The schema uses only keywords that strict structured output accepts (no minItems or
+/// maxItems); a server that still rejects it with a 400 is asked again without
+/// `response_format`, and the rationale says so. Each call logs the prompt's size.
 /// Model text is only parsed as JSON, never executed. Thread-safe.
 
 #include <string>

@@ -1,6 +1,11 @@
 // The LLM planner against a local OpenAI-compatible server that replays recorded answers.
 #include "services/brain/llm_planner.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <condition_variable>
 #include <deque>
 #include <mutex>
@@ -136,6 +141,22 @@ TEST_F(LlmPlannerTest, ValidAnswerAndRequestShape) {
   EXPECT_EQ(rf["type"], "json_schema");
   const json& items = rf["json_schema"]["schema"]["properties"]["behaviors"]["items"];
   EXPECT_EQ(items["enum"].size(), 40u);  // the unique library names
+  // The request shape that OpenAI strict mode, llama.cpp's server, vLLM and Ollama document:
+  // a named schema, every property required, no additional ones, and no minItems/maxItems,
+  // which strict mode rejects with a 400.
+  EXPECT_EQ(rf["json_schema"]["name"], "behavior_plan");
+  EXPECT_EQ(rf["json_schema"]["strict"], true);
+  const json& schema = rf["json_schema"]["schema"];
+  EXPECT_EQ(schema["type"], "object");
+  EXPECT_EQ(schema["required"], json::array({"behaviors"}));
+  EXPECT_EQ(schema["additionalProperties"], false);
+  const std::string dumped = schema.dump();
+  EXPECT_EQ(dumped.find("maxItems"), std::string::npos);
+  EXPECT_EQ(dumped.find("minItems"), std::string::npos);
+  EXPECT_EQ(reqs[0]["messages"][0]["role"], "system");
+  EXPECT_EQ(reqs[0]["messages"][1]["role"], "user");
+  // The retrieved knowledge goes into the prompt.
+  EXPECT_NE(reqs[0]["messages"][1]["content"].get<std::string>().find("[example/put_in/poker_box]"), std::string::npos);
   EXPECT_EQ(reqs[0]["temperature"], 0.0);
   // The library is in the prompt text too, and the command is quoted data.
   EXPECT_NE(reqs[0]["messages"][0]["content"].get<std::string>().find("- drop cover on cream:"), std::string::npos);
@@ -191,21 +212,70 @@ TEST_F(LlmPlannerTest, RetriesOn429ThenSucceeds) {
   EXPECT_EQ(server_.requests().size(), 3u);
 }
 
+// A 400 is not retried as such; the request is sent once more without response_format, in
+// case the server rejected the structured-output request, and a second 400 is the answer.
 TEST_F(LlmPlannerTest, NoRetryOnClientErrors) {
+  server_.Push({400, "", R"({"error":{"message":"bad request"}})"});
   server_.Push({400, "", R"({"error":{"message":"bad request"}})"});
   LlmPlanner planner(*kb_, Options());
   auto out = planner.Plan(Input("press the button"));
   ASSERT_FALSE(out.ok());
   EXPECT_EQ(out.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(server_.requests().size(), 1u);
+  const auto reqs = server_.requests();
+  ASSERT_EQ(reqs.size(), 2u);
+  EXPECT_TRUE(reqs[0].contains("response_format"));
+  EXPECT_FALSE(reqs[1].contains("response_format"));
+}
+
+TEST_F(LlmPlannerTest, RejectedSchemaIsAskedAgainWithoutIt) {
+  server_.Push({400, "", R"({"error":{"message":"'maxItems' is not permitted in strict mode"}})"});
+  server_.Push({200, R"({"behaviors": ["above button", "press"]})"});
+  LlmPlanner planner(*kb_, Options());
+  auto out = planner.Plan(Input("press the button"));
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  EXPECT_EQ(out->behaviors, (std::vector<std::string>{"above button", "press"}));
+  EXPECT_NE(out->rationale.find("rejected response_format"), std::string::npos) << out->rationale;
+  EXPECT_EQ(server_.requests().size(), 2u);
 }
 
 TEST_F(LlmPlannerTest, TimeoutIsDeadlineExceeded) {
-  server_.Push({200, "", "", /*hang=*/true});
+  for (int i = 0; i < 3; ++i) server_.Push({200, "", "", /*hang=*/true});
   LlmPlanner planner(*kb_, Options(/*timeout_ms=*/300));
   auto out = planner.Plan(Input("press the button"));
   ASSERT_FALSE(out.ok());
   EXPECT_EQ(out.status().code(), StatusCode::kDeadlineExceeded) << out.status().ToString();
+  EXPECT_EQ(server_.requests().size(), 3u);  // 1 + max_retries, every one timed out
+}
+
+TEST_F(LlmPlannerTest, TimeoutIsRetriedWithinTheDeadline) {
+  server_.Push({200, "", "", /*hang=*/true});
+  server_.Push({200, R"({"behaviors": ["above button", "press"]})"});
+  LlmPlanner planner(*kb_, Options(/*timeout_ms=*/300));
+  auto out = planner.Plan(Input("press the button"));
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  EXPECT_EQ(out->behaviors, (std::vector<std::string>{"above button", "press"}));
+  EXPECT_EQ(server_.requests().size(), 2u);
+}
+
+TEST_F(LlmPlannerTest, ConnectionFailuresAreRetriedThenUnavailable) {
+  // A port held by a socket that is bound but never listens: connecting is refused.
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  socklen_t len = sizeof addr;
+  ASSERT_EQ(::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  const int port = ntohs(addr.sin_port);
+  LlmPlannerOptions o = Options();
+  o.endpoint.base_url = "http://127.0.0.1:" + std::to_string(port) + "/v1";
+  LlmPlanner planner(*kb_, o);
+  auto out = planner.Plan(Input("press the button"));
+  ASSERT_FALSE(out.ok());
+  EXPECT_EQ(out.status().code(), StatusCode::kUnavailable) << out.status().ToString();
+  EXPECT_NE(out.status().message().find("attempt 3 of 3"), std::string::npos) << out.status().ToString();
+  ::close(fd);
 }
 
 TEST_F(LlmPlannerTest, EmptyListIsInfeasible) {
@@ -219,7 +289,7 @@ TEST_F(LlmPlannerTest, EmptyListIsInfeasible) {
 }
 
 TEST_F(LlmPlannerTest, BrainFallsBackToEmbeddedWhenTheModelTimesOut) {
-  server_.Push({200, "", "", /*hang=*/true});
+  for (int i = 0; i < 3; ++i) server_.Push({200, "", "", /*hang=*/true});
   BrainOptions options;
   options.config.planner = "llm";
   options.config.llm = Options(/*timeout_ms=*/300);

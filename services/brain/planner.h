@@ -42,6 +42,17 @@ struct PlanOutput {
   std::string rationale;
   /// Why the library cannot express the command; set when infeasible.
   std::string infeasible_reason;
+  /// How sure the planner is of the plan, 0..1 (1 for an exact example; lower for weak
+  /// alignment, close alternatives, typo fixes). The embedded planner answers infeasible
+  /// below its threshold. 0 when not estimated (the LLM planner) or infeasible for another
+  /// reason.
+  double confidence = 0;
+  /// "Did you mean ..." commands the library can do, best first (at most 3); may be empty.
+  std::vector<std::string> candidates;
+  /// Words of the command that no part of the plan accounts for. A plan is returned with
+  /// such words only when they describe the scene ("the jar is open, close it"); words in a
+  /// clause that asks for something make the command infeasible.
+  std::vector<std::string> not_understood;
 };
 
 class Planner {
@@ -54,10 +65,11 @@ class Planner {
 };
 
 /// The answer for a command the library cannot express.
-inline PlanOutput Infeasible(std::string reason) {
+inline PlanOutput Infeasible(std::string reason, std::vector<std::string> candidates = {}) {
   PlanOutput out;
   out.outcome = PlanOutcome::kInfeasible;
   out.infeasible_reason = std::move(reason);
+  out.candidates = std::move(candidates);
   return out;
 }
 
