@@ -82,10 +82,9 @@ bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std:
 // The actor dying during a motion then fails the job now, not at the next step's Predict
 // after the motion. The call runs asynchronously; every kWatchTickMs the peer's channel is
 // looked at, and when it has left READY a health probe decides.
-grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx,
-                                 const v1::ExecuteRequest& req, v1::ExecuteResponse* resp,
-                                 const std::shared_ptr<grpc::Channel>& peer, std::string* peer_lost,
-                                 const std::shared_ptr<grpc::Channel>& arm, bool* arm_dropped) {
+grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ExecuteRequest& req,
+                                 v1::ExecuteResponse* resp, const std::shared_ptr<grpc::Channel>& peer,
+                                 std::string* peer_lost, const std::shared_ptr<grpc::Channel>& arm, bool* arm_dropped) {
   constexpr int kWatchTickMs = 50, kProbeMs = 300;
   grpc::CompletionQueue cq;
   grpc::Status status;
@@ -96,7 +95,8 @@ grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientCont
   for (;;) {
     void* tag = nullptr;
     bool ok = false;
-    const auto next = cq.AsyncNext(&tag, &ok, std::chrono::system_clock::now() + std::chrono::milliseconds(kWatchTickMs));
+    const auto next =
+        cq.AsyncNext(&tag, &ok, std::chrono::system_clock::now() + std::chrono::milliseconds(kWatchTickMs));
     if (watching_arm && arm->GetState(false) != GRPC_CHANNEL_READY) *arm_dropped = true;
     if (next != grpc::CompletionQueue::TIMEOUT) break;  // the call finished (or the queue is gone)
     if (!watching || peer->GetState(false) == GRPC_CHANNEL_READY) continue;

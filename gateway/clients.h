@@ -50,10 +50,9 @@ bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std:
 /// channel; null for a real arm) is watched without cancelling: `*arm_dropped` becomes true when
 /// its connection left READY during the motion, which a simulator that died and was restarted
 /// within the bridge's state timeout leaves as its only trace. Returns the call's status.
-grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx,
-                                 const v1::ExecuteRequest& req, v1::ExecuteResponse* resp,
-                                 const std::shared_ptr<grpc::Channel>& peer, std::string* peer_lost,
-                                 const std::shared_ptr<grpc::Channel>& arm, bool* arm_dropped);
+grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ExecuteRequest& req,
+                                 v1::ExecuteResponse* resp, const std::shared_ptr<grpc::Channel>& peer,
+                                 std::string* peer_lost, const std::shared_ptr<grpc::Channel>& arm, bool* arm_dropped);
 
 /// {"voxel": [x, y, z], "rotation": [roll, pitch, yaw], "suction_on": b}.
 nlohmann::json ActionToJson(const v1::Action& a);

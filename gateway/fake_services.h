@@ -167,12 +167,14 @@ class FakeBridge final : public v1::RobotBridge::Service {
 
 class FakeSim final : public v1::SimControl::Service {
  public:
-  grpc::Status ResetScene(grpc::ServerContext*, const v1::ResetSceneRequest* req, v1::ResetSceneResponse* resp) override {
+  grpc::Status ResetScene(grpc::ServerContext*, const v1::ResetSceneRequest* req,
+                          v1::ResetSceneResponse* resp) override {
     ++resets;
     resp->mutable_variation()->set_id(req->variation_id());
     return grpc::Status::OK;
   }
-  grpc::Status CheckSuccess(grpc::ServerContext*, const v1::CheckSuccessRequest*, v1::CheckSuccessResponse* resp) override {
+  grpc::Status CheckSuccess(grpc::ServerContext*, const v1::CheckSuccessRequest*,
+                            v1::CheckSuccessResponse* resp) override {
     resp->set_success(true);
     resp->set_reason("the poker rests inside the box");
     return grpc::Status::OK;

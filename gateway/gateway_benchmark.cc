@@ -46,7 +46,8 @@ int main(int argc, char** argv) {
   cli::AddPositive(app, "--threads", &threads, "client threads (HTTP, then gRPC)");
   if (auto code = cli::Parse(app, argc, argv)) return *code;
   testing::FakeStack fakes;
-  std::string dir = std::filesystem::temp_directory_path().string() + "/behact_bench_gateway_" + std::to_string(getpid());
+  std::string dir =
+      std::filesystem::temp_directory_path().string() + "/behact_bench_gateway_" + std::to_string(getpid());
   std::filesystem::create_directories(dir);
   auto store = JobStore::Open(dir + "/jobs.db");
   if (!store.ok()) {
@@ -62,7 +63,8 @@ int main(int argc, char** argv) {
   orch.Start();
 
   // Baseline: the three calls of a step made directly.
-  auto actor = v1::Actor::NewStub(grpc::CreateChannel(fakes.actor_server.address(), grpc::InsecureChannelCredentials()));
+  auto actor =
+      v1::Actor::NewStub(grpc::CreateChannel(fakes.actor_server.address(), grpc::InsecureChannelCredentials()));
   auto bridge =
       v1::RobotBridge::NewStub(grpc::CreateChannel(fakes.bridge_server.address(), grpc::InsecureChannelCredentials()));
   std::vector<double> direct;
@@ -161,7 +163,8 @@ int main(int argc, char** argv) {
   }
   const double http_s = std::chrono::duration<double>(Clock::now() - t0).count();
   const double http_rps = per_thread * threads / http_s;
-  auto brain = v1::Brain::NewStub(grpc::CreateChannel(fakes.brain_server.address(), grpc::InsecureChannelCredentials()));
+  auto brain =
+      v1::Brain::NewStub(grpc::CreateChannel(fakes.brain_server.address(), grpc::InsecureChannelCredentials()));
   t0 = Clock::now();
   {
     std::vector<std::thread> ts;
@@ -188,8 +191,9 @@ int main(int argc, char** argv) {
   std::printf("POST /v1/plan over HTTP from %d threads: %.0f req/s (%d requests, %d failures)\n", threads, http_rps,
               per_thread * threads, failures.load());
   std::printf("plan_http_vs_grpc_ratio=%.2f\n", http_rps / grpc_rps);
-  std::printf("gateway_step_overhead_ms_median=%.3f (job wall time per step %.3f ms minus direct calls %.3f ms; bar <= 2)\n",
-              std::max(0.0, job_step_ms - direct_ms), job_step_ms, direct_ms);
+  std::printf(
+      "gateway_step_overhead_ms_median=%.3f (job wall time per step %.3f ms minus direct calls %.3f ms; bar <= 2)\n",
+      std::max(0.0, job_step_ms - direct_ms), job_step_ms, direct_ms);
   std::printf("plan_requests_per_s=%.0f (bar >= 2000)\n", http_rps);
   return failures.load() == 0 ? 0 : 1;
 }

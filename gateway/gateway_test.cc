@@ -45,8 +45,8 @@ class Harness {
     auto marked = store->MarkInFlightFailed("gateway restarted");
     EXPECT_TRUE(marked.ok());
     OrchestratorOptions opts;
-    opts.endpoints = {fakes->brain_server.address(), fakes->actor_server.address(),
-                      fakes->bridge_server.address(), o.with_sim ? fakes->sim_server.address() : ""};
+    opts.endpoints = {fakes->brain_server.address(), fakes->actor_server.address(), fakes->bridge_server.address(),
+                      o.with_sim ? fakes->sim_server.address() : ""};
     opts.action_source = o.source;
     opts.queue_capacity = o.queue_capacity;
     opts.reset_scene_variation = o.reset_variation;
@@ -252,7 +252,8 @@ TEST(Gateway, ActorJobRunsWithoutASim) {
 TEST(Gateway, DryRunPlansWithoutMoving) {
   FakeStack fakes;
   Harness h(&fakes, TempDb("dry"));
-  auto r = h.client->Post("/v1/commands", R"({"text": "put the poker in the box", "dry_run": true})", "application/json");
+  auto r =
+      h.client->Post("/v1/commands", R"({"text": "put the poker in the box", "dry_run": true})", "application/json");
   ASSERT_TRUE(r);
   ASSERT_EQ(r->status, 202);
   json job = h.WaitTerminal(json::parse(r->body)["id"]);

@@ -26,9 +26,15 @@ void SendStatus(Response& res, const Status& s) {
   int http = 500;
   std::string code(StatusCodeName(s.code()));
   switch (s.code()) {
-    case StatusCode::kInvalidArgument: http = 400; break;
-    case StatusCode::kNotFound: http = 404; break;
-    case StatusCode::kFailedPrecondition: http = 409; break;
+    case StatusCode::kInvalidArgument:
+      http = 400;
+      break;
+    case StatusCode::kNotFound:
+      http = 404;
+      break;
+    case StatusCode::kFailedPrecondition:
+      http = 409;
+      break;
     case StatusCode::kResourceExhausted:
       http = 503;
       res.set_header("Retry-After", "5");
@@ -37,10 +43,17 @@ void SendStatus(Response& res, const Status& s) {
       http = 503;
       res.set_header("Retry-After", "1");
       break;
-    case StatusCode::kDeadlineExceeded: http = 504; break;
-    case StatusCode::kUnauthenticated: http = 401; break;
-    case StatusCode::kPermissionDenied: http = 403; break;
-    default: http = 502;  // a backend service answered with an error
+    case StatusCode::kDeadlineExceeded:
+      http = 504;
+      break;
+    case StatusCode::kUnauthenticated:
+      http = 401;
+      break;
+    case StatusCode::kPermissionDenied:
+      http = 403;
+      break;
+    default:
+      http = 502;  // a backend service answered with an error
   }
   SendError(res, http, code, s.message());
 }
@@ -82,30 +95,45 @@ bool ConstantTimeEquals(const std::string& a, const std::string& b) {
 
 const char* ReasonFor(int status) {
   switch (status) {
-    case 400: return "bad request";
-    case 401: return "missing or wrong bearer token";
-    case 404: return "no such resource";
-    case 405: return "method not allowed";
-    case 413: return "request body too large";
-    case 414: return "request URI too long";
-    default: return "request failed";
+    case 400:
+      return "bad request";
+    case 401:
+      return "missing or wrong bearer token";
+    case 404:
+      return "no such resource";
+    case 405:
+      return "method not allowed";
+    case 413:
+      return "request body too large";
+    case 414:
+      return "request URI too long";
+    default:
+      return "request failed";
   }
 }
 
 std::string CodeFor(int status) {
   switch (status) {
-    case 400: return "invalid_argument";
-    case 401: return "unauthenticated";
-    case 404: return "not_found";
-    case 413: return "payload_too_large";
-    default: return "http_" + std::to_string(status);
+    case 400:
+      return "invalid_argument";
+    case 401:
+      return "unauthenticated";
+    case 404:
+      return "not_found";
+    case 413:
+      return "payload_too_large";
+    default:
+      return "http_" + std::to_string(status);
   }
 }
 
 }  // namespace
 
 HttpApi::HttpApi(Orchestrator* orchestrator, Metrics* metrics, HttpOptions options)
-    : orch_(orchestrator), metrics_(metrics), options_(std::move(options)), server_(std::make_unique<httplib::Server>()) {
+    : orch_(orchestrator),
+      metrics_(metrics),
+      options_(std::move(options)),
+      server_(std::make_unique<httplib::Server>()) {
   const int threads = options_.threads;
   server_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
   server_->set_payload_max_length(options_.max_body_bytes);
@@ -346,12 +374,9 @@ void HttpApi::Routes() {
       SendJson(res, 422, {{"error", err}});
       return;
     }
-    nlohmann::json out = {{"behaviors", plan->behaviors},
-                          {"planner", plan->planner},
-                          {"context", plan->context},
-                          {"latency_ms", plan->latency_ms},
-                          {"confidence", plan->confidence},
-                          {"rationale", plan->rationale}};
+    nlohmann::json out = {{"behaviors", plan->behaviors},   {"planner", plan->planner},
+                          {"context", plan->context},       {"latency_ms", plan->latency_ms},
+                          {"confidence", plan->confidence}, {"rationale", plan->rationale}};
     if (!plan->fallback_reason.empty()) out["fallback_reason"] = plan->fallback_reason;
     if (!plan->not_understood.empty()) out["not_understood"] = plan->not_understood;
     SendJson(res, 200, out);

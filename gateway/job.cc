@@ -18,24 +18,36 @@ std::optional<Enum> ParseName(std::string_view name, std::initializer_list<Enum>
 
 std::string_view JobStatusName(JobStatus s) {
   switch (s) {
-    case JobStatus::kQueued: return "queued";
-    case JobStatus::kPlanning: return "planning";
-    case JobStatus::kExecuting: return "executing";
-    case JobStatus::kSucceeded: return "succeeded";
-    case JobStatus::kFailed: return "failed";
-    case JobStatus::kCancelled: return "cancelled";
+    case JobStatus::kQueued:
+      return "queued";
+    case JobStatus::kPlanning:
+      return "planning";
+    case JobStatus::kExecuting:
+      return "executing";
+    case JobStatus::kSucceeded:
+      return "succeeded";
+    case JobStatus::kFailed:
+      return "failed";
+    case JobStatus::kCancelled:
+      return "cancelled";
   }
   return "failed";
 }
 
 std::string_view StepStatusName(StepStatus s) {
   switch (s) {
-    case StepStatus::kPending: return "pending";
-    case StepStatus::kRunning: return "running";
-    case StepStatus::kSucceeded: return "succeeded";
-    case StepStatus::kFailed: return "failed";
-    case StepStatus::kCancelled: return "cancelled";
-    case StepStatus::kSkipped: return "skipped";
+    case StepStatus::kPending:
+      return "pending";
+    case StepStatus::kRunning:
+      return "running";
+    case StepStatus::kSucceeded:
+      return "succeeded";
+    case StepStatus::kFailed:
+      return "failed";
+    case StepStatus::kCancelled:
+      return "cancelled";
+    case StepStatus::kSkipped:
+      return "skipped";
   }
   return "failed";
 }
@@ -45,14 +57,16 @@ std::string_view ActionSourceName(ActionSource s) { return s == ActionSource::kE
 std::string_view ConditioningName(Conditioning c) { return c == Conditioning::kCommand ? "command" : "behavior"; }
 
 std::optional<JobStatus> ParseJobStatus(std::string_view name) {
-  return ParseName(name, {JobStatus::kQueued, JobStatus::kPlanning, JobStatus::kExecuting, JobStatus::kSucceeded,
-                          JobStatus::kFailed, JobStatus::kCancelled},
+  return ParseName(name,
+                   {JobStatus::kQueued, JobStatus::kPlanning, JobStatus::kExecuting, JobStatus::kSucceeded,
+                    JobStatus::kFailed, JobStatus::kCancelled},
                    JobStatusName);
 }
 
 std::optional<StepStatus> ParseStepStatus(std::string_view name) {
-  return ParseName(name, {StepStatus::kPending, StepStatus::kRunning, StepStatus::kSucceeded, StepStatus::kFailed,
-                          StepStatus::kCancelled, StepStatus::kSkipped},
+  return ParseName(name,
+                   {StepStatus::kPending, StepStatus::kRunning, StepStatus::kSucceeded, StepStatus::kFailed,
+                    StepStatus::kCancelled, StepStatus::kSkipped},
                    StepStatusName);
 }
 
@@ -97,8 +111,7 @@ nlohmann::json JobToJson(const JobRecord& job) {
 }
 
 int64_t NowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
       .count();
 }
 

@@ -64,9 +64,9 @@ class Orchestrator::JobRun {
   const std::string text_;
   const bool dry_run_;
   const bool expert_;
-  const int command_steps_;  // > 0: command conditioning, no brain
+  const int command_steps_;             // > 0: command conditioning, no brain
   std::vector<std::string> behaviors_;  // one actor instruction (or expert behavior) per step
-  const bool record_;  // expert steps become a corrections episode
+  const bool record_;                   // expert steps become a corrections episode
   demos::Episode corrections_;
 };
 
@@ -278,7 +278,8 @@ Status Orchestrator::JobRun::Predict(Step& step) {
                    [&](grpc::ClientContext* c) { return clients_.actor->Predict(c, req, &resp); });
   step.timings["predict"] = MsSince(t0);
   if (st.ok() && resp.has_error() && !resp.error().code().empty()) {
-    st = Status(StatusCode::kInternal, "actor: Predict failed (" + resp.error().code() + "): " + resp.error().message());
+    st =
+        Status(StatusCode::kInternal, "actor: Predict failed (" + resp.error().code() + "): " + resp.error().message());
   }
   if (!st.ok()) return st;
   step.action = resp.action().action();
@@ -346,8 +347,8 @@ void Orchestrator::JobRun::FailStep(const Step& step, Status st) {
     if (!sim.ok()) {
       st = Status(StatusCode::kUnavailable, sim.message() + "; " + st.message());
     } else if (step.sim_dropped) {
-      st = Status(StatusCode::kUnavailable, "sim: its connection broke during the motion (restarted since); " +
-                                                st.message());
+      st = Status(StatusCode::kUnavailable,
+                  "sim: its connection broke during the motion (restarted since); " + st.message());
     }
   }
   orch_.Update(id_, [&](JobRecord& j) { j.steps[step.index].timings_ms = step.timings; });
@@ -358,7 +359,8 @@ void Orchestrator::JobRun::FailStep(const Step& step, Status st) {
 void Orchestrator::JobRun::AddCorrection(const Step& step) {
   auto observation = wire::FromProto(step.observed.observation());
   if (!observation.ok()) {
-    log::Warn("correction_step_dropped", {{"id", id_}, {"step", step.index}, {"error", observation.status().message()}});
+    log::Warn("correction_step_dropped",
+              {{"id", id_}, {"step", step.index}, {"error", observation.status().message()}});
     return;
   }
   demos::Keyframe k;

@@ -64,9 +64,8 @@ void Orchestrator::Stop(std::chrono::milliseconds drain) {
   if (worker_.joinable()) worker_.join();
 }
 
-StatusOr<std::string> Orchestrator::Submit(const std::string& text, bool dry_run,
-                                           std::optional<ActionSource> source, Conditioning conditioning,
-                                           int command_steps) {
+StatusOr<std::string> Orchestrator::Submit(const std::string& text, bool dry_run, std::optional<ActionSource> source,
+                                           Conditioning conditioning, int command_steps) {
   BEHACT_RETURN_IF_ERROR(ValidateText(text));
   JobRecord job;
   job.id = NewJobId();
@@ -245,9 +244,8 @@ void Orchestrator::Update(const std::string& id, const std::function<void(JobRec
     finished_order_.push_back(id);
     metrics_->CountJob(std::string(JobStatusName(job.status)));
     metrics_->job_seconds().Observe((job.updated_ms - job.created_ms) / 1000.0);
-    log::Info("job_finished", {{"id", id},
-                               {"status", std::string(JobStatusName(job.status))},
-                               {"error", job.error.message}});
+    log::Info("job_finished",
+              {{"id", id}, {"status", std::string(JobStatusName(job.status))}, {"error", job.error.message}});
   }
   cv_.notify_all();
 }

@@ -104,8 +104,7 @@ class Orchestrator {
   /// INVALID_ARGUMENT for empty text (or the expert without a sim, or command conditioning
   /// with steps outside [1, kMaxCommandSteps] or with the expert, which acts per behavior);
   /// RESOURCE_EXHAUSTED when the queue is full; UNAVAILABLE while stopping. Returns the job id.
-  StatusOr<std::string> Submit(const std::string& text, bool dry_run,
-                               std::optional<ActionSource> source = std::nullopt,
+  StatusOr<std::string> Submit(const std::string& text, bool dry_run, std::optional<ActionSource> source = std::nullopt,
                                Conditioning conditioning = Conditioning::kBehavior, int command_steps = 0);
   /// NOT_FOUND for an unknown id.
   StatusOr<JobRecord> Get(const std::string& id);
@@ -162,7 +161,7 @@ class Orchestrator {
   std::unique_ptr<Clients> clients_;
 
   mutable std::mutex mu_;
-  std::condition_variable cv_;       // job changes and queue arrivals
+  std::condition_variable cv_;        // job changes and queue arrivals
   std::map<std::string, Live> live_;  // recent jobs by id
   std::deque<std::string> finished_order_;
   std::deque<std::string> queue_;

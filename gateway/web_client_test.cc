@@ -68,7 +68,7 @@ TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
       " --disable-component-update --disable-sync --disable-dev-shm-usage --virtual-time-budget=15000";
   std::string profile = dir + "/profile-dom";
   std::string dom = RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + profile + " --dump-dom " + url +
-                        " 2>/dev/null");
+                               " 2>/dev/null");
   EXPECT_NE(dom.find("succeeded: put the poker in the box"), std::string::npos) << dom;
   EXPECT_NE(dom.find("drop box"), std::string::npos);
   EXPECT_NE(dom.find("voxel 50,0,0"), std::string::npos) << "each step's action is shown";
@@ -78,7 +78,7 @@ TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
   const std::string shot = root + "/build/artifacts/web_client.png";
   std::filesystem::remove(shot);
   RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + dir + "/profile-shot --window-size=1280,900" +
-      " --screenshot=" + shot + " " + url + " 2>/dev/null");
+             " --screenshot=" + shot + " " + url + " 2>/dev/null");
   ASSERT_TRUE(std::filesystem::exists(shot)) << "no screenshot at " << shot;
   EXPECT_GT(std::filesystem::file_size(shot), 1000u);
 

@@ -123,7 +123,8 @@ StatusOr<JointVector> ArmExecutor::SolveGoal(const Eigen::Isometry3d& target, co
   for (int k = 0; k < 24 && found < 3; ++k) {
     JointVector s;
     for (int j = 0; j < kArmDof; ++j) {
-      s[j] = std::uniform_real_distribution<double>(std::max(lo[j], seed[j] - M_PI), std::min(hi[j], seed[j] + M_PI))(rng);
+      s[j] =
+          std::uniform_real_distribution<double>(std::max(lo[j], seed[j] - M_PI), std::min(hi[j], seed[j] + M_PI))(rng);
     }
     o.seed = rng();
     StatusOr<IkResult> r = ik_.Solve(target, s, o);
@@ -209,8 +210,8 @@ StatusOr<ExecuteOutcome> ArmExecutor::Execute(const ExecuteCommand& command, con
   if (call.deadline != Clock::time_point::max()) {
     const double left_s = std::chrono::duration<double>(call.deadline - Clock::now()).count();
     if (left_s < traj.duration_s()) {
-      return DeadlineExceededError("the motion takes " + Fmt(traj.duration_s()) + " s, more than the " +
-                                   Fmt(left_s) + " s left before the call's deadline; nothing moved");
+      return DeadlineExceededError("the motion takes " + Fmt(traj.duration_s()) + " s, more than the " + Fmt(left_s) +
+                                   " s left before the call's deadline; nothing moved");
     }
   }
   BEHACT_RETURN_IF_ERROR(StoppedOrCancelled(generation, call));
@@ -277,8 +278,8 @@ Status ArmExecutor::WaitForArrival(const JointVector& goal, double duration_s, u
 Status ArmExecutor::WaitForSuction(bool on, uint64_t generation, const CallControl& call, bool* holding) {
   const auto sent = Clock::now();
   BEHACT_RETURN_IF_ERROR(arm_->SendSuction(on));
-  const auto give_up = sent + std::chrono::duration_cast<Clock::duration>(
-                                  std::chrono::duration<double>(options_.suction_timeout_s));
+  const auto give_up =
+      sent + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options_.suction_timeout_s));
   Clock::time_point confirmed{};
   for (;;) {
     BEHACT_RETURN_IF_ERROR(StoppedOrCancelled(generation, call));
@@ -287,8 +288,7 @@ Status ArmExecutor::WaitForSuction(bool on, uint64_t generation, const CallContr
     if (snap.has_suction_state && snap.suction_received > sent && snap.suction_on == on) {
       if (confirmed == Clock::time_point{}) confirmed = now;
       // Off, or on and sealed: done. On but not holding: give the cup a moment to seal.
-      if (!on || snap.holding ||
-          now - confirmed >= std::chrono::duration<double>(options_.hold_wait_s)) {
+      if (!on || snap.holding || now - confirmed >= std::chrono::duration<double>(options_.hold_wait_s)) {
         *holding = snap.holding;
         return Status::Ok();
       }
@@ -333,14 +333,15 @@ void ArmExecutor::WatchdogLoop() {
 }
 
 StatusOr<ObserveResult> ArmExecutor::Observe(int64_t min_stamp_ns, const CallControl& call) {
-  const auto until = std::min(call.deadline, Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                                                std::chrono::duration<double>(options_.observe_timeout_s)));
+  const auto until =
+      std::min(call.deadline, Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                                 std::chrono::duration<double>(options_.observe_timeout_s)));
   const std::vector<std::string> cameras = arm_->camera_names();
   for (;;) {
     const ArmSnapshot snap = arm_->Snapshot();
     std::vector<RgbdFrame> frames = arm_->LatestFrames(min_stamp_ns);
-    const bool fresh = snap.has_joint_state &&
-                       MsBetween(snap.joint_received, Clock::now()) <= options_.joint_state_timeout_s * 1000.0;
+    const bool fresh =
+        snap.has_joint_state && MsBetween(snap.joint_received, Clock::now()) <= options_.joint_state_timeout_s * 1000.0;
     if (fresh && frames.size() == cameras.size()) {
       ObserveResult r;
       r.observation.suction_on = snap.has_suction_state && snap.suction_on;

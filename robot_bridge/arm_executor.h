@@ -147,7 +147,7 @@ class ArmExecutor {
   bool busy_ = false;           // an Execute holds the arm
   bool motion_active_ = false;  // a trajectory is being followed
   uint64_t stop_generation_ = 0;
-  Status motion_fault_;         // set by the watchdog
+  Status motion_fault_;  // set by the watchdog
   bool shutting_down_ = false;
   std::thread watchdog_;
 };

@@ -70,8 +70,8 @@ long long RunPeriods(pid_t pid) {
 }
 
 std::vector<std::string> JointNames() {
-  return {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-          "wrist_3_joint"};
+  return {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+          "wrist_1_joint",      "wrist_2_joint",       "wrist_3_joint"};
 }
 
 // The echoing arm, run in a child process until its parent goes away.
@@ -99,9 +99,8 @@ int EchoArmMain(uint32_t domain) {
 double DdsperfMedianUs(uint32_t domain, int seconds, double* ping_switches_per_rt) {
   const std::string uri = dds::LoopbackConfigXml();
   const std::string d = std::to_string(domain), s = std::to_string(seconds);
-  const std::string cmd = "command -v ddsperf >/dev/null || exit 3; export CYCLONEDDS_URI='" + uri +
-                          "'; ddsperf -D " + s + " -i " + d + " pong >/dev/null 2>&1 & ddsperf -D " + s + " -i " + d +
-                          " ping 2>&1; wait";
+  const std::string cmd = "command -v ddsperf >/dev/null || exit 3; export CYCLONEDDS_URI='" + uri + "'; ddsperf -D " +
+                          s + " -i " + d + " pong >/dev/null 2>&1 & ddsperf -D " + s + " -i " + d + " ping 2>&1; wait";
   FILE* p = popen(cmd.c_str(), "r");
   if (!p) return 0.0;
   std::vector<double> medians;
@@ -366,13 +365,14 @@ int main(int argc, char** argv) {
     return 1;
   }
   const DdsArmClientOptions defaults;
-  std::printf("round trip over DDS, loopback, 3 interleaved rounds: suction command -> suction state through "
-              "DdsArmClient as the bridge configures it (wait_spin_us=%d%s), %zu samples: median %.1f us "
-              "(p99 %.1f us); always sleeping (wait_spin_us=0): median %.1f us (p99 %.1f us); spin yielding "
-              "between polls: median %.1f us (p99 %.1f us); trajectory -> joint state median %.1f us\n",
-              defaults.wait_spin_us, defaults.wait_spin_yields ? ", yielding" : ", busy poll", rt->default_us.size(),
-              bridge_us, Percentile(rt->default_us, 0.99), sleeping_us, Percentile(rt->sleeping_us, 0.99), yield_us,
-              Percentile(rt->yield_us, 0.99), Median(rt->trajectory_us));
+  std::printf(
+      "round trip over DDS, loopback, 3 interleaved rounds: suction command -> suction state through "
+      "DdsArmClient as the bridge configures it (wait_spin_us=%d%s), %zu samples: median %.1f us "
+      "(p99 %.1f us); always sleeping (wait_spin_us=0): median %.1f us (p99 %.1f us); spin yielding "
+      "between polls: median %.1f us (p99 %.1f us); trajectory -> joint state median %.1f us\n",
+      defaults.wait_spin_us, defaults.wait_spin_yields ? ", yielding" : ", busy poll", rt->default_us.size(), bridge_us,
+      Percentile(rt->default_us, 0.99), sleeping_us, Percentile(rt->sleeping_us, 0.99), yield_us,
+      Percentile(rt->yield_us, 0.99), Median(rt->trajectory_us));
   std::printf("of which the command's write call: median %.1f us\n", Median(rt->write_us));
   std::printf("of which command -> state arrival in the client's DDS listener: median %.1f us\n",
               Median(rt->listener_us));
@@ -390,14 +390,15 @@ int main(int argc, char** argv) {
   std::printf("ddsperf ping/pong (12-byte samples, %d s per round) per-round medians:", ddsperf_s);
   for (double d : rt->ddsperf_us) std::printf(" %.1f", d);
   std::printf(" us\n");
-  std::printf("OMPL RRTConnect (+ simplification), %zu table-top motions: median %.2f ms, p90 %.2f ms, failures %d; "
-              "%zu whose straight joint motion collides: median %.2f ms\n",
-              planning->all_ms.size(), Median(planning->all_ms), Percentile(planning->all_ms, 0.9),
-              planning->failures, planning->colliding_ms.size(), Median(planning->colliding_ms));
-  std::printf("OMPL RRTConnect over a 20 cm wall across the table, %zu motions whose straight joint motion collides: "
-              "median %.2f ms, p90 %.2f ms, failures %d\n",
-              planning->wall_ms.size(), Median(planning->wall_ms), Percentile(planning->wall_ms, 0.9),
-              planning->wall_failures);
+  std::printf(
+      "OMPL RRTConnect (+ simplification), %zu table-top motions: median %.2f ms, p90 %.2f ms, failures %d; "
+      "%zu whose straight joint motion collides: median %.2f ms\n",
+      planning->all_ms.size(), Median(planning->all_ms), Percentile(planning->all_ms, 0.9), planning->failures,
+      planning->colliding_ms.size(), Median(planning->colliding_ms));
+  std::printf(
+      "OMPL RRTConnect over a 20 cm wall across the table, %zu motions whose straight joint motion collides: "
+      "median %.2f ms, p90 %.2f ms, failures %d\n",
+      planning->wall_ms.size(), Median(planning->wall_ms), Percentile(planning->wall_ms, 0.9), planning->wall_failures);
   std::printf("ddsperf_ping_median_us=%.1f\n", ddsperf_us);
   std::printf("bridge_round_trip_median_us=%.1f\n", bridge_us);
   std::printf("bridge_round_trip_sleeping_median_us=%.1f\n", sleeping_us);
@@ -406,8 +407,8 @@ int main(int argc, char** argv) {
     std::printf("round_trip_ratio=%.2f (bar <= 2)\n", bridge_us / ddsperf_us);
     std::printf("round_trip_ratio_sleeping=%.2f\n", sleeping_us / ddsperf_us);
     std::printf("round_trip_ratio_yielding=%.2f\n", yield_us / ddsperf_us);
-  }
-  else std::printf("round_trip_ratio=n/a (ddsperf not available)\n");
+  } else
+    std::printf("round_trip_ratio=n/a (ddsperf not available)\n");
   std::printf("planning_median_ms=%.2f (bar <= 50)\n", Median(planning->all_ms));
   return 0;
 }

@@ -71,8 +71,7 @@ TEST(BridgeMainTest, ServesAndShutsDownOnSigterm) {
   octx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
   behact::v1::ObserveResponse obs;
   const grpc::Status s = stub->Observe(&octx, behact::v1::ObserveRequest(), &obs);
-  EXPECT_TRUE(s.error_code() == grpc::StatusCode::UNAVAILABLE ||
-              s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED)
+  EXPECT_TRUE(s.error_code() == grpc::StatusCode::UNAVAILABLE || s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED)
       << s.error_message();
   stub.reset();
   const auto t0 = std::chrono::steady_clock::now();

@@ -51,8 +51,8 @@ grpc::Status RobotBridgeService::Execute(grpc::ServerContext* context, const v1:
   }
   StatusOr<ExecuteOutcome> r = executor_->Execute(cmd, ControlOf(context));
   if (!r.ok()) {
-    log::Warn("bridge.execute_failed", {{"code", std::string(StatusCodeName(r.status().code()))},
-                                        {"message", r.status().message()}});
+    log::Warn("bridge.execute_failed",
+              {{"code", std::string(StatusCodeName(r.status().code()))}, {"message", r.status().message()}});
     return wire::ToGrpc(r.status());
   }
   *response->mutable_target_pose() = wire::ToProto(r->target_pose);

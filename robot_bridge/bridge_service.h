@@ -26,8 +26,7 @@ class RobotBridgeService final : public v1::RobotBridge::Service {
                        v1::ObserveResponse* response) override;
   grpc::Status Execute(grpc::ServerContext* context, const v1::ExecuteRequest* request,
                        v1::ExecuteResponse* response) override;
-  grpc::Status Stop(grpc::ServerContext* context, const v1::StopRequest* request,
-                    v1::StopResponse* response) override;
+  grpc::Status Stop(grpc::ServerContext* context, const v1::StopRequest* request, v1::StopResponse* response) override;
   grpc::Status GetCellInfo(grpc::ServerContext* context, const v1::GetCellInfoRequest* request,
                            v1::CellInfo* response) override;
 

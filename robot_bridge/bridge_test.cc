@@ -90,8 +90,8 @@ class BridgeTest : public ::testing::Test {
   }
 
   void SetUp() override {
-    stub_ = v1::RobotBridge::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port_),
-                                                         grpc::InsecureChannelCredentials()));
+    stub_ = v1::RobotBridge::NewStub(
+        grpc::CreateChannel("127.0.0.1:" + std::to_string(port_), grpc::InsecureChannelCredentials()));
     WaitForStates();
   }
 

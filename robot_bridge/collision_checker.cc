@@ -124,8 +124,8 @@ bool CollisionChecker::IsValid(const JointVector& q, std::string* reason) const 
       for (int i = 0; i < kArmDof; ++i) {
         if (q[i] < lo[i] - 1e-6 || q[i] > hi[i] + 1e-6) {
           std::ostringstream m;
-          m << "joint '" << model_->joints()[i].name << "' at " << q[i] << " rad is outside [" << lo[i] << ", "
-            << hi[i] << "]";
+          m << "joint '" << model_->joints()[i].name << "' at " << q[i] << " rad is outside [" << lo[i] << ", " << hi[i]
+            << "]";
           *reason = m.str();
           break;
         }

@@ -319,12 +319,10 @@ StatusOr<std::unique_ptr<DdsArmClient>> DdsArmClient::Create(const DdsArmClientO
     impl->topics.push_back(std::move(topic));
     return Status::Ok();
   };
-  BEHACT_RETURN_IF_ERROR(
-      make_writer(&trajectory_msgs_msg_dds__JointTrajectory__desc, kJointTrajectory, &impl->trajectory_writer,
-                  &impl->trajectory_subscribers));
-  BEHACT_RETURN_IF_ERROR(
-      make_writer(&behact_msgs_msg_dds__SuctionCommand__desc, kSuctionCommand, &impl->suction_writer,
-                  &impl->suction_subscribers));
+  BEHACT_RETURN_IF_ERROR(make_writer(&trajectory_msgs_msg_dds__JointTrajectory__desc, kJointTrajectory,
+                                     &impl->trajectory_writer, &impl->trajectory_subscribers));
+  BEHACT_RETURN_IF_ERROR(make_writer(&behact_msgs_msg_dds__SuctionCommand__desc, kSuctionCommand, &impl->suction_writer,
+                                     &impl->suction_subscribers));
   return std::unique_ptr<DdsArmClient>(new DdsArmClient(std::move(impl)));
 }
 

@@ -66,9 +66,9 @@ MotionPlanner::MotionPlanner(const CollisionChecker* checker, PlannerOptions opt
 }
 
 const std::vector<std::string>& MotionPlanner::KnownPlanners() {
-  static const std::vector<std::string>* names = new std::vector<std::string>{
-      "RRTConnect", "RRT", "RRTstar", "PRM", "PRMstar", "LazyPRM", "KPIECE1", "BKPIECE1", "LBKPIECE1", "EST",
-      "BiEST", "SBL"};
+  static const std::vector<std::string>* names =
+      new std::vector<std::string>{"RRTConnect", "RRT",      "RRTstar",   "PRM", "PRMstar", "LazyPRM",
+                                   "KPIECE1",    "BKPIECE1", "LBKPIECE1", "EST", "BiEST",   "SBL"};
   return *names;
 }
 
@@ -82,8 +82,7 @@ bool MotionPlanner::IsKnownPlanner(const std::string& name) {
 namespace {
 
 // The straight joint-space motion, used when it is collision-free.
-PlanResult DirectPath(const JointVector& start, const JointVector& goal,
-                      std::chrono::steady_clock::time_point t0) {
+PlanResult DirectPath(const JointVector& start, const JointVector& goal, std::chrono::steady_clock::time_point t0) {
   PlanResult r;
   r.waypoints = {start, goal};
   r.direct = true;
@@ -94,9 +93,8 @@ PlanResult DirectPath(const JointVector& start, const JointVector& goal,
 
 }  // namespace
 
-StatusOr<PlanResult> MotionPlanner::Plan(const JointVector& start, const JointVector& goal,
-                                         const std::string& planner, double time_limit_s,
-                                         std::function<bool()> cancelled) const {
+StatusOr<PlanResult> MotionPlanner::Plan(const JointVector& start, const JointVector& goal, const std::string& planner,
+                                         double time_limit_s, std::function<bool()> cancelled) const {
   const std::string name = planner.empty() ? options_.planner : planner;
   if (!IsKnownPlanner(name)) return InvalidArgumentError("unknown OMPL planner '" + name + "'");
   const auto t0 = std::chrono::steady_clock::now();
@@ -127,7 +125,8 @@ StatusOr<PlanResult> MotionPlanner::PlanWithOmpl(const JointVector& start, const
   std::string reason;
   if (!checker_->IsValid(start, &reason)) return FailedPreconditionError("start state is in collision: " + reason);
   if (!checker_->IsValid(goal, &reason)) return FailedPreconditionError("goal state is in collision: " + reason);
-  const double time_s = time_limit_s > 0.0 ? std::min(time_limit_s, options_.planning_time_s) : options_.planning_time_s;
+  const double time_s =
+      time_limit_s > 0.0 ? std::min(time_limit_s, options_.planning_time_s) : options_.planning_time_s;
   StatusOr<PlanResult> r = SolveInWindow(start, goal, name, options_.window_rad, 0.5 * time_s, cancelled);
   if (!r.ok() && r.status().code() == StatusCode::kFailedPrecondition) {
     const double left_s = time_s - MsSince(t0) / 1000.0;
@@ -170,8 +169,8 @@ StatusOr<PlanResult> MotionPlanner::SolveInWindow(const JointVector& start, cons
     const ob::PlannerStatus status = ss.solve(ptc);
     if (cancelled && cancelled()) return CancelledError("planning was cancelled");
     if (status != ob::PlannerStatus::EXACT_SOLUTION) {
-      return FailedPreconditionError("no collision-free path found by " + name + " within " +
-                                     std::to_string(time_s) + " s (" + status.asString() + ")");
+      return FailedPreconditionError("no collision-free path found by " + name + " within " + std::to_string(time_s) +
+                                     " s (" + status.asString() + ")");
     }
     ss.simplifySolution(options_.simplify_time_s);
     const og::PathGeometric& path = ss.getSolutionPath();

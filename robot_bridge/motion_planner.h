@@ -60,9 +60,8 @@ class MotionPlanner {
   StatusOr<PlanResult> Plan(const JointVector& start, const JointVector& goal, const std::string& planner = "",
                             double time_limit_s = 0.0, std::function<bool()> cancelled = nullptr) const;
   /// As Plan, but always samples with OMPL (no straight-line shortcut); used by the benchmark.
-  StatusOr<PlanResult> PlanWithOmpl(const JointVector& start, const JointVector& goal,
-                                    const std::string& planner = "", double time_limit_s = 0.0,
-                                    std::function<bool()> cancelled = nullptr) const;
+  StatusOr<PlanResult> PlanWithOmpl(const JointVector& start, const JointVector& goal, const std::string& planner = "",
+                                    double time_limit_s = 0.0, std::function<bool()> cancelled = nullptr) const;
 
   const PlannerOptions& options() const { return options_; }
   const CollisionChecker& checker() const { return *checker_; }

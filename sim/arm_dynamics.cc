@@ -14,7 +14,8 @@ SimTK::Transform ToTransform(const Eigen::Isometry3d& T) {
   SimTK::Mat33 m;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) m(r, c) = R(r, c);
-  return SimTK::Transform(SimTK::Rotation(m, true), SimTK::Vec3(T.translation().x(), T.translation().y(), T.translation().z()));
+  return SimTK::Transform(SimTK::Rotation(m, true),
+                          SimTK::Vec3(T.translation().x(), T.translation().y(), T.translation().z()));
 }
 
 // Computed-torque PD: tau = M (qdd* + kp e + kd e') + C - G, clamped to the effort limits.
@@ -23,8 +24,14 @@ class JointController : public SimTK::Force::Custom::Implementation {
   JointController(const SimTK::SimbodyMatterSubsystem& matter, const SimTK::Force::Gravity& gravity,
                   std::vector<SimTK::MobilizedBodyIndex> bodies, JointVector effort_limit, double kp, double kd,
                   const JointSetpoint* setpoint, JointVector* last_effort)
-      : matter_(matter), gravity_(gravity), bodies_(std::move(bodies)), limit_(effort_limit), kp_(kp), kd_(kd),
-        setpoint_(setpoint), last_effort_(last_effort) {}
+      : matter_(matter),
+        gravity_(gravity),
+        bodies_(std::move(bodies)),
+        limit_(effort_limit),
+        kp_(kp),
+        kd_(kd),
+        setpoint_(setpoint),
+        last_effort_(last_effort) {}
 
   void calcForce(const SimTK::State& s, SimTK::Vector_<SimTK::SpatialVec>&, SimTK::Vector_<SimTK::Vec3>&,
                  SimTK::Vector& mobility_forces) const override {
@@ -103,8 +110,8 @@ StatusOr<std::unique_ptr<ArmDynamics>> ArmDynamics::Create(const ArmModel& model
     }
     const double w = options.bandwidth_rad_s;
     SimTK::Force::Custom(impl->forces,
-                             new JointController(impl->matter, impl->gravity, impl->bodies, effort, w * w,
-                                                 2.0 * options.damping_ratio * w, &impl->setpoint, &impl->last_effort));
+                         new JointController(impl->matter, impl->gravity, impl->bodies, effort, w * w,
+                                             2.0 * options.damping_ratio * w, &impl->setpoint, &impl->last_effort));
     impl->system.realizeTopology();
     impl->integ = std::make_unique<SimTK::RungeKuttaMersonIntegrator>(impl->system);
     impl->integ->setAccuracy(options.accuracy);
@@ -157,14 +164,16 @@ double ArmDynamics::step_s() const { return impl_->dt; }
 JointVector ArmDynamics::q() const {
   JointVector q;
   const SimTK::State& s = impl_->integ->getState();
-  for (int i = 0; i < kArmDof; ++i) q[i] = impl_->matter.getMobilizedBody(impl_->bodies[i]).getOneQ(s, SimTK::MobilizerQIndex(0));
+  for (int i = 0; i < kArmDof; ++i)
+    q[i] = impl_->matter.getMobilizedBody(impl_->bodies[i]).getOneQ(s, SimTK::MobilizerQIndex(0));
   return q;
 }
 
 JointVector ArmDynamics::qd() const {
   JointVector v;
   const SimTK::State& s = impl_->integ->getState();
-  for (int i = 0; i < kArmDof; ++i) v[i] = impl_->matter.getMobilizedBody(impl_->bodies[i]).getOneU(s, SimTK::MobilizerUIndex(0));
+  for (int i = 0; i < kArmDof; ++i)
+    v[i] = impl_->matter.getMobilizedBody(impl_->bodies[i]).getOneU(s, SimTK::MobilizerUIndex(0));
   return v;
 }
 

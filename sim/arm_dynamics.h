@@ -18,7 +18,7 @@ struct ArmDynamicsOptions {
   double control_rate_hz = 1000.0;  ///< setpoint hold and integration interval
   double bandwidth_rad_s = 40.0;    ///< closed-loop natural frequency of the PD tracking
   double damping_ratio = 1.0;
-  double accuracy = 1e-4;           ///< integrator accuracy
+  double accuracy = 1e-4;  ///< integrator accuracy
 };
 
 struct JointSetpoint {

@@ -70,7 +70,8 @@ int main(int argc, char** argv) {
   const double base_ms = 1e3 * std::chrono::duration<double>(Clock::now() - t0).count() / frames;
 
   std::printf("sim_hold_real_time_factor=%.2f (2.0 sim s in %.3f wall s)\n", 2.0 / hold_wall, hold_wall);
-  std::printf("sim_real_time_factor=%.2f (%.2f sim s of tracking in %.3f wall s)\n", sim_s / move_wall, sim_s, move_wall);
+  std::printf("sim_real_time_factor=%.2f (%.2f sim s of tracking in %.3f wall s)\n", sim_s / move_wall, sim_s,
+              move_wall);
   std::printf("render_ms_per_frame=%.2f (%dx%d, camera %s)\n", render_ms, cell->cameras[0].intrinsics.width,
               cell->cameras[0].intrinsics.height, cell->cameras[0].name.c_str());
   std::printf("render_baseline_table_only_ms=%.2f (scene/baseline = %.2fx)\n", base_ms, render_ms / base_ms);

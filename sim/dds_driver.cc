@@ -222,10 +222,12 @@ StatusOr<std::unique_ptr<DdsArmDriver>> DdsArmDriver::Create(SimCore* core, DdsD
   impl->joint_names = core->joint_names();
   for (auto& n : impl->joint_names) impl->joint_name_ptrs.push_back(n.data());
   using namespace dds_topics;
-  BEHACT_ASSIGN_OR_RETURN(impl->traj_reader, impl->Reader(&trajectory_msgs_msg_dds__JointTrajectory__desc,
-                                                          kJointTrajectory, dds::CreateCommandQos(kCommandHistoryDepth)));
-  BEHACT_ASSIGN_OR_RETURN(impl->suction_reader, impl->Reader(&behact_msgs_msg_dds__SuctionCommand__desc, kSuctionCommand,
-                                                             dds::CreateCommandQos(kCommandHistoryDepth)));
+  BEHACT_ASSIGN_OR_RETURN(impl->traj_reader,
+                          impl->Reader(&trajectory_msgs_msg_dds__JointTrajectory__desc, kJointTrajectory,
+                                       dds::CreateCommandQos(kCommandHistoryDepth)));
+  BEHACT_ASSIGN_OR_RETURN(impl->suction_reader,
+                          impl->Reader(&behact_msgs_msg_dds__SuctionCommand__desc, kSuctionCommand,
+                                       dds::CreateCommandQos(kCommandHistoryDepth)));
   BEHACT_ASSIGN_OR_RETURN(impl->joint_writer, impl->Writer(&sensor_msgs_msg_dds__JointState__desc, kJointStates,
                                                            dds::CreateStateQos(kStateHistoryDepth)));
   BEHACT_ASSIGN_OR_RETURN(impl->suction_writer, impl->Writer(&behact_msgs_msg_dds__SuctionState__desc, kSuctionState,
@@ -241,8 +243,9 @@ StatusOr<std::unique_ptr<DdsArmDriver>> DdsArmDriver::Create(SimCore* core, DdsD
                                                          dds::CreateStateQos(kStateHistoryDepth)));
     BEHACT_ASSIGN_OR_RETURN(dds_entity_t d, impl->Writer(&sensor_msgs_msg_dds__Image__desc, base + kDepthImageSuffix,
                                                          dds::CreateStateQos(kStateHistoryDepth)));
-    BEHACT_ASSIGN_OR_RETURN(dds_entity_t i, impl->Writer(&sensor_msgs_msg_dds__CameraInfo__desc,
-                                                         base + kCameraInfoSuffix, dds::CreateStateQos(kStateHistoryDepth)));
+    BEHACT_ASSIGN_OR_RETURN(dds_entity_t i,
+                            impl->Writer(&sensor_msgs_msg_dds__CameraInfo__desc, base + kCameraInfoSuffix,
+                                         dds::CreateStateQos(kStateHistoryDepth)));
     w.color = c;
     w.depth = d;
     w.info = i;

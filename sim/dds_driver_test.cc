@@ -46,16 +46,19 @@ TEST(DdsDriverTest, JointStatesFollowAPublishedTrajectoryAndSuctionAnswers) {
   auto pp = dds::CreateParticipant(domain);
   ASSERT_TRUE(pp.ok());
   using namespace dds_topics;
-  const dds_entity_t js_topic = dds_create_topic(pp->get(), &sensor_msgs_msg_dds__JointState__desc, kJointStates, nullptr, nullptr);
+  const dds_entity_t js_topic =
+      dds_create_topic(pp->get(), &sensor_msgs_msg_dds__JointState__desc, kJointStates, nullptr, nullptr);
   dds_qos_t* sq = dds::CreateStateQos(kStateHistoryDepth);
   const dds_entity_t js_reader = dds_create_reader(pp->get(), js_topic, sq, nullptr);
   dds_delete_qos(sq);
-  const dds_entity_t ss_topic = dds_create_topic(pp->get(), &behact_msgs_msg_dds__SuctionState__desc, kSuctionState, nullptr, nullptr);
+  const dds_entity_t ss_topic =
+      dds_create_topic(pp->get(), &behact_msgs_msg_dds__SuctionState__desc, kSuctionState, nullptr, nullptr);
   sq = dds::CreateStateQos(kStateHistoryDepth);
   const dds_entity_t ss_reader = dds_create_reader(pp->get(), ss_topic, sq, nullptr);
   dds_delete_qos(sq);
   const std::string color = std::string(kCameraPrefix) + "front" + kColorImageSuffix;
-  const dds_entity_t img_topic = dds_create_topic(pp->get(), &sensor_msgs_msg_dds__Image__desc, color.c_str(), nullptr, nullptr);
+  const dds_entity_t img_topic =
+      dds_create_topic(pp->get(), &sensor_msgs_msg_dds__Image__desc, color.c_str(), nullptr, nullptr);
   sq = dds::CreateStateQos(kStateHistoryDepth);
   const dds_entity_t img_reader = dds_create_reader(pp->get(), img_topic, sq, nullptr);
   dds_delete_qos(sq);
@@ -71,10 +74,12 @@ TEST(DdsDriverTest, JointStatesFollowAPublishedTrajectoryAndSuctionAnswers) {
   dds_delete_qos(cq);
   ASSERT_GT(js_reader, 0);
   ASSERT_GT(tr_writer, 0);
-  ASSERT_TRUE(WaitFor([&] {
-    dds_publication_matched_status_t st;
-    return dds_get_publication_matched_status(tr_writer, &st) == 0 && st.current_count > 0;
-  }, 10.0));
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        dds_publication_matched_status_t st;
+        return dds_get_publication_matched_status(tr_writer, &st) == 0 && st.current_count > 0;
+      },
+      10.0));
 
   JointVector latest = JointVector::Constant(1e9);
   auto read_js = [&] {
@@ -91,7 +96,12 @@ TEST(DdsDriverTest, JointStatesFollowAPublishedTrajectoryAndSuctionAnswers) {
     if (n > 0) dds_return_loan(js_reader, samples, n);
   };
   const JointVector home = (*core)->home_q();
-  ASSERT_TRUE(WaitFor([&] { read_js(); return (latest - home).cwiseAbs().maxCoeff() < 1e-3; }, 10.0));
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        read_js();
+        return (latest - home).cwiseAbs().maxCoeff() < 1e-3;
+      },
+      10.0));
 
   JointVector target = home;
   target[0] += 0.3;
@@ -110,7 +120,12 @@ TEST(DdsDriverTest, JointStatesFollowAPublishedTrajectoryAndSuctionAnswers) {
   msg.joint_names = {kArmDof, kArmDof, name_ptrs.data(), false};
   msg.points = {1, 1, &pt, false};
   ASSERT_EQ(dds_write(tr_writer, &msg), 0);
-  EXPECT_TRUE(WaitFor([&] { read_js(); return (latest - target).cwiseAbs().maxCoeff() < 2e-3; }, 20.0))
+  EXPECT_TRUE(WaitFor(
+      [&] {
+        read_js();
+        return (latest - target).cwiseAbs().maxCoeff() < 2e-3;
+      },
+      20.0))
       << "joint 0 at " << latest[0] << ", want " << target[0];
 
   behact_msgs_msg_dds__SuctionCommand_ on{};
@@ -118,29 +133,34 @@ TEST(DdsDriverTest, JointStatesFollowAPublishedTrajectoryAndSuctionAnswers) {
   on.on = true;
   ASSERT_EQ(dds_write(sc_writer, &on), 0);
   bool suction_seen = false;
-  EXPECT_TRUE(WaitFor([&] {
-    void* samples[5] = {};
-    dds_sample_info_t infos[5];
-    const int n = dds_take(ss_reader, samples, infos, 5, 5);
-    for (int i = 0; i < n; ++i) {
-      if (infos[i].valid_data && static_cast<const behact_msgs_msg_dds__SuctionState_*>(samples[i])->on) suction_seen = true;
-    }
-    if (n > 0) dds_return_loan(ss_reader, samples, n);
-    return suction_seen;
-  }, 10.0));
+  EXPECT_TRUE(WaitFor(
+      [&] {
+        void* samples[5] = {};
+        dds_sample_info_t infos[5];
+        const int n = dds_take(ss_reader, samples, infos, 5, 5);
+        for (int i = 0; i < n; ++i) {
+          if (infos[i].valid_data && static_cast<const behact_msgs_msg_dds__SuctionState_*>(samples[i])->on)
+            suction_seen = true;
+        }
+        if (n > 0) dds_return_loan(ss_reader, samples, n);
+        return suction_seen;
+      },
+      10.0));
 
   bool image_seen = false;
-  EXPECT_TRUE(WaitFor([&] {
-    void* samples[5] = {};
-    dds_sample_info_t infos[5];
-    const int n = dds_take(img_reader, samples, infos, 5, 5);
-    for (int i = 0; i < n; ++i) {
-      const auto* m = static_cast<const sensor_msgs_msg_dds__Image_*>(samples[i]);
-      if (infos[i].valid_data && m->width == 128 && m->data._length == 128u * 128u * 3u) image_seen = true;
-    }
-    if (n > 0) dds_return_loan(img_reader, samples, n);
-    return image_seen;
-  }, 10.0));
+  EXPECT_TRUE(WaitFor(
+      [&] {
+        void* samples[5] = {};
+        dds_sample_info_t infos[5];
+        const int n = dds_take(img_reader, samples, infos, 5, 5);
+        for (int i = 0; i < n; ++i) {
+          const auto* m = static_cast<const sensor_msgs_msg_dds__Image_*>(samples[i]);
+          if (infos[i].valid_data && m->width == 128 && m->data._length == 128u * 128u * 3u) image_seen = true;
+        }
+        if (n > 0) dds_return_loan(img_reader, samples, n);
+        return image_seen;
+      },
+      10.0));
   (*driver)->Stop();
 }
 

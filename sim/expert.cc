@@ -84,9 +84,7 @@ StatusOr<ExpertKeyframe> Expert::Keyframe(const TaskVariation& v, const World& w
     return Eigen::Vector3d(xy.x() - offset.x(), xy.y() - offset.y(), bottom_z + hang);
   };
   // Tool yaw turning the held object's yaw to match `target` modulo `period`, with the least turn.
-  auto align_yaw = [&](double target, double period) {
-    return psi + WrapPeriod(target - held->yaw_rad(), period);
-  };
+  auto align_yaw = [&](double target, double period) { return psi + WrapPeriod(target - held->yaw_rad(), period); };
   auto held_xy = [&]() { return Eigen::Vector2d(held->T_world_object.translation().head<2>()); };
   auto xy_of = [](const SceneObject* o) { return Eigen::Vector2d(o->T_world_object.translation().head<2>()); };
   const std::string task_object = v.args.empty() ? std::string() : v.args[0];

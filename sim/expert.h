@@ -30,7 +30,7 @@ struct ExpertKeyframe {
 };
 
 struct ExpertOptions {
-  double safe_height_m = 0.25;   ///< tool tip height of "pull up"
+  double safe_height_m = 0.25;    ///< tool tip height of "pull up"
   double move_distance_m = 0.15;  ///< "move left/right/back", "drop left/right"
 };
 

@@ -136,7 +136,8 @@ bool PlaceTaskObjects(const TaskVariation& v, Rng* rng, const PlacementRegion& R
     const SceneObject& b = L->back();
     SceneObject inner = *x;
     const Eigen::Vector2d c = Xy(b) + Eigen::Vector2d(rng->Uniform(-0.01, 0.01), rng->Uniform(-0.01, 0.01));
-    inner.T_world_object = UprightPose(Eigen::Vector3d(c.x(), c.y(), inner.half_extents_m.z()), rng->Int(-9, 9) * 5 * kDeg);
+    inner.T_world_object =
+        UprightPose(Eigen::Vector3d(c.x(), c.y(), inner.half_extents_m.z()), rng->Int(-9, 9) * 5 * kDeg);
     L->AddKeepout(Xy(b), Xy(b) + Eigen::Vector2d(0, 0.16), 0.09);
     L->placed().push_back(inner);
     return true;
@@ -183,9 +184,9 @@ bool PlaceTaskObjects(const TaskVariation& v, Rng* rng, const PlacementRegion& R
 }  // namespace
 
 const std::vector<std::string>& CatalogueNames() {
-  static const auto* names = new std::vector<std::string>{
-      "poker", "nuts", "oil", "cream", "cover", "bowl", "yellow block", "green block",
-      "pink block", "blue block", "tool", "button", "box"};
+  static const auto* names =
+      new std::vector<std::string>{"poker",       "nuts",       "oil",        "cream", "cover",  "bowl", "yellow block",
+                                   "green block", "pink block", "blue block", "tool",  "button", "box"};
   return *names;
 }
 

@@ -114,7 +114,8 @@ void SimCore::SetpointAt(double t, JointSetpoint* sp) const {
 
 Status SimCore::SetTrajectory(const JointTrajectory& tr) {
   for (size_t i = 0; i < tr.positions.size(); ++i) {
-    if (!tr.positions[i].allFinite()) return InvalidArgumentError("trajectory point " + std::to_string(i) + " is not finite");
+    if (!tr.positions[i].allFinite())
+      return InvalidArgumentError("trajectory point " + std::to_string(i) + " is not finite");
     if (!std::isfinite(tr.time_from_start_s[i]) || tr.time_from_start_s[i] < 0 ||
         (i > 0 && tr.time_from_start_s[i] <= tr.time_from_start_s[i - 1])) {
       return InvalidArgumentError("trajectory times must be finite and increasing");
@@ -145,7 +146,8 @@ Status SimCore::SetTrajectory(const JointTrajectory& tr) {
   const bool given = tr.velocities.size() == tr.positions.size() && t.size() == tr.positions.size() + 1;
   v[0] = cur.qd;
   for (size_t i = 1; i + 1 < q.size(); ++i) {
-    v[i] = given && tr.velocities[i - 1].allFinite() ? tr.velocities[i - 1] : (q[i + 1] - q[i - 1]) / (t[i + 1] - t[i - 1]);
+    v[i] = given && tr.velocities[i - 1].allFinite() ? tr.velocities[i - 1]
+                                                     : (q[i + 1] - q[i - 1]) / (t[i + 1] - t[i - 1]);
   }
   traj_t_ = std::move(t);
   traj_q_ = std::move(q);
@@ -208,7 +210,8 @@ World SimCore::world() const {
 }
 
 StatusOr<RgbdFrame> SimCore::Render(int index, int64_t stamp_ns, uint64_t noise_seed) const {
-  if (index < 0 || index >= static_cast<int>(renderers_.size())) return InvalidArgumentError("no camera " + std::to_string(index));
+  if (index < 0 || index >= static_cast<int>(renderers_.size()))
+    return InvalidArgumentError("no camera " + std::to_string(index));
   std::vector<Primitive> prims;
   {
     std::lock_guard<std::mutex> lock(mu_);

@@ -112,10 +112,10 @@ class SimCore {
   JointVector home_q_ = JointVector::Zero();
 
   mutable std::mutex mu_;
-  std::unique_ptr<ArmDynamics> arm_;         // guarded by mu_
-  World world_;                               // guarded by mu_
-  TaskVariation variation_;                   // guarded by mu_
-  uint64_t seed_ = 0;                         // guarded by mu_
+  std::unique_ptr<ArmDynamics> arm_;  // guarded by mu_
+  World world_;                       // guarded by mu_
+  TaskVariation variation_;           // guarded by mu_
+  uint64_t seed_ = 0;                 // guarded by mu_
   // Active trajectory in absolute sim time (the first point is where the arm was told to start).
   std::vector<double> traj_t_;                // guarded by mu_
   std::vector<JointVector> traj_q_, traj_v_;  // guarded by mu_

@@ -59,8 +59,10 @@ SuccessResult CheckSuccess(const TaskVariation& v, const World& w) {
     const SceneObject* c = get(a[1]);
     if (!o || !c) return Fail("scene lacks " + a[0] + " or " + a[1]);
     if (o->held) return Fail(o->name + " is still held");
-    if (!Contains(Inset(FootprintOf(*c), c->wall_m), FootprintOf(*o))) return Fail(o->name + " is not inside the " + c->name);
-    if (o->bottom_z() > c->bottom_z() + c->wall_m + kRestTol) return Fail(o->name + " is not resting on the " + c->name + "'s floor");
+    if (!Contains(Inset(FootprintOf(*c), c->wall_m), FootprintOf(*o)))
+      return Fail(o->name + " is not inside the " + c->name);
+    if (o->bottom_z() > c->bottom_z() + c->wall_m + kRestTol)
+      return Fail(o->name + " is not resting on the " + c->name + "'s floor");
     return Pass(o->name + " is in the " + c->name);
   }
   if ((k == "move" || k == "push") && a.size() >= 2) {
@@ -73,7 +75,8 @@ SuccessResult CheckSuccess(const TaskVariation& v, const World& w) {
     const SceneObject* base = get(a[1]);
     if (!top || !base) return Fail("scene lacks " + a[0] + " or " + a[1]);
     if (top->held) return Fail(top->name + " is still held");
-    if (std::abs(top->bottom_z() - base->top_z()) > kRestTol) return Fail(top->name + " does not rest on the " + base->name);
+    if (std::abs(top->bottom_z() - base->top_z()) > kRestTol)
+      return Fail(top->name + " does not rest on the " + base->name);
     const double off = (top->T_world_object.translation() - base->T_world_object.translation()).head<2>().norm();
     if (off > 0.015) return Fail(top->name + " is " + Cm(off) + " off the " + base->name + "'s centre");
     return Pass(top->name + " is on the " + base->name);
@@ -84,7 +87,8 @@ SuccessResult CheckSuccess(const TaskVariation& v, const World& w) {
     if (!o || !bowl) return Fail("scene lacks " + a[0] + " or the bowl");
     if (bowl->held) return Fail("the bowl is still held");
     if (!bowl->inverted || bowl->bottom_z() > kRestTol) return Fail("the bowl is not upside down on the table");
-    if (!Contains(Inset(FootprintOf(*bowl), bowl->wall_m), FootprintOf(*o))) return Fail("the bowl does not cover the " + o->name);
+    if (!Contains(Inset(FootprintOf(*bowl), bowl->wall_m), FootprintOf(*o)))
+      return Fail("the bowl does not cover the " + o->name);
     return Pass("the bowl covers the " + o->name);
   }
   if (k == "uncover" && a.size() >= 2) {
@@ -135,7 +139,8 @@ SuccessResult CheckSuccess(const TaskVariation& v, const World& w) {
     const SceneObject* cover = get("cover");
     if (!jar || !cover) return Fail("scene lacks " + a[0] + " or the cover");
     if (cover->held) return Fail("the cover is still held");
-    if (std::abs(cover->bottom_z() - jar->top_z()) > kRestTol) return Fail("the cover does not rest on the " + jar->name);
+    if (std::abs(cover->bottom_z() - jar->top_z()) > kRestTol)
+      return Fail("the cover does not rest on the " + jar->name);
     const double off = (cover->T_world_object.translation() - jar->T_world_object.translation()).head<2>().norm();
     if (off > 0.012) return Fail("the cover is " + Cm(off) + " off centre");
     if (std::abs(cover->twist_rad) < M_PI / 4) return Fail("the cover was not twisted shut");

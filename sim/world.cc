@@ -20,8 +20,8 @@ int Vertices(const Footprint& f, std::array<Eigen::Vector2d, kCircleSides>* v) {
     return kCircleSides;
   }
   const Eigen::Rotation2Dd R(f.yaw);
-  const Eigen::Vector2d c[4] = {{f.half.x(), f.half.y()}, {-f.half.x(), f.half.y()},
-                                {-f.half.x(), -f.half.y()}, {f.half.x(), -f.half.y()}};
+  const Eigen::Vector2d c[4] = {
+      {f.half.x(), f.half.y()}, {-f.half.x(), f.half.y()}, {-f.half.x(), -f.half.y()}, {f.half.x(), -f.half.y()}};
   for (int i = 0; i < 4; ++i) (*v)[i] = f.center + R * c[i];
   return 4;
 }
@@ -160,8 +160,7 @@ Eigen::Vector2d SeparationOf(const Footprint& a, const Footprint& b) {
   return mtv;
 }
 
-World::World(std::vector<SceneObject> objects, WorldRules rules)
-    : objects_(std::move(objects)), rules_(rules) {
+World::World(std::vector<SceneObject> objects, WorldRules rules) : objects_(std::move(objects)), rules_(rules) {
   for (auto& o : objects_) {
     o.initial_yaw_rad = o.yaw_rad();
     o.initial_position_m = o.T_world_object.translation();

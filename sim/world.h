@@ -31,10 +31,10 @@ struct SceneObject {
   Eigen::Vector3d half_extents_m = Eigen::Vector3d::Constant(0.02);
   Eigen::Isometry3d T_world_object = Eigen::Isometry3d::Identity();
   Eigen::Vector3f color = Eigen::Vector3f::Ones();  ///< linear RGB in [0, 1]
-  double wall_m = 0.006;   ///< containers only
-  bool inverted = false;   ///< bowl upside down (a dome)
-  bool pushable = true;    ///< moved by a sideways push
-  bool graspable = true;   ///< suction can hold it (not an open container, not the button)
+  double wall_m = 0.006;                            ///< containers only
+  bool inverted = false;                            ///< bowl upside down (a dome)
+  bool pushable = true;                             ///< moved by a sideways push
+  bool graspable = true;                            ///< suction can hold it (not an open container, not the button)
   bool held = false;
   /// Yaw at scene reset, radians (for rotate / move / push checks).
   double initial_yaw_rad = 0.0;
@@ -47,9 +47,7 @@ struct SceneObject {
   double top_z() const { return T_world_object.translation().z() + half_extents_m.z(); }
   double yaw_rad() const;
   bool is_round() const { return shape == ShapeType::kCylinder || shape == ShapeType::kBowl; }
-  bool is_container() const {
-    return shape == ShapeType::kOpenBox || (shape == ShapeType::kBowl && !inverted);
-  }
+  bool is_container() const { return shape == ShapeType::kOpenBox || (shape == ShapeType::kBowl && !inverted); }
   /// Radius of the circle that encloses the footprint, metres.
   double bounding_radius_m() const;
 };
@@ -58,9 +56,9 @@ struct SceneObject {
 struct Footprint {
   bool circle = true;
   Eigen::Vector2d center = Eigen::Vector2d::Zero();
-  double radius = 0.0;                            ///< circle
+  double radius = 0.0;                             ///< circle
   Eigen::Vector2d half = Eigen::Vector2d::Zero();  ///< rectangle half sizes
-  double yaw = 0.0;                               ///< rectangle
+  double yaw = 0.0;                                ///< rectangle
 };
 
 Footprint FootprintOf(const SceneObject& o);

@@ -19,10 +19,10 @@
 #include <nlohmann/json.hpp>
 #include <regex>
 
-#include "services/common/child_process.h"
 #include <string>
 #include <thread>
 #include <vector>
+#include "services/common/child_process.h"
 
 namespace {
 
@@ -49,8 +49,8 @@ class Stack {
       return false;
     }
     const std::regex ready(R"(ready http://127\.0\.0\.1:(\d+))");
-    auto line = up_.WaitForLine([&](const std::string& l) { return std::regex_search(l, ready); },
-                                std::chrono::seconds(400));
+    auto line =
+        up_.WaitForLine([&](const std::string& l) { return std::regex_search(l, ready); }, std::chrono::seconds(400));
     if (!line.ok()) {
       *why = line.status().ToString() + "\n" + Log();
       return false;
@@ -242,8 +242,8 @@ class StackE2E : public ::testing::Test {
       }
       double took_ms = 0;
       job = KillAndAwaitEnd(mid_step ? pid : 0, id, std::chrono::seconds(60), &took_ms);
-      const bool named = job["status"] == "failed" &&
-                         job["error"]["message"].get<std::string>().find(needle) != std::string::npos;
+      const bool named =
+          job["status"] == "failed" && job["error"]["message"].get<std::string>().find(needle) != std::string::npos;
       ASSERT_TRUE(WaitRestarted(service, pid)) << stack_->Log();
       // A restart that beat the call, or a job that ended for another reason first, is retried.
       if (!named) continue;
@@ -297,14 +297,11 @@ TEST_F(StackE2E, ActorJobEndsWithEveryStepRecorded) {
               job["error"].dump().c_str(), job["check"].dump().c_str());
 }
 
-
 TEST_F(StackE2E, KilledBridgeFailsTheJobNamingItAndTheNextJobSucceeds) {
   KillMidJobAndRecover("behact-bridge", "bridge");
 }
 
-TEST_F(StackE2E, KilledSimFailsTheJobNamingItAndTheNextJobSucceeds) {
-  KillMidJobAndRecover("behact-sim", "sim");
-}
+TEST_F(StackE2E, KilledSimFailsTheJobNamingItAndTheNextJobSucceeds) { KillMidJobAndRecover("behact-sim", "sim"); }
 
 TEST_F(StackE2E, KilledBrainFailsTheJobNamingItAndTheNextJobSucceeds) {
   KillServiceOfJob("behact-brain", "brain", "expert", /*mid_step=*/false);

@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <thread>
 
-#include <CLI/CLI.hpp>
 #include <grpcpp/grpcpp.h>
+#include <CLI/CLI.hpp>
 
 #include "behact/v1/robot_bridge.grpc.pb.h"
 #include "services/common/cell_config.h"
@@ -18,8 +18,8 @@
 #include "services/common/config.h"
 #include "services/common/log.h"
 #include "services/common/process.h"
-#include "services/demos/demo_format.h"
 #include "services/dds/participant.h"
+#include "services/demos/demo_format.h"
 #include "services/wire/wire.h"
 #include "sim/dds_driver.h"
 #include "sim/sim_core.h"
@@ -90,7 +90,8 @@ class Driver {
       if (s.ok() && resp.observation().frames_size() > 0) {
         auto obs = wire::FromProto(resp.observation());
         bool fresh = obs.ok();
-        for (const auto& f : obs.ok() ? obs->frames : std::vector<RgbdFrame>{}) fresh = fresh && f.stamp_ns > min_stamp_ns;
+        for (const auto& f : obs.ok() ? obs->frames : std::vector<RgbdFrame>{})
+          fresh = fresh && f.stamp_ns > min_stamp_ns;
         if (fresh) return obs;
       } else if (!s.ok()) {
         last = wire::FromGrpc(s);
@@ -169,7 +170,8 @@ std::vector<const TaskVariation*> Select(const SimCore& core, const EpisodeOptio
   std::vector<const TaskVariation*> out;
   for (const auto& v : core.variations()) {
     if (!v.expressible || (o.seen_only && !v.seen)) continue;
-    if (!o.variations.empty() && std::find(o.variations.begin(), o.variations.end(), v.id) == o.variations.end()) continue;
+    if (!o.variations.empty() && std::find(o.variations.begin(), o.variations.end(), v.id) == o.variations.end())
+      continue;
     out.push_back(&v);
   }
   for (const auto& id : o.variations) {
@@ -220,7 +222,8 @@ Status RunExpertEvaluation(SimCore* core, const EpisodeOptions& o) {
     for (int s = 0; s < o.seeds; ++s) {
       const EpisodeResult r = driver.Run(*v, o.first_seed + s, false);
       n_ok += r.success;
-      if (!r.success && first_failure.empty()) first_failure = "seed " + std::to_string(o.first_seed + s) + ": " + r.reason;
+      if (!r.success && first_failure.empty())
+        first_failure = "seed " + std::to_string(o.first_seed + s) + ": " + r.reason;
     }
     total += o.seeds;
     ok += n_ok;
@@ -339,9 +342,10 @@ int RunOnSimulatedCell(const char* program, const CommonFlags& f, int episodes, 
 }  // namespace
 
 int ExpertEvalMain(int argc, char** argv) {
-  CLI::App app("The scripted expert on every expressible variation x seeds, through behact-bridge over DDS "
-               "to the simulated cell; prints success per variation and expert_success_rate=<fraction>.",
-               "behact expert-eval");
+  CLI::App app(
+      "The scripted expert on every expressible variation x seeds, through behact-bridge over DDS "
+      "to the simulated cell; prints success per variation and expert_success_rate=<fraction>.",
+      "behact expert-eval");
   CommonFlags f;
   f.Add(app);
   int seeds = 10;

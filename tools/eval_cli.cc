@@ -227,9 +227,9 @@ EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bo
   }
   {
     // The bridge must have seen the reset scene before the job's first Observe.
-    const int64_t since = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                              std::chrono::system_clock::now().time_since_epoch())
-                              .count();
+    const int64_t since =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())
+            .count();
     grpc::ClientContext c;
     SetDeadline(&c, 10000);
     v1::ObserveRequest req;
@@ -280,9 +280,9 @@ EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bo
         *interrupted = true;
         return done("interrupted", "other");
       }
-      return done("timeout: the job was still '" + last_status + "' after " + std::to_string(ctx.timeout_s) +
-                      " s (cancelled)",
-                  "service error");
+      return done(
+          "timeout: the job was still '" + last_status + "' after " + std::to_string(ctx.timeout_s) + " s (cancelled)",
+          "service error");
     }
   }
 
@@ -314,7 +314,8 @@ bool RunEpisodes(Stack& stack, const std::vector<EvalVariation>& all, const std:
   ctx.sim = v1::SimControl::NewStub(grpc::CreateChannel(addr.sim, grpc::InsecureChannelCredentials()));
   ctx.bridge = v1::RobotBridge::NewStub(grpc::CreateChannel(addr.bridge, grpc::InsecureChannelCredentials()));
   const size_t colon = addr.gateway.rfind(':');
-  ctx.http = std::make_unique<httplib::Client>(addr.gateway.substr(0, colon), std::atoi(addr.gateway.c_str() + colon + 1));
+  ctx.http =
+      std::make_unique<httplib::Client>(addr.gateway.substr(0, colon), std::atoi(addr.gateway.c_str() + colon + 1));
   ctx.http->set_connection_timeout(5, 0);
   ctx.http->set_read_timeout(30, 0);
   ctx.all = &all;
@@ -391,16 +392,16 @@ int EvalMain(int argc, char** argv) {
     if (std::filesystem::exists(m)) continue;
     have_model = false;
     if (!f.expert_actions) {
-      std::fprintf(stderr, "eval: model %s not found (train it with `behact train`, or pass --model PATH)\n", m.c_str());
+      std::fprintf(stderr, "eval: model %s not found (train it with `behact train`, or pass --model PATH)\n",
+                   m.c_str());
       return 1;
     }
   }
   const std::string model = JoinPathList(*models);
 
   // The stack.
-  const std::string db = (std::filesystem::temp_directory_path() /
-                          ("behact-eval-" + std::to_string(getpid()) + ".db"))
-                             .string();
+  const std::string db =
+      (std::filesystem::temp_directory_path() / ("behact-eval-" + std::to_string(getpid()) + ".db")).string();
   StackOptions o;
   o.bin_dir = f.bin_dir;
   o.http_port = 0;
@@ -430,8 +431,8 @@ int EvalMain(int argc, char** argv) {
     }
   }
   const size_t total = selected->size() * static_cast<size_t>(f.episodes);
-  std::fprintf(stderr, "eval: policy=%s model=%s variations=%zu episodes=%zu; starting the stack\n",
-               run.policy.c_str(), run.model.c_str(), selected->size(), total);
+  std::fprintf(stderr, "eval: policy=%s model=%s variations=%zu episodes=%zu; starting the stack\n", run.policy.c_str(),
+               run.model.c_str(), selected->size(), total);
 
   bool interrupted = false;
   {

@@ -53,8 +53,8 @@ TEST(EvalCli, ExpertPlumbingCheckEndsWithTheContractLineAndWritesTheFiles) {
   const std::string dir = ::testing::TempDir() + "/behact_eval_cli_" + std::to_string(getpid());
   std::filesystem::remove_all(dir);
   std::string out;
-  int rc = Eval("--expert-actions --episodes 1 --variations put_in/poker_box,cover/poker --out " + dir,
-                dir + ".log", &out);
+  int rc =
+      Eval("--expert-actions --episodes 1 --variations put_in/poker_box,cover/poker --out " + dir, dir + ".log", &out);
   std::ifstream log(dir + ".log");
   std::stringstream err;
   err << log.rdbuf();

@@ -113,16 +113,19 @@ StatusOr<std::vector<EvalVariation>> ParseEvalVariations(const nlohmann::json& t
     const std::string where = "tasks file: variation #" + std::to_string(e.index);
     if (!v.is_object()) return InvalidArgumentError(where + ": expected an object");
     for (const char* key : {"id", "task_family", "command"}) {
-      if (!v.contains(key) || !v[key].is_string()) return InvalidArgumentError(where + ": '" + key + "' must be a string");
+      if (!v.contains(key) || !v[key].is_string())
+        return InvalidArgumentError(where + ": '" + key + "' must be a string");
     }
     e.id = v["id"];
     e.task_family = v["task_family"];
     e.command = v["command"];
-    if (!v.contains("seen") || !v["seen"].is_boolean()) return InvalidArgumentError(where + " (" + e.id + "): 'seen' must be a boolean");
+    if (!v.contains("seen") || !v["seen"].is_boolean())
+      return InvalidArgumentError(where + " (" + e.id + "): 'seen' must be a boolean");
     e.seen = v["seen"];
     e.expressible = v.value("expressible", true);
     if (v.contains("behaviors")) {
-      if (!v["behaviors"].is_array()) return InvalidArgumentError(where + " (" + e.id + "): 'behaviors' must be an array");
+      if (!v["behaviors"].is_array())
+        return InvalidArgumentError(where + " (" + e.id + "): 'behaviors' must be an array");
       for (const auto& b : v["behaviors"]) {
         if (!b.is_string()) return InvalidArgumentError(where + " (" + e.id + "): behaviors must be strings");
         e.behaviors.push_back(b);
@@ -157,8 +160,8 @@ StatusOr<std::vector<EvalVariation>> SelectEvalVariations(const std::vector<Eval
   if (!Trim(families).empty()) {
     std::set<std::string> wanted;
     for (const std::string& f : SplitComma(families)) {
-      bool known = std::any_of(all.begin(), all.end(),
-                               [&](const EvalVariation& v) { return Lower(v.task_family) == Lower(f); });
+      bool known =
+          std::any_of(all.begin(), all.end(), [&](const EvalVariation& v) { return Lower(v.task_family) == Lower(f); });
       if (!known) return InvalidArgumentError("unknown task family '" + f + "'");
       wanted.insert(Lower(f));
     }

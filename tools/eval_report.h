@@ -17,7 +17,7 @@ namespace behact::tools {
 
 /// One entry of configs/tasks.json `variations`.
 struct EvalVariation {
-  int index = 0;  ///< position in tasks.json; episode seeds derive from it
+  int index = 0;            ///< position in tasks.json; episode seeds derive from it
   std::string id;           ///< "put_in/poker_box"
   std::string task_family;  ///< "Put in"
   std::string command;      ///< "put the poker in the box"
@@ -57,9 +57,9 @@ bool JobSuccess(const nlohmann::json& job, std::string* reason);
 
 /// Coarse failure categories, in report order.
 inline const std::vector<std::string>& FailureCategories() {
-  static const std::vector<std::string> k = {"wrong object",   "not lifted",   "unreachable pose",
-                                             "planner refusal", "instruction rejected", "service error",
-                                             "other"};
+  static const std::vector<std::string> k = {
+      "wrong object",  "not lifted", "unreachable pose", "planner refusal", "instruction rejected",
+      "service error", "other"};
   return k;
 }
 

@@ -55,15 +55,17 @@ TEST(EvalReport, JudgesJobsAndCategorisesFailures) {
   EXPECT_TRUE(JobSuccess(ok, &reason));
   EXPECT_EQ(reason, "the poker is in the box");
 
-  json refused = {{"status", "failed"}, {"error", {{"code", "infeasible"}, {"message", "infeasible: no 'above poker'"}}}};
+  json refused = {{"status", "failed"},
+                  {"error", {{"code", "infeasible"}, {"message", "infeasible: no 'above poker'"}}}};
   EXPECT_FALSE(JobSuccess(refused, &reason));
   EXPECT_EQ(reason, "infeasible: no 'above poker'");
   EXPECT_EQ(FailureCategory(refused, {}, all[3], all), "planner refusal");
   // The category comes from the error's code, not from its text.
   json worded = {{"status", "failed"}, {"error", {{"code", "unavailable"}, {"message", "infeasible: brain down"}}}};
   EXPECT_EQ(FailureCategory(worded, {}, all[3], all), "service error");
-  json vocab = {{"status", "failed"},
-                {"error", {{"code", "internal"}, {"message", "actor: Predict failed (invalid_argument): unknown word 'put'"}}}};
+  json vocab = {
+      {"status", "failed"},
+      {"error", {{"code", "internal"}, {"message", "actor: Predict failed (invalid_argument): unknown word 'put'"}}}};
   EXPECT_EQ(FailureCategory(vocab, {}, put, all), "instruction rejected");
   json unreachable = {{"status", "failed"},
                       {"error", {{"message", "bridge: Execute failed (failed_precondition): target is unreachable"}}}};
@@ -97,7 +99,8 @@ TEST(EvalReport, RendersTableCsvSummaryAndTheContractLine) {
   run.family_order = {"Put in", "Cover"};
   run.episodes = {
       {"put_in/poker_box", "Put in", true, true, 100000, true, "the poker is in the box", "", 3, 1.5},
-      {"put_in/poker_box", "Put in", true, true, 100001, false, "poker is not inside the box, \"really\"", "other", 3, 1.5},
+      {"put_in/poker_box", "Put in", true, true, 100001, false, "poker is not inside the box, \"really\"", "other", 3,
+       1.5},
       {"put_in/oil_box", "Put in", false, true, 102000, true, "ok", "", 3, 1.0},
       {"cover/poker", "Cover", false, false, 103000, false, "infeasible: no 'above poker'", "planner refusal", 0, 0.1},
   };
@@ -108,7 +111,8 @@ TEST(EvalReport, RendersTableCsvSummaryAndTheContractLine) {
   EXPECT_NE(table.find("| **Average** | 50.0% (1/2) | 100.0% (1/1) |"), std::string::npos) << table;
   EXPECT_EQ(table.find("| Cover |"), std::string::npos) << "no expressible Cover episode in this run";
   const std::string csv = RenderCsv(run);
-  EXPECT_EQ(csv.substr(0, csv.find('\n')), "policy,variation,task_family,seen,expressible,seed,success,reason,steps,seconds");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')),
+            "policy,variation,task_family,seen,expressible,seed,success,reason,steps,seconds");
   EXPECT_NE(csv.find("behact,put_in/poker_box,Put in,true,true,100001,false,\"poker is not inside the box, "
                      "\"\"really\"\"\",3,1.500"),
             std::string::npos)

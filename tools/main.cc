@@ -24,12 +24,10 @@ constexpr Subcommand kSubcommands[] = {
     {"eval", "evaluate a policy on every seen and unseen variation", behact::tools::EvalMain},
     {"report", "Table I (markdown, CSV, PNG) and the Fig. 3 curve from `behact eval` results",
      behact::tools::ReportMain},
-    {"record-demos", "record the scripted expert's demonstrations through the bridge",
-     behact::tools::RecordDemosMain},
+    {"record-demos", "record the scripted expert's demonstrations through the bridge", behact::tools::RecordDemosMain},
     {"expert-eval", "the scripted expert on every expressible variation through the bridge",
      behact::tools::ExpertEvalMain},
-    {"probe", "health probe: grpc://HOST:PORT or http://HOST:PORT/PATH (exit 0 = healthy)",
-     behact::tools::ProbeMain},
+    {"probe", "health probe: grpc://HOST:PORT or http://HOST:PORT/PATH (exit 0 = healthy)", behact::tools::ProbeMain},
 };
 
 }  // namespace

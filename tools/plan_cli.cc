@@ -54,7 +54,8 @@ int PlanMain(int argc, char** argv) {
   (void)log::Init("behact-plan", "warn");
   if (!config_path.empty()) {
     auto config = BrainConfig::LoadFile(ResolveProjectPath(config_path));
-    if (!config.ok()) return PrintError(std::string(StatusCodeName(config.status().code())), config.status().message()), 1;
+    if (!config.ok())
+      return PrintError(std::string(StatusCodeName(config.status().code())), config.status().message()), 1;
     options.config = *config;
   }
   auto brain = Brain::Create(options);
@@ -76,8 +77,11 @@ int PlanMain(int argc, char** argv) {
   for (const ContextItem& c : result->context) {
     context.push_back({{"id", c.id}, {"kind", c.kind}, {"score", c.score}, {"text", c.text}});
   }
-  nlohmann::json out = {{"behaviors", result->behaviors}, {"planner", result->planner}, {"context", context},
-                        {"latency_ms", result->latency_ms}, {"rationale", result->rationale}};
+  nlohmann::json out = {{"behaviors", result->behaviors},
+                        {"planner", result->planner},
+                        {"context", context},
+                        {"latency_ms", result->latency_ms},
+                        {"rationale", result->rationale}};
   if (!result->fallback_reason.empty()) out["fallback_reason"] = result->fallback_reason;
   std::cout << out.dump() << std::endl;
   return 0;

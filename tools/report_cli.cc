@@ -19,8 +19,8 @@ namespace {
 namespace fs = std::filesystem;
 
 // The paper's row order.
-const std::vector<std::string> kFamilies = {"Put in", "Move", "Stack", "Cover", "Uncover", "Close",
-                                            "Hit",    "Rotate", "Bring", "Push", "Press"};
+const std::vector<std::string> kFamilies = {"Put in", "Move",   "Stack", "Cover", "Uncover", "Close",
+                                            "Hit",    "Rotate", "Bring", "Push",  "Press"};
 
 /// One CSV record; quoted fields may hold commas, doubled quotes and newlines.
 bool ReadRecord(std::istream& in, std::vector<std::string>* out) {
@@ -32,8 +32,10 @@ bool ReadRecord(std::istream& in, std::vector<std::string>* out) {
     any = true;
     if (quoted) {
       if (ch == '"') {
-        if (in.peek() == '"') field += char(in.get());
-        else quoted = false;
+        if (in.peek() == '"')
+          field += char(in.get());
+        else
+          quoted = false;
       } else {
         field += ch;
       }
@@ -89,9 +91,12 @@ bool LoadPolicy(const fs::path& csv, PolicyResult* r, std::string* error) {
     const std::string fam = row[col["task_family"]];
     const bool seen = Truthy(row[col["seen"]]), expr = Truthy(row[col["expressible"]]);
     const bool ok = Truthy(row[col["success"]]);
-    if (seen) r->seen[fam].Add(ok), r->seen_all.Add(ok);
-    else if (expr) r->unseen[fam].Add(ok), r->unseen_all.Add(ok);
-    else r->inexpressible[fam].Add(ok), r->inexpressible_all.Add(ok);
+    if (seen)
+      r->seen[fam].Add(ok), r->seen_all.Add(ok);
+    else if (expr)
+      r->unseen[fam].Add(ok), r->unseen_all.Add(ok);
+    else
+      r->inexpressible[fam].Add(ok), r->inexpressible_all.Add(ok);
   }
   return true;
 }
@@ -181,8 +186,10 @@ bool WriteChart(const fs::path& path, const std::vector<PolicyResult>& rs, std::
       std::vector<double> values;
       for (size_t f = 0; f <= kFamilies.size(); ++f) {
         Cell c;
-        if (f == kFamilies.size()) c = panel == 0 ? r.seen_all : r.unseen_all;
-        else Get(panel == 0 ? r.seen : r.unseen, kFamilies[f], &c);
+        if (f == kFamilies.size())
+          c = panel == 0 ? r.seen_all : r.unseen_all;
+        else
+          Get(panel == 0 ? r.seen : r.unseen, kFamilies[f], &c);
         values.push_back(c.n == 0 ? NAN : c.rate());
       }
       p.values.push_back(std::move(values));
@@ -202,7 +209,8 @@ bool WriteCurve(const fs::path& csv, const fs::path& png, const std::string& tit
   std::ifstream in(csv);
   if (!in) return *error = "cannot read " + csv.string(), false;
   std::vector<std::string> header, row;
-  if (!ReadRecord(in, &header) || header.size() < 2) return *error = csv.string() + ": no header with two columns", false;
+  if (!ReadRecord(in, &header) || header.size() < 2)
+    return *error = csv.string() + ": no header with two columns", false;
   const auto is_count = [](const std::string& name) {
     return name == "episodes" || (name.size() > 9 && name.compare(name.size() - 9, 9, "_episodes") == 0);
   };

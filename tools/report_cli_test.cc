@@ -31,8 +31,8 @@ class ReportCurveTest : public ::testing::Test {
   }
 
   int Run(const fs::path& csv, const fs::path& png) {
-    std::vector<std::string> args = {"report",    "--dir",          dir_.string(),
-                                     "--curve",   csv.string(),     "--curve-out",
+    std::vector<std::string> args = {"report",     "--dir",          dir_.string(),
+                                     "--curve",    csv.string(),     "--curve-out",
                                      png.string(), "--curve-xlabel", "demonstrations per variation"};
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());

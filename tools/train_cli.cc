@@ -77,10 +77,11 @@ int TrainMain(int argc, char** argv) {
     std::fprintf(stderr, "behact train: %s\n", r.status().ToString().c_str());
     return 1;
   }
-  std::printf("trained steps=%lld val_translation_acc=%.4f val_rotation_acc=%.4f val_suction_acc=%.4f "
-              "train_samples=%d val_samples=%d ms_per_step=%.1f out=%s\n",
-              static_cast<long long>(r->steps), r->val_translation_acc, r->val_rotation_acc, r->val_suction_acc,
-              r->train_samples, r->val_samples, r->ms_per_step, o.out_dir.c_str());
+  std::printf(
+      "trained steps=%lld val_translation_acc=%.4f val_rotation_acc=%.4f val_suction_acc=%.4f "
+      "train_samples=%d val_samples=%d ms_per_step=%.1f out=%s\n",
+      static_cast<long long>(r->steps), r->val_translation_acc, r->val_rotation_acc, r->val_suction_acc,
+      r->train_samples, r->val_samples, r->ms_per_step, o.out_dir.c_str());
   return 0;
 }
 

@@ -160,8 +160,8 @@ Status Stack::Start() {
     c->listen = c->address;  // a restart comes back on the same port
     std::fprintf(stderr, "up: started %s pid=%d address=%s\n", c->name.c_str(), c->process.pid(), c->address.c_str());
   }
-  m.gateway.args = {"--brain", m.brain.address, "--actor", m.actor.address, "--bridge", m.bridge.address,
-                    "--sim", m.sim.address};
+  m.gateway.args = {"--brain",  m.brain.address,  "--actor", m.actor.address,
+                    "--bridge", m.bridge.address, "--sim",   m.sim.address};
   m.gateway.args.insert(m.gateway.args.end(), m.options.gateway_args.begin(), m.options.gateway_args.end());
   if (Status s = Spawn(&m.gateway); !s.ok()) return fail("cannot start behact-gateway: " + s.message());
   if (std::string err = AwaitReady(&m.gateway, timeout); !err.empty()) return fail(err);
@@ -195,8 +195,7 @@ bool Stack::Supervise(bool restart) {
       std::fprintf(stderr, "up: restart failed: %s\n", err.c_str());
       continue;
     }
-    std::fprintf(stderr, "up: restarted %s pid=%d address=%s\n", c->name.c_str(), c->process.pid(),
-                 c->address.c_str());
+    std::fprintf(stderr, "up: restarted %s pid=%d address=%s\n", c->name.c_str(), c->process.pid(), c->address.c_str());
   }
   return true;
 }
@@ -213,9 +212,10 @@ int UpMain(int argc, char** argv) {
   bool no_restart = false;
   if (const char* t = std::getenv("BEHACT_API_TOKEN")) token = t;
 
-  CLI::App app("Starts sim, bridge, actor, brain and gateway on loopback and prints `ready http://127.0.0.1:<port>`; "
-               "Ctrl-C (SIGINT) or SIGTERM stops them all.",
-               "behact up");
+  CLI::App app(
+      "Starts sim, bridge, actor, brain and gateway on loopback and prints `ready http://127.0.0.1:<port>`; "
+      "Ctrl-C (SIGINT) or SIGTERM stops them all.",
+      "behact up");
   app.add_option("--http-port", http_port, "the gateway's HTTP port (0 = ephemeral)")
       ->check(CLI::Range(0, 65535))
       ->capture_default_str();

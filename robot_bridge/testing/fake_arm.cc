@@ -270,7 +270,8 @@ void FakeArm::Impl::PublishTf() {
 
 void FakeArm::Impl::Run() {
   if (options.state_rate_hz <= 0.0) return;
-  const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / options.state_rate_hz));
+  const auto period =
+      std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / options.state_rate_hz));
   auto next = Clock::now();
   for (int tick = 0;; ++tick) {
     JointVector q, qd;
@@ -322,8 +323,7 @@ StatusOr<std::unique_ptr<FakeArm>> FakeArm::Create(const FakeArmOptions& options
     impl->topics.push_back(std::move(topic));
     return r;
   };
-  impl->trajectory_reader =
-      reader(&trajectory_msgs_msg_dds__JointTrajectory__desc, kJointTrajectory, OnTrajectory);
+  impl->trajectory_reader = reader(&trajectory_msgs_msg_dds__JointTrajectory__desc, kJointTrajectory, OnTrajectory);
   impl->suction_reader = reader(&behact_msgs_msg_dds__SuctionCommand__desc, kSuctionCommand, OnSuctionCommand);
   if (!impl->joint_writer || !impl->suction_writer || !impl->trajectory_reader || !impl->suction_reader) {
     return UnavailableError("fake arm: DDS entities could not be created");

@@ -99,8 +99,9 @@ Status RefuseUnsupportedOptions(const ConfigReader& r, const ActorConfig& c) {
   for (const char* key : {"tool_offsets", "tool_offsets_gate", "tool_offsets_q"}) {
     Status e;
     if (r.GetBoolOr(key, false, &e)) {
-      return r.Error(key, "the tool-offset channels are not supported (no shipped model uses them); set it false or "
-                          "remove it");
+      return r.Error(key,
+                     "the tool-offset channels are not supported (no shipped model uses them); set it false or "
+                     "remove it");
     }
     if (!e.ok()) return e;
   }
@@ -110,8 +111,9 @@ Status RefuseUnsupportedOptions(const ConfigReader& r, const ActorConfig& c) {
     const std::string map = r.GetStringOr("object_prior_map", "refined", &e);
     if (!e.ok()) return e;
     if (map != "stem") {
-      return r.Error("object_prior_map", "'" + map + "' is not supported: the object prior's anchor map reads the "
-                                         "stem features (\"stem\", what the shipped models use)");
+      return r.Error("object_prior_map", "'" + map +
+                                             "' is not supported: the object prior's anchor map reads the "
+                                             "stem features (\"stem\", what the shipped models use)");
     }
   }
   return Status::Ok();
@@ -160,7 +162,8 @@ StatusOr<ActorConfig> ActorConfigFromJson(const nlohmann::json& j, const std::st
   t.validate_every = r.GetIntOr("training.validate_every", t.validate_every, &e);
   t.checkpoint_every = r.GetIntOr("training.checkpoint_every", t.checkpoint_every, &e);
   t.augment = r.GetBoolOr("training.augment", t.augment, &e);
-  t.augment_translation_fraction = r.GetDoubleOr("training.augment_translation_fraction", t.augment_translation_fraction, &e);
+  t.augment_translation_fraction =
+      r.GetDoubleOr("training.augment_translation_fraction", t.augment_translation_fraction, &e);
   t.augment_yaw_deg = r.GetDoubleOr("training.augment_yaw_deg", t.augment_yaw_deg, &e);
   t.val_fraction = r.GetDoubleOr("training.val_fraction", t.val_fraction, &e);
   t.lr_schedule = r.GetStringOr("training.lr_schedule", "constant", &e);

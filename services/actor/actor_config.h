@@ -23,8 +23,8 @@ struct TextEncoderConfig {
   /// tower) at `path` whose forward(List[str]) returns [B, tokens, dim] token embeddings.
   std::string type = "token";
   std::string path;
-  int tokens = 8;    ///< tokens per instruction (77 for CLIP)
-  int dim = 64;      ///< embedding width (512 for CLIP)
+  int tokens = 8;  ///< tokens per instruction (77 for CLIP)
+  int dim = 64;    ///< embedding width (512 for CLIP)
   /// For "token": "error" -> unknown words are INVALID_ARGUMENT (closed vocabulary);
   /// "unk" -> they map to an <unk> token.
   std::string unknown_words = "error";
@@ -60,17 +60,17 @@ struct ActorConfig {
   /// hold) or "c2farm" (C2FARM-BC-style two-level coarse-to-fine 3-D conv Q-attention; the
   /// perceiver sizes below are then unused and the c2f_* ones apply).
   std::string architecture = "perceiver";
-  int grid_dims = 40;       ///< voxels per axis of the actor's own grid over the cell bounds
-  int patch = 5;            ///< patchify kernel = stride; must divide grid_dims
-  int stem_channels = 32;   ///< 1x1x1 conv stem width
-  int patch_dim = 64;       ///< voxel token width after patchify
-  int proprio_dim = 16;     ///< proprio vector (tool_state.h) through a dense layer, tiled over the tokens
+  int grid_dims = 40;      ///< voxels per axis of the actor's own grid over the cell bounds
+  int patch = 5;           ///< patchify kernel = stride; must divide grid_dims
+  int stem_channels = 32;  ///< 1x1x1 conv stem width
+  int patch_dim = 64;      ///< voxel token width after patchify
+  int proprio_dim = 16;    ///< proprio vector (tool_state.h) through a dense layer, tiled over the tokens
   int num_latents = 128;
   int latent_dim = 128;
-  int depth = 2;            ///< self-attention layers
+  int depth = 2;  ///< self-attention layers
   int heads = 4;
-  int up_channels = 32;     ///< transposed-conv upsampling width
-  int head_hidden = 128;    ///< rotation / suction MLP width
+  int up_channels = 32;   ///< transposed-conv upsampling width
+  int head_hidden = 128;  ///< rotation / suction MLP width
   /// Width of the translation head's local refinement: a per-voxel mix of the upsampled
   /// decoder features and the (language-modulated) stem features, then two 3x3x3
   /// convolutions at full resolution. 0 = a plain per-voxel linear head.
@@ -122,7 +122,7 @@ struct ActorConfig {
   int c2f_channels = 16;
   TextEncoderConfig text;
   TrainingConfig training;
-  bool use_language = true; ///< false: the language tokens are zeroed (ablation)
+  bool use_language = true;  ///< false: the language tokens are zeroed (ablation)
 
   bool c2farm() const { return architecture == "c2farm"; }
   /// Voxels per axis of the grid over the cell bounds that the first Q map covers.

@@ -8,7 +8,8 @@ Eigen::Isometry3d SampleAugmentation(const SceneBounds& bounds, const Eigen::Vec
                                      const AugmentationOptions& o, std::mt19937_64& rng) {
   const Eigen::Vector3d centre = 0.5 * (bounds.min_m + bounds.max_m);
   const Eigen::Vector3d extent = bounds.extent_m();
-  const int yaw_steps = o.rotation_resolution_deg > 0 ? int(std::floor(o.max_yaw_deg / o.rotation_resolution_deg + 1e-9)) : 0;
+  const int yaw_steps =
+      o.rotation_resolution_deg > 0 ? int(std::floor(o.max_yaw_deg / o.rotation_resolution_deg + 1e-9)) : 0;
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::uniform_int_distribution<int> yaw(-yaw_steps, yaw_steps);
   for (int tries = 0; tries < o.max_tries; ++tries) {

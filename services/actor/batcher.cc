@@ -70,8 +70,10 @@ void DynamicBatcher::WorkerLoop() {
       while (!queue_.empty() && batch.size() < max_batch) {
         auto r = std::move(queue_.front());
         queue_.pop_front();
-        if (r->deadline <= now) expired.push_back(std::move(r));
-        else batch.push_back(std::move(r));
+        if (r->deadline <= now)
+          expired.push_back(std::move(r));
+        else
+          batch.push_back(std::move(r));
       }
       if (metrics_) metrics_->SetQueueDepth(int64_t(queue_.size()));
     }

@@ -50,8 +50,7 @@ struct BatchRequest {
 
 class DynamicBatcher {
  public:
-  using ComputeFn =
-      std::function<std::vector<StatusOr<Prediction>>(const std::vector<PredictInput>&, PredictTiming*)>;
+  using ComputeFn = std::function<std::vector<StatusOr<Prediction>>(const std::vector<PredictInput>&, PredictTiming*)>;
 
   /// `metrics` may be null; it must outlive the batcher.
   DynamicBatcher(const BatcherOptions& options, ComputeFn compute, ActorMetrics* metrics);
@@ -77,7 +76,7 @@ class DynamicBatcher {
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::deque<std::unique_ptr<BatchRequest>> queue_;  // guarded by mu_
-  bool stopping_ = false;                             // guarded by mu_
+  bool stopping_ = false;                            // guarded by mu_
   std::chrono::steady_clock::time_point drain_deadline_ = std::chrono::steady_clock::time_point::max();
   std::vector<std::thread> workers_;
 };

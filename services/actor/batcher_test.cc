@@ -26,8 +26,10 @@ class GatedCompute {
     }
     std::vector<StatusOr<Prediction>> out;
     for (const auto& i : in) {
-      if (i.instruction == "bad") out.push_back(InvalidArgumentError("bad item"));
-      else out.push_back(Prediction{});
+      if (i.instruction == "bad")
+        out.push_back(InvalidArgumentError("bad item"));
+      else
+        out.push_back(Prediction{});
     }
     return out;
   }
@@ -87,7 +89,8 @@ TEST(BatcherTest, ManyCallersShareBatches) {
   ASSERT_TRUE(b.Submit(MakeRequest(&c)).ok());
   gate.WaitEntered();  // the worker is now busy with a batch of one
   std::vector<std::thread> callers;
-  for (int i = 0; i < 8; ++i) callers.emplace_back([&, i] { ASSERT_TRUE(b.Submit(MakeRequest(&c, i == 3 ? "bad" : "ok")).ok()); });
+  for (int i = 0; i < 8; ++i)
+    callers.emplace_back([&, i] { ASSERT_TRUE(b.Submit(MakeRequest(&c, i == 3 ? "bad" : "ok")).ok()); });
   for (auto& t : callers) t.join();
   gate.Open();
   c.WaitFor(9);

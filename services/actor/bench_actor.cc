@@ -94,7 +94,8 @@ RunResult Run(Policy* policy, int max_batch, int callers, int per_caller, const 
   r.p50_ms = Percentile(all, 0.5);
   r.p99_ms = Percentile(all, 0.99);
   r.mean_batch = stats.batches ? double(stats.items) / double(stats.batches) : 0;
-  r.model_flops = stats.model_ms > 0 ? policy->forward_flops_per_sample() * double(stats.items) / (stats.model_ms / 1000.0) : 0;
+  r.model_flops =
+      stats.model_ms > 0 ? policy->forward_flops_per_sample() * double(stats.items) / (stats.model_ms / 1000.0) : 0;
   if (failures) std::fprintf(stderr, "warning: %d failed requests\n", failures.load());
   return r;
 }
@@ -134,13 +135,15 @@ int main(int argc, char** argv) {
 
   const double mm_flops = Policy::MeasureMatmulFlops(1024, 7);
   const double mm_alone = threads > 1 ? Policy::MeasureMatmulFlops(1024, 7, 1) : mm_flops;
-  std::printf("preset %s: %.3f GFLOP per forward (layer shapes), %lld parameters, torch threads %d, "
-              "OpenBLAS threads 1\n",
-              cfg->name.c_str(), (*policy)->forward_flops_per_sample() / 1e9,
-              static_cast<long long>((*policy)->parameter_count()), threads);
-  std::printf("torch::mm 1024^3: %.1f GFLOP/s on one thread; %d at once (one per thread): %.1f GFLOP/s together "
-              "(%.2fx)\n",
-              mm_alone / 1e9, threads, mm_flops / 1e9, mm_flops / mm_alone);
+  std::printf(
+      "preset %s: %.3f GFLOP per forward (layer shapes), %lld parameters, torch threads %d, "
+      "OpenBLAS threads 1\n",
+      cfg->name.c_str(), (*policy)->forward_flops_per_sample() / 1e9,
+      static_cast<long long>((*policy)->parameter_count()), threads);
+  std::printf(
+      "torch::mm 1024^3: %.1f GFLOP/s on one thread; %d at once (one per thread): %.1f GFLOP/s together "
+      "(%.2fx)\n",
+      mm_alone / 1e9, threads, mm_flops / 1e9, mm_flops / mm_alone);
   // Batched: the actor's default largest batch (BatcherOptions), and for reference twice that.
   const int max_batch = BatcherOptions{}.max_batch_size;
   const RunResult single = Run(policy->get(), max_batch, 1, 8, req);
@@ -149,13 +152,15 @@ int main(int argc, char** argv) {
   std::printf("unbatched, %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
               callers, unb.throughput, unb.p50_ms, unb.p99_ms, unb.mean_batch, unb.model_flops / 1e9);
   const RunResult wide = Run(policy->get(), 2 * max_batch, callers, per_caller, req);
-  std::printf("for reference, batched (max %d), %d callers: %.2f req/s (%.2fx), p50 %.1f ms, p99 %.1f ms (%.2fx), mean "
-              "batch %.1f, model %.1f GFLOP/s\n",
-              2 * max_batch, callers, wide.throughput, wide.throughput / unb.throughput, wide.p50_ms, wide.p99_ms,
-              wide.p99_ms / unb.p99_ms, wide.mean_batch, wide.model_flops / 1e9);
+  std::printf(
+      "for reference, batched (max %d), %d callers: %.2f req/s (%.2fx), p50 %.1f ms, p99 %.1f ms (%.2fx), mean "
+      "batch %.1f, model %.1f GFLOP/s\n",
+      2 * max_batch, callers, wide.throughput, wide.throughput / unb.throughput, wide.p50_ms, wide.p99_ms,
+      wide.p99_ms / unb.p99_ms, wide.mean_batch, wide.model_flops / 1e9);
   const RunResult bat = Run(policy->get(), max_batch, callers, per_caller, req);
-  std::printf("batched (max %d), %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
-              max_batch, callers, bat.throughput, bat.p50_ms, bat.p99_ms, bat.mean_batch, bat.model_flops / 1e9);
+  std::printf(
+      "batched (max %d), %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
+      max_batch, callers, bat.throughput, bat.p50_ms, bat.p99_ms, bat.mean_batch, bat.model_flops / 1e9);
   std::printf("batched_throughput_ratio=%.2f p99_latency_ratio=%.2f model_gflops_fraction=%.2f\n",
               bat.throughput / unb.throughput, bat.p99_ms / unb.p99_ms, bat.model_flops / mm_flops);
   return 0;

@@ -157,15 +157,17 @@ int main(int argc, char** argv) {
     // For reference: the full path from the RGB-D frame (back-projection + crop in the same pass)
     // to the dense 100^3 x 10 feature grid the network takes.
     std::vector<float> dense(size_t(grid.num_voxels()) * kVoxelFeatures);
-    const double frame_ms = MedianMs([&] { (void)vox.VoxelizeFrames(obs.frames, dense.data()); }, std::max(5, reps / 5));
+    const double frame_ms =
+        MedianMs([&] { (void)vox.VoxelizeFrames(obs.frames, dense.data()); }, std::max(5, reps / 5));
 
     const double speedup = pcl_ms / ours;
     worst = std::min(worst, speedup);
-    std::printf("frame %dx%d: %zu valid points, %zu in bounds -> ours %zu voxels %.4f ms | pcl CropBox+VoxelGrid "
-                "%zu voxels %.4f ms | speedup %.2fx | (VoxelGrid alone: pre-cropped %.4f ms = %.2fx, uncropped %.4f ms "
-                "= %.2fx) | ours on the pre-cropped cloud %.4f ms | ours frame->dense 100^3x10 features %.2f ms\n",
-                wh[0], wh[1], raw->size(), cloud->size(), ours_voxels, ours, pcl_voxels, pcl_ms, speedup, vg_cropped_ms,
-                vg_cropped_ms / ours, vg_raw_ms, vg_raw_ms / ours, ours_cropped, frame_ms);
+    std::printf(
+        "frame %dx%d: %zu valid points, %zu in bounds -> ours %zu voxels %.4f ms | pcl CropBox+VoxelGrid "
+        "%zu voxels %.4f ms | speedup %.2fx | (VoxelGrid alone: pre-cropped %.4f ms = %.2fx, uncropped %.4f ms "
+        "= %.2fx) | ours on the pre-cropped cloud %.4f ms | ours frame->dense 100^3x10 features %.2f ms\n",
+        wh[0], wh[1], raw->size(), cloud->size(), ours_voxels, ours, pcl_voxels, pcl_ms, speedup, vg_cropped_ms,
+        vg_cropped_ms / ours, vg_raw_ms, vg_raw_ms / ours, ours_cropped, frame_ms);
   }
   std::printf("voxelizer_speedup_vs_pcl=%.2f\n", worst);
   return 0;

@@ -40,13 +40,13 @@ C2FLevelImpl::Out C2FLevelImpl::forward(const torch::Tensor& voxels, const torch
     off += 2 * ch;
     return t * (1 + g) + b;
   };
-  auto e0 = torch::relu(modulate(stem(x)));          // [B, C, D^3]
-  auto e1 = torch::relu(modulate(down1(e0)));        // [B, 2C, (D/2)^3]
-  auto e2 = torch::relu(modulate(down2(e1)));        // [B, 4C, (D/4)^3]
+  auto e0 = torch::relu(modulate(stem(x)));    // [B, C, D^3]
+  auto e1 = torch::relu(modulate(down1(e0)));  // [B, 2C, (D/2)^3]
+  auto e2 = torch::relu(modulate(down2(e1)));  // [B, 4C, (D/4)^3]
   auto bt = torch::relu(modulate(bottleneck(e2))) + e2;
-  auto u1 = torch::relu(dec1(torch::relu(up1(bt)) + e1));         // [B, 2C, (D/2)^3]
-  auto u0 = torch::relu(up0(u1));                                 // [B, C, D^3]
-  auto h = torch::relu(mix0(torch::cat({u0, e0}, 1)));            // [B, C, D^3]
+  auto u1 = torch::relu(dec1(torch::relu(up1(bt)) + e1));  // [B, 2C, (D/2)^3]
+  auto u0 = torch::relu(up0(u1));                          // [B, C, D^3]
+  auto h = torch::relu(mix0(torch::cat({u0, e0}, 1)));     // [B, C, D^3]
   Out o;
   o.q = q(h).view({B, N});
   o.feats = h.view({B, C, N});
@@ -57,16 +57,16 @@ C2FLevelImpl::Out C2FLevelImpl::forward(const torch::Tensor& voxels, const torch
 double C2FLevelImpl::Macs() const {
   const double N = double(grid) * grid * grid, N1 = N / 8, N2 = N / 64, c = C;
   double mac = 0;
-  mac += N * kVoxelFeatures * c;            // stem 1x1x1
-  mac += N1 * 27 * c * 2 * c;               // down1
-  mac += N2 * 27 * 2 * c * 4 * c;           // down2
-  mac += N2 * 27 * 4 * c * 4 * c;           // bottleneck
-  mac += N1 * 4 * c * 2 * c;                // up1 (2x2x2 stride 2: one tap per output voxel)
-  mac += N1 * 27 * 2 * c * 2 * c;           // dec1
-  mac += N * 2 * c * c;                     // up0
-  mac += N * 2 * c * c;                     // mix0
-  mac += N * 27 * c;                        // q
-  mac += double(cond_dim) * 22 * c;         // FiLM
+  mac += N * kVoxelFeatures * c;     // stem 1x1x1
+  mac += N1 * 27 * c * 2 * c;        // down1
+  mac += N2 * 27 * 2 * c * 4 * c;    // down2
+  mac += N2 * 27 * 4 * c * 4 * c;    // bottleneck
+  mac += N1 * 4 * c * 2 * c;         // up1 (2x2x2 stride 2: one tap per output voxel)
+  mac += N1 * 27 * 2 * c * 2 * c;    // dec1
+  mac += N * 2 * c * c;              // up0
+  mac += N * 2 * c * c;              // mix0
+  mac += N * 27 * c;                 // q
+  mac += double(cond_dim) * 22 * c;  // FiLM
   return mac;
 }
 

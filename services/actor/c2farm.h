@@ -42,9 +42,9 @@ TORCH_MODULE(C2FLevel);
 struct C2FNetImpl : torch::nn::Module {
   C2FNetImpl(const ActorConfig& c, int text_tokens, int text_dim, int vocab_size, int rotation_bins);
   struct Level1Out {
-    torch::Tensor q;      ///< [B, N1]
-    torch::Tensor voxel;  ///< [B] int64 chosen level-1 voxel (label in training, else argmax)
-    torch::Tensor cond2;  ///< [B, cond2] level 2's conditioning vector
+    torch::Tensor q;             ///< [B, N1]
+    torch::Tensor voxel;         ///< [B] int64 chosen level-1 voxel (label in training, else argmax)
+    torch::Tensor cond2;         ///< [B, cond2] level 2's conditioning vector
     torch::Tensor lang_suction;  ///< [B, text_dim + proprio inputs]
   };
   /// `at_voxel` (int64 [B]): teacher forcing (training passes the label); undefined = argmax.

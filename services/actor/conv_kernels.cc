@@ -117,8 +117,8 @@ bool Conv3x3x3ToOneSupported(int channels) {
   return cpu && channels > 0 && channels % 8 == 0;
 }
 
-void Conv3x3x3ToOne(const float* in, int64_t batch, int X, int Y, int Z, int channels, const float* weight,
-                    float bias, int64_t slice_begin, int64_t slice_end, float* out) {
+void Conv3x3x3ToOne(const float* in, int64_t batch, int X, int Y, int Z, int channels, const float* weight, float bias,
+                    int64_t slice_begin, int64_t slice_end, float* out) {
   if (slice_end > batch * X) slice_end = batch * X;
   // [C, 27] -> [27, C]: each tap's weights over the channels, as the input stores them.
   std::vector<float> wt(size_t(27) * size_t(channels));

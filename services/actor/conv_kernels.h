@@ -21,7 +21,7 @@ bool Conv3x3x3ToOneSupported(int channels);
 /// PyTorch Conv3d weight [1, channels, 3, 3, 3]); out: [B, X, Y, Z]. Writes the output slices
 /// s = b * X + x for s in [slice_begin, slice_end), so that threads can share a call.
 /// Requires Conv3x3x3ToOneSupported(channels).
-void Conv3x3x3ToOne(const float* in, int64_t batch, int X, int Y, int Z, int channels, const float* weight,
-                    float bias, int64_t slice_begin, int64_t slice_end, float* out);
+void Conv3x3x3ToOne(const float* in, int64_t batch, int X, int Y, int Z, int channels, const float* weight, float bias,
+                    int64_t slice_begin, int64_t slice_end, float* out);
 
 }  // namespace behact::actor

@@ -41,7 +41,9 @@ TEST(Conv3x3x3ToOneTest, MatchesTheDefinitionOnEveryGridShape) {
   std::mt19937 rng(3);
   std::normal_distribution<float> n01;
   // Z from 1 (every voxel on both z faces) through 8-voxel blocks with and without a remainder.
-  struct Shape { int B, X, Y, Z, C; };
+  struct Shape {
+    int B, X, Y, Z, C;
+  };
   for (const Shape s : {Shape{1, 1, 1, 1, 8}, Shape{2, 3, 2, 9, 8}, Shape{1, 4, 5, 10, 16}, Shape{2, 6, 6, 18, 8},
                         Shape{1, 2, 3, 40, 24}}) {
     std::vector<float> in(size_t(s.B) * s.X * s.Y * s.Z * s.C), w(size_t(s.C) * 27);

@@ -77,10 +77,9 @@ torch::Tensor Conv3dToOne(torch::nn::Conv3dImpl& m, const torch::Tensor& x) {
   const int64_t C = x.size(1);
   const bool fits = !torch::GradMode::is_enabled() && x.device().is_cpu() && x.scalar_type() == torch::kFloat &&
                     x.dim() == 5 && o.out_channels() == 1 && o.groups() == 1 &&
-                    c10::holds_alternative<torch::ExpandingArray<3>>(o.padding()) &&
-                    AllAre(o.kernel_size(), 3) && AllAre(o.stride(), 1) && AllAre(o.dilation(), 1) &&
-                    AllAre(c10::get<torch::ExpandingArray<3>>(o.padding()), 1) &&
-                    Conv3x3x3ToOneSupported(int(C));
+                    c10::holds_alternative<torch::ExpandingArray<3>>(o.padding()) && AllAre(o.kernel_size(), 3) &&
+                    AllAre(o.stride(), 1) && AllAre(o.dilation(), 1) &&
+                    AllAre(c10::get<torch::ExpandingArray<3>>(o.padding()), 1) && Conv3x3x3ToOneSupported(int(C));
   if (!fits) return Conv3dForward(m, x);
   const int64_t B = x.size(0), X = x.size(2), Y = x.size(3), Z = x.size(4);
   const auto in = x.contiguous(at::MemoryFormat::ChannelsLast3d);

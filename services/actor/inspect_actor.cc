@@ -22,11 +22,11 @@
 #include <sstream>
 #include <string>
 
-#include "services/demos/demo_format.h"
-#include "services/actor/policy_impl.h"
 #include "services/actor/policy.h"
+#include "services/actor/policy_impl.h"
 #include "services/actor/tool_state.h"
 #include "services/common/config.h"
+#include "services/demos/demo_format.h"
 
 using namespace behact;
 using namespace behact::actor;
@@ -36,7 +36,7 @@ using behact::demos::Keyframe;
 namespace {
 
 int PrintPriors(Policy& policy, const std::vector<Episode>& episodes, const std::set<std::string>& only,
-                   bool by_command, const CellConfig& cell) {
+                bool by_command, const CellConfig& cell) {
   PolicyImpl& m = *policy.impl();
   if (!m.net || !(m.config.tool_prior || m.config.object_prior)) {
     std::fprintf(stderr, "inspect_actor: --prior needs a model trained with tool_prior or object_prior\n");
@@ -87,12 +87,18 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
     const char* v = nullptr;
-    if (a == "--model" && (v = value())) model = v;
-    else if (a == "--data" && (v = value())) data = v;
-    else if (a == "--behaviors" && (v = value())) behaviors = v;
-    else if (a == "--condition" && (v = value())) condition = v;
-    else if (a == "--every-episode" && (v = value())) every = std::max(1, std::atoi(v));
-    else if (a == "--prior") prior = true;
+    if (a == "--model" && (v = value()))
+      model = v;
+    else if (a == "--data" && (v = value()))
+      data = v;
+    else if (a == "--behaviors" && (v = value()))
+      behaviors = v;
+    else if (a == "--condition" && (v = value()))
+      condition = v;
+    else if (a == "--every-episode" && (v = value()))
+      every = std::max(1, std::atoi(v));
+    else if (a == "--prior")
+      prior = true;
     else if (a == "--translation-decode" && (v = value())) {
       auto d = ParseTranslationDecode(v);
       if (!d.ok()) {
@@ -100,10 +106,10 @@ int main(int argc, char** argv) {
         return 2;
       }
       decode = *d;
-    }
-    else {
-      std::fprintf(stderr, "usage: inspect_actor --model PATH --data DIR [--behaviors LIST] [--condition behavior|command] "
-                           "[--every-episode N] [--prior] [--translation-decode local_mean|argmax]\n");
+    } else {
+      std::fprintf(stderr,
+                   "usage: inspect_actor --model PATH --data DIR [--behaviors LIST] [--condition behavior|command] "
+                   "[--every-episode N] [--prior] [--translation-decode local_mean|argmax]\n");
       return 2;
     }
   }
@@ -115,8 +121,8 @@ int main(int argc, char** argv) {
   std::stringstream ss(behaviors);
   for (std::string b; std::getline(ss, b, ',');) only.insert(b);
   auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
-  auto tool_state = cell.ok() ? ToolStateEncoder::Create(*cell, true)
-                              : StatusOr<std::unique_ptr<ToolStateEncoder>>(cell.status());
+  auto tool_state =
+      cell.ok() ? ToolStateEncoder::Create(*cell, true) : StatusOr<std::unique_ptr<ToolStateEncoder>>(cell.status());
   if (!tool_state.ok()) {
     std::fprintf(stderr, "inspect_actor: %s\n", tool_state.status().ToString().c_str());
     return 1;
@@ -125,7 +131,8 @@ int main(int argc, char** argv) {
   auto policy = Policy::Load(model, *cell);
   auto episodes = demos::LoadDataset(data);
   if (!policy.ok() || !episodes.ok()) {
-    std::fprintf(stderr, "inspect_actor: %s\n", (!policy.ok() ? policy.status() : episodes.status()).ToString().c_str());
+    std::fprintf(stderr, "inspect_actor: %s\n",
+                 (!policy.ok() ? policy.status() : episodes.status()).ToString().c_str());
     return 1;
   }
   (*policy)->set_translation_decode(decode);
@@ -146,7 +153,8 @@ int main(int argc, char** argv) {
         continue;
       }
       const auto pose = (*tool_state)->ToolPose(k.observation);
-      const Eigen::Vector3d tool = pose.ok() ? Eigen::Vector3d(pose->translation()) : Eigen::Vector3d::Constant(std::nan(""));
+      const Eigen::Vector3d tool =
+          pose.ok() ? Eigen::Vector3d(pose->translation()) : Eigen::Vector3d::Constant(std::nan(""));
       const Eigen::Vector3d t = k.target.T_base_tool.translation(), p = r[0]->position_m;
       const Eigen::Vector3i tb = k.action.rotation_bins, pb = r[0]->action.rotation_bins;
       std::printf("%s \"%s\" %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.3f,%.3f,%.3f %.1f %d,%d,%d %d,%d,%d", ep.name.c_str(),

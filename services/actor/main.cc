@@ -124,8 +124,10 @@ int main(int argc, char** argv) {
       res.set_content(service.metrics().Render(), "text/plain; version=0.0.4");
     });
     int mp = metrics_port;
-    if (mp == 0) mp = http.bind_to_any_port(host);
-    else if (!http.bind_to_port(host, mp)) mp = -1;
+    if (mp == 0)
+      mp = http.bind_to_any_port(host);
+    else if (!http.bind_to_port(host, mp))
+      mp = -1;
     if (mp < 0) {
       std::fprintf(stderr, "behact-actor: cannot listen on metrics port %d\n", metrics_port);
       server->Shutdown();

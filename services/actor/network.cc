@@ -139,7 +139,8 @@ ActorNetImpl::ActorNetImpl(const ActorConfig& cfg, int tt, int td, int vocab, in
     head_in += E + R;
   } else {
     trans_up = register_module("trans_up", torch::nn::Linear(c.up_channels, 1));
-    trans_skip = register_module("trans_skip", torch::nn::Linear(torch::nn::LinearOptions(c.stem_channels, 1).bias(false)));
+    trans_skip =
+        register_module("trans_skip", torch::nn::Linear(torch::nn::LinearOptions(c.stem_channels, 1).bias(false)));
   }
   head1 = register_module("head1", torch::nn::Linear(head_in, c.head_hidden));
   head2 = register_module("head2", torch::nn::Linear(c.head_hidden, 3 * bins + 2));
@@ -185,7 +186,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
   // narrow refinement features are permuted. Per-voxel tensors are the memory-bound part of this
   // network on a CPU, so each is touched as few times as possible.
   auto x = to_patch_order(in);
-  const auto lang = Instruction(text);   // [B, L, E]
+  const auto lang = Instruction(text);    // [B, L, E]
   const auto lang_pooled = lang.mean(1);  // [B, E]
   const int64_t Cs = c.stem_channels;
   torch::Tensor s0;  // [B, T, p^3, Cs]
@@ -193,7 +194,7 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
     // FiLM folded into each item's stem weights: (x W' + b) (1 + g) + h = x (W' (1 + g)) + (b (1 + g) + h).
     const auto gb = film(lang_pooled).chunk(2, -1);  // [B, Cs] each
     const auto scale = 1 + gb[0];
-    const auto w = stem->weight.t().unsqueeze(0) * scale.unsqueeze(1);        // [B, Cin, Cs]
+    const auto w = stem->weight.t().unsqueeze(0) * scale.unsqueeze(1);      // [B, Cin, Cs]
     const auto b = (stem->bias.unsqueeze(0) * scale + gb[1]).unsqueeze(1);  // [B, 1, Cs]
     if (B == 1) {
       // One item: its voxels' rows split over the intra-op threads.
@@ -224,10 +225,10 @@ NetOutput ActorNetImpl::forward(const torch::Tensor& voxels, const torch::Tensor
                               : to_grid_order((s0 * w.view({B, 1, 1, Cs})).sum(-1));
   }
   auto patches = s0.view({B, T, p3 * c.stem_channels});
-  auto vox_tokens = torch::relu(RowsLinear(*patch, patches));                   // [B, T, Pd]
-  const auto prop_vec = torch::relu(proprio(proprio_in));                       // [B, Pd]
-  auto prop = prop_vec.unsqueeze(1).expand({B, T, c.proprio_dim});               // tiled
-  auto tokens = torch::cat({vox_tokens, prop}, -1);                                 // [B, T, E]
+  auto vox_tokens = torch::relu(RowsLinear(*patch, patches));       // [B, T, Pd]
+  const auto prop_vec = torch::relu(proprio(proprio_in));           // [B, Pd]
+  auto prop = prop_vec.unsqueeze(1).expand({B, T, c.proprio_dim});  // tiled
+  auto tokens = torch::cat({vox_tokens, prop}, -1);                 // [B, T, E]
   // Besides the prepended tokens, the pooled instruction is tiled over the voxel tokens like the
   // suction state: with a few dozen demonstrations, attention alone takes thousands of steps to
   // route the one word that tells "get red box" from "get blue box".
@@ -333,8 +334,8 @@ std::pair<torch::Tensor, torch::Tensor> ActorNetImpl::ToolPriorGaussian(const to
   return PriorGaussian(tool_prior, lang_pooled);
 }
 
-torch::Tensor ActorNetImpl::ToolPrior(const torch::Tensor& rel, const torch::Tensor& proprio, const torch::Tensor& lang_pooled,
-                                      bool per_axis) {
+torch::Tensor ActorNetImpl::ToolPrior(const torch::Tensor& rel, const torch::Tensor& proprio,
+                                      const torch::Tensor& lang_pooled, bool per_axis) {
   const auto [mean, sharpness] = ToolPriorGaussian(lang_pooled);
   return per_axis ? GridLogDensity(proprio.narrow(1, 1, 3), mean, sharpness) : GaussianLogDensity(rel, mean, sharpness);
 }
@@ -362,21 +363,21 @@ double ActorNetImpl::FlopsPerSample() const {
   const double N = double(c.grid_dims) * c.grid_dims * c.grid_dims, E = c.token_dim(), L = text_tokens;
   const double M = c.num_latents, Dl = c.latent_dim, S = L + T;
   double mac = 0;
-  mac += N * (kVoxelFeatures + c.tool_channels()) * c.stem_channels;  // stem
-  mac += T * p3 * c.stem_channels * c.patch_dim;                   // patchify
-  mac += L * text_dim * E + E * E;                                 // language projection, tiling
+  mac += N * (kVoxelFeatures + c.tool_channels()) * c.stem_channels;   // stem
+  mac += T * p3 * c.stem_channels * c.patch_dim;                       // patchify
+  mac += L * text_dim * E + E * E;                                     // language projection, tiling
   mac += M * Dl * Dl + 2 * S * E * Dl + 2 * M * S * Dl + M * Dl * Dl;  // encoder cross-attention
-  const double ff = M * Dl * 4 * Dl + M * 2 * Dl * Dl;             // GEGLU, mult 2
+  const double ff = M * Dl * 4 * Dl + M * 2 * Dl * Dl;                 // GEGLU, mult 2
   mac += ff;
-  mac += c.depth * (4 * M * Dl * Dl + 2 * M * M * Dl + ff);        // self-attention stack
+  mac += c.depth * (4 * M * Dl * Dl + 2 * M * M * Dl + ff);           // self-attention stack
   mac += T * E * Dl + 2 * M * Dl * Dl + 2 * T * M * Dl + T * Dl * E;  // decoder cross-attention
-  mac += T * E * p3 * c.up_channels;                               // transposed-conv upsampling
+  mac += T * E * p3 * c.up_channels;                                  // transposed-conv upsampling
   const double R = c.refine_channels;
   if (c.film) mac += E * 2.0 * c.stem_channels + N * c.stem_channels;  // FiLM
   if (R > 0) {
-    mac += N * (c.up_channels + c.stem_channels) * R;               // per-voxel mix
-    mac += N * 27 * R * R + N * 27 * R;                              // two 3x3x3 convolutions
-    for (int l = 0; l < c.refine_levels; ++l) {                      // U-Net: down, up per level
+    mac += N * (c.up_channels + c.stem_channels) * R;  // per-voxel mix
+    mac += N * 27 * R * R + N * 27 * R;                // two 3x3x3 convolutions
+    for (int l = 0; l < c.refine_levels; ++l) {        // U-Net: down, up per level
       const double n_out = N / double(1 << (3 * (l + 1))), cin = R * (1 << l), cout = 2 * cin;
       mac += n_out * 27 * cin * cout + n_out * 8 * cout * cin;
     }
@@ -385,10 +386,10 @@ double ActorNetImpl::FlopsPerSample() const {
       mac += nb * 27 * cb * cb + E * 2 * cb;
     }
   } else {
-    mac += N * (c.up_channels + c.stem_channels);                    // translation head
+    mac += N * (c.up_channels + c.stem_channels);  // translation head
   }
   if (c.tool_prior) mac += N * 3 * 2 + E * 6;  // tool prior: per axis subtract, scale, square-add
-  if (c.object_prior) {  // anchor map, soft-argmax, prior
+  if (c.object_prior) {                        // anchor map, soft-argmax, prior
     mac += N * c.stem_channels + E * c.stem_channels + N * 3 + N * 3 * 2 + E * 6;
   }
   const double head_in = E + Dl + (R > 0 ? E + R : 0) + (c.tool_state ? c.proprio_dim : 0);

@@ -37,9 +37,9 @@ inline torch::Tensor MaskToSeen(const torch::Tensor& logits, const torch::Tensor
 }
 
 struct NetOutput {
-  torch::Tensor translation;  ///< [B, N] logits over the actor grid (flat order)
-  torch::Tensor rotation;     ///< [B, 3, bins]
-  torch::Tensor suction;      ///< [B, 2]
+  torch::Tensor translation;    ///< [B, N] logits over the actor grid (flat order)
+  torch::Tensor rotation;       ///< [B, 3, bins]
+  torch::Tensor suction;        ///< [B, 2]
   torch::Tensor anchor_logits;  ///< object_prior: [B, N] the anchor map (grid order), unmasked
 };
 
@@ -87,12 +87,13 @@ struct ActorNetImpl : torch::nn::Module {
   torch::Tensor voxel_centres;  ///< tool_state or object_prior: [N, 3] normalised voxel centres
   torch::Tensor voxel_axis;     ///< the same centres' coordinate along any one axis: [D]
   int text_tokens, text_dim, rotation_bins;
-  torch::nn::Linear stem{nullptr}, patch{nullptr}, proprio{nullptr}, lang_proj{nullptr}, lang_tile{nullptr}, up{nullptr};
+  torch::nn::Linear stem{nullptr}, patch{nullptr}, proprio{nullptr}, lang_proj{nullptr}, lang_tile{nullptr},
+      up{nullptr};
   torch::nn::Linear trans_up{nullptr}, trans_skip{nullptr}, head1{nullptr}, head2{nullptr};
-  torch::nn::Linear film{nullptr}, mix{nullptr};            // refine_channels > 0 / film
-  torch::nn::Linear tool_prior{nullptr};  // tool_prior: [mean x y z, log sharpness x y z]
-  torch::nn::Linear object_prior{nullptr};  // object_prior: as tool_prior, about the anchor
-  torch::nn::Linear object_readout{nullptr};  // object_prior: instruction -> weights of the stem features
+  torch::nn::Linear film{nullptr}, mix{nullptr};  // refine_channels > 0 / film
+  torch::nn::Linear tool_prior{nullptr};          // tool_prior: [mean x y z, log sharpness x y z]
+  torch::nn::Linear object_prior{nullptr};        // object_prior: as tool_prior, about the anchor
+  torch::nn::Linear object_readout{nullptr};      // object_prior: instruction -> weights of the stem features
   /// object_prior, for inspection: when set, forward keeps its anchors [B, 3] in `last_anchor`.
   bool keep_anchor = false;
   torch::Tensor last_anchor;

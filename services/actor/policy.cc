@@ -299,19 +299,20 @@ std::vector<StatusOr<Prediction>> Policy::Predict(const std::vector<PredictInput
       for (int64_t r = 0; r < B; ++r) cl.push_back(&clouds[size_t(r)]);
       std::vector<Eigen::Vector3d> centres;
       torch::Tensor q1;
-      auto out = m.C2FInfer(voxels.narrow(0, 0, B), cl, torch::from_blob(proprio.data(), {B, P}).clone(), torch::stack(texts),
-                            &centres, &q1);
+      auto out = m.C2FInfer(voxels.narrow(0, 0, B), cl, torch::from_blob(proprio.data(), {B, P}).clone(),
+                            torch::stack(texts), &centres, &q1);
       const double model_ms = MsSince(t1);  // includes the level-2 voxelization (about 1%)
       if (timing) timing->model_ms = model_ms;
       m.stats.items += B, m.stats.batches += 1, m.stats.model_ms += model_ms;
       for (int64_t r = 0; r < B; ++r) results[ok_items[size_t(r)]] = m.DecodeC2F(out, q1, centres[size_t(r)], r);
       return results;
     }
-    const torch::Tensor in_voxels = voxels.narrow(0, 0, B), in_proprio = torch::from_blob(proprio.data(), {B, P}).clone(),
-                        in_text = torch::stack(texts);
+    const torch::Tensor in_voxels = voxels.narrow(0, 0, B),
+                        in_proprio = torch::from_blob(proprio.data(), {B, P}).clone(), in_text = torch::stack(texts);
     // Rows [r0, r0 + n): the forward (each member's, for an ensemble) and the decode.
     auto run_rows = [&](int64_t r0, int64_t n) {
-      const torch::Tensor v = in_voxels.narrow(0, r0, n), pr = in_proprio.narrow(0, r0, n), tx = in_text.narrow(0, r0, n);
+      const torch::Tensor v = in_voxels.narrow(0, r0, n), pr = in_proprio.narrow(0, r0, n),
+                          tx = in_text.narrow(0, r0, n);
       auto out = m.net->forward(v, pr, tx);
       if (!m.ensemble.empty()) {
         // The members' mean log-probabilities (a normalised geometric mean of their distributions).

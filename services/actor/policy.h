@@ -21,11 +21,11 @@
 namespace behact::actor {
 
 struct Prediction {
-  Action action;                      ///< on the cell grid
-  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();  ///< predicted tool position, base frame (TranslationDecode)
+  Action action;                                          ///< on the cell grid
+  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();   ///< predicted tool position, base frame (TranslationDecode)
   Eigen::Vector3i actor_voxel = Eigen::Vector3i::Zero();  ///< index on the actor's own grid
-  float translation_confidence = 0;   ///< softmax probability of the chosen voxel
-  float rotation_confidence = 0;      ///< product of the three axes' probabilities
+  float translation_confidence = 0;                       ///< softmax probability of the chosen voxel
+  float rotation_confidence = 0;                          ///< product of the three axes' probabilities
   float suction_confidence = 0;
 };
 

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
 #include <torch/torch.h>
+#include <nlohmann/json.hpp>
 
 #include "services/actor/actor_config.h"
 #include "services/actor/c2farm.h"
@@ -36,7 +36,7 @@ struct PolicyImpl {
   /// Further members of an ensemble (Policy::LoadEnsemble): the same architecture, config and text
   /// encoder as `net`; Predict averages their log-probabilities with `net`'s.
   std::vector<ActorNet> ensemble;
-  C2FNet c2f{nullptr};    // architecture "c2farm"
+  C2FNet c2f{nullptr};  // architecture "c2farm"
   /// c2farm: the level-2 grid in box-local coordinates (centred on the origin, metres) and its
   /// voxelizer; a box at centre c covers c + box_grid's bounds.
   std::unique_ptr<VoxelGrid> box_grid;
@@ -48,7 +48,7 @@ struct PolicyImpl {
   nlohmann::json trainer_state = nlohmann::json::object();
   std::string optimizer_bytes;
   mutable std::mutex mu;
-  Policy::ForwardStats stats;  // guarded by mu
+  Policy::ForwardStats stats;         // guarded by mu
   std::unique_ptr<RowParallel> rows;  // a batch's row chunks on several cores; guarded by mu
   TranslationDecode translation_decode = TranslationDecode::kLocalMean;  // guarded by mu
 

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
 
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
@@ -106,7 +106,10 @@ TEST_F(PolicyTest, PredictsOnTheCellGridAndFailsBadItemsAlone) {
   bad.frames[0].depth_m.resize(10);
   Observation empty = obs_;
   std::fill(empty.frames[0].depth_m.begin(), empty.frames[0].depth_m.end(), 0.f);
-  auto r = p->Predict({{&obs_, "get red box"}, {&bad, "get red box"}, {&obs_, "get purple box"}, {&empty, "get red box"},
+  auto r = p->Predict({{&obs_, "get red box"},
+                       {&bad, "get red box"},
+                       {&obs_, "get purple box"},
+                       {&empty, "get red box"},
                        {&obs_, "get blue box"}});
   ASSERT_EQ(r.size(), 5u);
   ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
@@ -132,8 +135,11 @@ TEST_F(PolicyTest, BatchRowsSplitOverThreadsMatchItemsAlone) {
   bad.frames[0].depth_m.resize(10);
   std::vector<Eigen::Vector3d> tops;
   const Observation other = RenderSyntheticScene(cell_, SyntheticOptions{}, 6, &tops);
-  const std::vector<PredictInput> batch = {{&obs_, "get red box"}, {&bad, "get red box"}, {&obs_, "get blue box"},
-                                           {&other, "get red box"}, {&other, "get blue box"}};
+  const std::vector<PredictInput> batch = {{&obs_, "get red box"},
+                                           {&bad, "get red box"},
+                                           {&obs_, "get blue box"},
+                                           {&other, "get red box"},
+                                           {&other, "get blue box"}};
   Policy::SetThreads(2);
   PredictTiming timing;
   const auto together = p->Predict(batch, &timing);
@@ -260,8 +266,8 @@ TEST_F(PolicyTest, ToolStateNeedsJointPositionsAndReadsThem) {
   nan_joint.joint_positions_rad[2] = std::nan("");
   Observation moved = obs_;
   moved.joint_positions_rad[0] += 0.6;
-  auto r = p->Predict({{&obs_, "get red box"}, {&no_joints, "get red box"}, {&nan_joint, "get red box"},
-                       {&moved, "get red box"}});
+  auto r = p->Predict(
+      {{&obs_, "get red box"}, {&no_joints, "get red box"}, {&nan_joint, "get red box"}, {&moved, "get red box"}});
   ASSERT_TRUE(r[0].ok()) << r[0].status().ToString();
   EXPECT_EQ(r[1].status().code(), StatusCode::kInvalidArgument);
   EXPECT_NE(r[1].status().message().find("0 joint positions"), std::string::npos) << r[1].status().message();
@@ -433,8 +439,8 @@ TEST_F(PolicyTest, InferenceMatchesTheTrainingPath) {
         no_grad = net->forward(voxels, state, text, torch::Tensor());
       }
       const std::string where = std::string(c.refine_channels == 8 ? "8 refinement channels"
-                                            : c.object_prior         ? "priors"
-                                                                     : "U-Net") +
+                                            : c.object_prior       ? "priors"
+                                                                   : "U-Net") +
                                 ", batch ";
       EXPECT_TRUE(torch::allclose(with_grad.translation.detach(), no_grad.translation, 1e-4, 1e-5)) << where << B;
       EXPECT_TRUE(torch::allclose(with_grad.rotation.detach(), no_grad.rotation, 1e-4, 1e-5)) << where << B;
@@ -619,8 +625,8 @@ TEST_F(PolicyTest, AugmentNoYawListIsReadCheckedAndRoundTrips) {
   auto old = ActorConfigFromJson(j, "old checkpoint");
   ASSERT_TRUE(old.ok());
   EXPECT_TRUE(old->training.augment_no_yaw.empty());  // yaw for every keyframe, as before the key
-  for (const nlohmann::json& bad : {nlohmann::json("move left"), nlohmann::json::array({"move left", 3}),
-                                    nlohmann::json::array({""})}) {
+  for (const nlohmann::json& bad :
+       {nlohmann::json("move left"), nlohmann::json::array({"move left", 3}), nlohmann::json::array({""})}) {
     j["training"]["augment_no_yaw"] = bad;
     auto r = ActorConfigFromJson(j, "bad");
     EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << bad.dump();
@@ -759,28 +765,116 @@ struct GoldenPrediction {
 
 const std::vector<GoldenPrediction>& ShippedModelGoldens() {
   static const std::vector<GoldenPrediction> kGoldens = {
-      {"models/behact_cpu.pt", "get blue box", {25, 24, 25}, {10, 9, 10}, {0, 36, 45}, true,
-       0.0680279285f, 0.0673808977f, 0.999891043f, {-0.174275282, -0.628864637, 0.0820479887}},
-      {"models/behact_cpu.pt", "get green box", {25, 23, 26}, {10, 9, 10}, {0, 36, 45}, true,
-       0.560534894f, 0.0654364005f, 0.999991298f, {-0.173047637, -0.630884899, 0.0835159289}},
-      {"models/behact_cpu.pt", "move left", {45, 23, 98}, {18, 9, 39}, {0, 36, 54}, true,
-       0.0629671589f, 0.2949242f, 0.997187316f, {-0.029464457, -0.633664907, 0.301248444}},
-      {"models/behact_cpu.pt", "drop down", {18, 23, 40}, {7, 9, 16}, {0, 36, 51}, false,
-       0.123941816f, 0.423041433f, 0.999751508f, {-0.218425984, -0.631094681, 0.127607633}},
-      {"models/behact_cpu.pt", "above button", {63, 25, 4}, {25, 10, 1}, {0, 36, 54}, false,
-       0.034397386f, 0.237551972f, 0.83357352f, {0.0956546553, -0.623366957, 0.0186167754}},
-      {"models/peract_cpu.pt", "pick up the blue box", {61, 23, 23}, {24, 9, 9}, {0, 36, 51}, true,
-       0.163405925f, 0.151370779f, 0.966221571f, {0.0838134502, -0.630043586, 0.0740709452}},
-      {"models/peract_cpu.pt", "press the button", {61, 22, 13}, {24, 8, 5}, {0, 36, 45}, false,
-       0.136471733f, 0.568727195f, 0.99895978f, {0.0831998246, -0.639933193, 0.046634272}},
-      {"models/peract_cpu.pt", "push the green block left", {62, 23, 13}, {24, 9, 5}, {0, 36, 53}, false,
-       0.375414342f, 0.118248485f, 0.801550865f, {0.0858721258, -0.633542247, 0.0456935373}},
-      {"models/c2farm_cpu.pt", "pick up the blue box", {28, 81, 16}, {9, 26, 5}, {0, 36, 45}, false,
-       0.0109006437f, 0.95510751f, 0.974818885f, {-0.148995869, -0.340555531, 0.0534142689}},
-      {"models/c2farm_cpu.pt", "press the button", {28, 75, 13}, {9, 24, 4}, {0, 36, 45}, false,
-       0.00677619921f, 0.999963999f, 0.999999881f, {-0.148434059, -0.371220276, 0.0441590485}},
-      {"models/c2farm_cpu.pt", "push the green block left", {40, 81, 10}, {12, 26, 4}, {0, 36, 45}, true,
-       0.00853902474f, 0.868512452f, 0.711037993f, {-0.0693655042, -0.340806804, 0.0366636332}},
+      {"models/behact_cpu.pt",
+       "get blue box",
+       {25, 24, 25},
+       {10, 9, 10},
+       {0, 36, 45},
+       true,
+       0.0680279285f,
+       0.0673808977f,
+       0.999891043f,
+       {-0.174275282, -0.628864637, 0.0820479887}},
+      {"models/behact_cpu.pt",
+       "get green box",
+       {25, 23, 26},
+       {10, 9, 10},
+       {0, 36, 45},
+       true,
+       0.560534894f,
+       0.0654364005f,
+       0.999991298f,
+       {-0.173047637, -0.630884899, 0.0835159289}},
+      {"models/behact_cpu.pt",
+       "move left",
+       {45, 23, 98},
+       {18, 9, 39},
+       {0, 36, 54},
+       true,
+       0.0629671589f,
+       0.2949242f,
+       0.997187316f,
+       {-0.029464457, -0.633664907, 0.301248444}},
+      {"models/behact_cpu.pt",
+       "drop down",
+       {18, 23, 40},
+       {7, 9, 16},
+       {0, 36, 51},
+       false,
+       0.123941816f,
+       0.423041433f,
+       0.999751508f,
+       {-0.218425984, -0.631094681, 0.127607633}},
+      {"models/behact_cpu.pt",
+       "above button",
+       {63, 25, 4},
+       {25, 10, 1},
+       {0, 36, 54},
+       false,
+       0.034397386f,
+       0.237551972f,
+       0.83357352f,
+       {0.0956546553, -0.623366957, 0.0186167754}},
+      {"models/peract_cpu.pt",
+       "pick up the blue box",
+       {61, 23, 23},
+       {24, 9, 9},
+       {0, 36, 51},
+       true,
+       0.163405925f,
+       0.151370779f,
+       0.966221571f,
+       {0.0838134502, -0.630043586, 0.0740709452}},
+      {"models/peract_cpu.pt",
+       "press the button",
+       {61, 22, 13},
+       {24, 8, 5},
+       {0, 36, 45},
+       false,
+       0.136471733f,
+       0.568727195f,
+       0.99895978f,
+       {0.0831998246, -0.639933193, 0.046634272}},
+      {"models/peract_cpu.pt",
+       "push the green block left",
+       {62, 23, 13},
+       {24, 9, 5},
+       {0, 36, 53},
+       false,
+       0.375414342f,
+       0.118248485f,
+       0.801550865f,
+       {0.0858721258, -0.633542247, 0.0456935373}},
+      {"models/c2farm_cpu.pt",
+       "pick up the blue box",
+       {28, 81, 16},
+       {9, 26, 5},
+       {0, 36, 45},
+       false,
+       0.0109006437f,
+       0.95510751f,
+       0.974818885f,
+       {-0.148995869, -0.340555531, 0.0534142689}},
+      {"models/c2farm_cpu.pt",
+       "press the button",
+       {28, 75, 13},
+       {9, 24, 4},
+       {0, 36, 45},
+       false,
+       0.00677619921f,
+       0.999963999f,
+       0.999999881f,
+       {-0.148434059, -0.371220276, 0.0441590485}},
+      {"models/c2farm_cpu.pt",
+       "push the green block left",
+       {40, 81, 10},
+       {12, 26, 4},
+       {0, 36, 45},
+       true,
+       0.00853902474f,
+       0.868512452f,
+       0.711037993f,
+       {-0.0693655042, -0.340806804, 0.0366636332}},
   };
   return kGoldens;
 }
@@ -807,11 +901,11 @@ TEST_F(PolicyTest, ShippedModelsPredictTheRecordedActions) {
       std::snprintf(row, sizeof(row),
                     "{\"%s\", \"%s\", {%d, %d, %d}, {%d, %d, %d}, {%d, %d, %d}, %s,\n"
                     " %.9gf, %.9gf, %.9gf, {%.9g, %.9g, %.9g}},",
-                    model.c_str(), instructions[i].c_str(), r.action.voxel.x(), r.action.voxel.y(),
-                    r.action.voxel.z(), r.actor_voxel.x(), r.actor_voxel.y(), r.actor_voxel.z(),
-                    r.action.rotation_bins.x(), r.action.rotation_bins.y(), r.action.rotation_bins.z(),
-                    r.action.suction_on ? "true" : "false", r.translation_confidence, r.rotation_confidence,
-                    r.suction_confidence, r.position_m.x(), r.position_m.y(), r.position_m.z());
+                    model.c_str(), instructions[i].c_str(), r.action.voxel.x(), r.action.voxel.y(), r.action.voxel.z(),
+                    r.actor_voxel.x(), r.actor_voxel.y(), r.actor_voxel.z(), r.action.rotation_bins.x(),
+                    r.action.rotation_bins.y(), r.action.rotation_bins.z(), r.action.suction_on ? "true" : "false",
+                    r.translation_confidence, r.rotation_confidence, r.suction_confidence, r.position_m.x(),
+                    r.position_m.y(), r.position_m.z());
       const auto g = std::find_if(goldens.begin(), goldens.end(), [&](const GoldenPrediction& e) {
         return model == e.model && instructions[i] == e.instruction;
       });

@@ -24,8 +24,8 @@
 #include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/torch.h>
 
-#include "services/actor/policy_impl.h"
 #include "services/actor/policy.h"
+#include "services/actor/policy_impl.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
 
@@ -55,12 +55,18 @@ int main(int argc, char** argv) {
   bool onednn = true;
   for (int i = 1; i < argc; ++i) {
     const bool has_value = i + 1 < argc;
-    if (!std::strcmp(argv[i], "--preset") && has_value) preset = argv[++i];
-    else if (!std::strcmp(argv[i], "--threads") && has_value) threads = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--reps") && has_value) reps = std::max(1, std::atoi(argv[++i]));
-    else if (!std::strcmp(argv[i], "--blas-threads") && has_value) blas_threads = std::max(1, std::atoi(argv[++i]));
-    else if (!std::strcmp(argv[i], "--trace") && has_value) trace_dir = argv[++i];
-    else if (!std::strcmp(argv[i], "--no-onednn")) onednn = false;
+    if (!std::strcmp(argv[i], "--preset") && has_value)
+      preset = argv[++i];
+    else if (!std::strcmp(argv[i], "--threads") && has_value)
+      threads = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--reps") && has_value)
+      reps = std::max(1, std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--blas-threads") && has_value)
+      blas_threads = std::max(1, std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--trace") && has_value)
+      trace_dir = argv[++i];
+    else if (!std::strcmp(argv[i], "--no-onednn"))
+      onednn = false;
     else {
       std::fprintf(stderr,
                    "usage: profile_actor [--preset PATH] [--threads N] [--blas-threads N] [--reps N] [--trace DIR] "

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "services/demos/demo_format.h"
 #include "services/common/cell_config.h"
+#include "services/demos/demo_format.h"
 
 namespace behact::actor {
 

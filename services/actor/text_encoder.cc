@@ -64,7 +64,7 @@ nlohmann::json TokenTextEncoder::ToJson() const {
 }
 
 StatusOr<std::unique_ptr<TorchScriptTextEncoder>> TorchScriptTextEncoder::Load(const std::string& path, int tokens,
-                                                                                int dim) {
+                                                                               int dim) {
   std::unique_ptr<TorchScriptTextEncoder> e(new TorchScriptTextEncoder());
   e->path_ = path;
   e->tokens_ = tokens;
@@ -93,9 +93,8 @@ StatusOr<torch::Tensor> TorchScriptTextEncoder::Encode(const std::string& text) 
     texts.push_back(text);
     torch::Tensor out = module_.forward({texts}).toTensor();
     if (out.dim() != 3 || out.size(0) != 1 || out.size(1) != tokens_ || out.size(2) != dim_) {
-      return InvalidArgumentError("TorchScript text encoder " + path_ + " returned shape " +
-                                  c10::str(out.sizes()) + ", expected [1, " + std::to_string(tokens_) + ", " +
-                                  std::to_string(dim_) + "]");
+      return InvalidArgumentError("TorchScript text encoder " + path_ + " returned shape " + c10::str(out.sizes()) +
+                                  ", expected [1, " + std::to_string(tokens_) + ", " + std::to_string(dim_) + "]");
     }
     torch::Tensor t = out[0].to(torch::kFloat32).contiguous();
     if (cache_.size() > 4096) cache_.clear();
@@ -112,7 +111,8 @@ nlohmann::json TorchScriptTextEncoder::ToJson() const {
 
 StatusOr<std::unique_ptr<TextEncoder>> MakeTextEncoder(const ActorConfig& c, const std::vector<std::string>& vocab) {
   if (c.text.type == "torchscript") {
-    BEHACT_ASSIGN_OR_RETURN(auto e, TorchScriptTextEncoder::Load(ResolveProjectPath(c.text.path), c.text.tokens, c.text.dim));
+    BEHACT_ASSIGN_OR_RETURN(auto e,
+                            TorchScriptTextEncoder::Load(ResolveProjectPath(c.text.path), c.text.tokens, c.text.dim));
     return std::unique_ptr<TextEncoder>(std::move(e));
   }
   return std::unique_ptr<TextEncoder>(

@@ -7,9 +7,9 @@
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
 #include <torch/script.h>
 #include <torch/torch.h>
+#include <nlohmann/json.hpp>
 
 #include "services/actor/actor_config.h"
 #include "services/common/status.h"
@@ -37,7 +37,9 @@ class TokenTextEncoder : public TextEncoder {
   TokenTextEncoder(std::vector<std::string> vocab, int tokens, int dim, bool closed);
   static std::vector<std::string> Words(const std::string& text);
   static std::vector<std::string> BuildVocab(const std::vector<std::string>& texts);
-  std::string name() const override { return closed_ ? "token (closed vocabulary)" : "token (<unk> for unknown words)"; }
+  std::string name() const override {
+    return closed_ ? "token (closed vocabulary)" : "token (<unk> for unknown words)";
+  }
   int tokens() const override { return tokens_; }
   int dim() const override { return dim_; }
   bool trainable() const override { return true; }

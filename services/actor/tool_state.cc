@@ -33,7 +33,8 @@ StatusOr<Eigen::Isometry3d> ToolStateEncoder::ToolPose(const Observation& obs) c
   JointVector q;
   for (int i = 0; i < kArmDof; ++i) {
     q[i] = obs.joint_positions_rad[size_t(i)];
-    if (!std::isfinite(q[i])) return InvalidArgumentError("observation joint position " + std::to_string(i) + " is not finite");
+    if (!std::isfinite(q[i]))
+      return InvalidArgumentError("observation joint position " + std::to_string(i) + " is not finite");
   }
   return arm_->ForwardKinematics(q);
 }

@@ -17,9 +17,9 @@
 #include "services/actor/augmentation.h"
 #include "services/actor/policy_impl.h"
 #include "services/charts/charts.h"
-#include "services/demos/demo_format.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
+#include "services/demos/demo_format.h"
 
 namespace behact::actor {
 using demos::Episode;
@@ -32,16 +32,16 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 struct Sample {
-  PointCloud cloud;            // base frame, cropped to the bounds grown by the augmentation range
-  Eigen::Vector3d target_m;    // tool position
+  PointCloud cloud;          // base frame, cropped to the bounds grown by the augmentation range
+  Eigen::Vector3d target_m;  // tool position
   Eigen::Quaterniond target_q;
   bool suction_target = false;
   bool suction_state = false;
   Eigen::Isometry3d tool_pose = Eigen::Isometry3d::Identity();  // at the observation (tool_state)
   std::string instruction;
-  std::string behavior;        // the keyframe's behavior (also under command conditioning)
-  bool augment_yaw = true;     // false for the behaviors of augment_no_yaw
-  torch::Tensor text;          // encoded instruction
+  std::string behavior;     // the keyframe's behavior (also under command conditioning)
+  bool augment_yaw = true;  // false for the behaviors of augment_no_yaw
+  torch::Tensor text;       // encoded instruction
   int episode = 0;
 };
 
@@ -61,9 +61,12 @@ struct Batch {
 
 std::string FormatDuration(double s) {
   char buf[32];
-  if (s >= 3600) std::snprintf(buf, sizeof(buf), "%dh%02dm", int(s / 3600), int(std::fmod(s, 3600) / 60));
-  else if (s >= 60) std::snprintf(buf, sizeof(buf), "%dm%02ds", int(s / 60), int(std::fmod(s, 60)));
-  else std::snprintf(buf, sizeof(buf), "%.0fs", s);
+  if (s >= 3600)
+    std::snprintf(buf, sizeof(buf), "%dh%02dm", int(s / 3600), int(std::fmod(s, 3600) / 60));
+  else if (s >= 60)
+    std::snprintf(buf, sizeof(buf), "%dm%02ds", int(s / 60), int(std::fmod(s, 60)));
+  else
+    std::snprintf(buf, sizeof(buf), "%.0fs", s);
   return buf;
 }
 
@@ -97,7 +100,7 @@ Status CopyCorrections(const std::string& src_in, const fs::path& run_dir, std::
 // curve_accuracy.png (validation translation accuracy). A chart that cannot be drawn is logged, not fatal.
 void WritePlots(const fs::path& run, const std::vector<std::array<double, 3>>& loss_pts,
                 const std::vector<std::array<double, 3>>& acc_pts) {
-  charts::LineChart loss{"training loss", "step", {{"loss", {}}}, /*fraction=*/false, /*log_y=*/true,
+  charts::LineChart loss{"training loss",         "step", {{"loss", {}}}, /*fraction=*/false, /*log_y=*/true,
                          /*label_points_x=*/false};
   for (const auto& p : loss_pts) loss.series[0].points.push_back({p[0], std::max(p[1], 1e-4)});
   charts::LineChart acc{"validation translation accuracy", "step", {{"translation", {}}}, true, false, false};
@@ -315,7 +318,8 @@ std::array<double, 3> TrainerImpl::Validate() {
   val_by_instruction_.clear();
   const int bs = std::max(1, cfg_.training.batch_size);
   for (size_t i = 0; i < val_idx_.size(); i += size_t(bs)) {
-    std::vector<int> idx(val_idx_.begin() + long(i), val_idx_.begin() + long(std::min(val_idx_.size(), i + size_t(bs))));
+    std::vector<int> idx(val_idx_.begin() + long(i),
+                         val_idx_.begin() + long(std::min(val_idx_.size(), i + size_t(bs))));
     Batch b;
     BuildBatch(idx, false, rng, &b);
     NetOutput out;
@@ -380,12 +384,16 @@ StatusOr<TrainReport> TrainerImpl::Run() {
   BEHACT_RETURN_IF_ERROR(OpenRun());
   BEHACT_RETURN_IF_ERROR(ResolveConfig());
   BEHACT_RETURN_IF_ERROR(PrepareSamples());
-  torch::optim::AdamW opt(m_->module().parameters(), torch::optim::AdamWOptions(cfg_.training.learning_rate)
-                                                     .weight_decay(cfg_.training.weight_decay));
+  torch::optim::AdamW opt(
+      m_->module().parameters(),
+      torch::optim::AdamWOptions(cfg_.training.learning_rate).weight_decay(cfg_.training.weight_decay));
   BEHACT_RETURN_IF_ERROR(RestoreOptimizer(opt));
-  log::Info("actor_train_start", {{"samples", int64_t(samples_.size())}, {"train", int64_t(train_idx_.size())},
-                                  {"val", int64_t(val_idx_.size())}, {"from_step", start_step_},
-                                  {"to_step", target_steps_}, {"params", policy_->parameter_count()}});
+  log::Info("actor_train_start", {{"samples", int64_t(samples_.size())},
+                                  {"train", int64_t(train_idx_.size())},
+                                  {"val", int64_t(val_idx_.size())},
+                                  {"from_step", start_step_},
+                                  {"to_step", target_steps_},
+                                  {"params", policy_->parameter_count()}});
   BEHACT_ASSIGN_OR_RETURN(TrainReport rep, TrainLoop(opt));
   WriteReport(rep);
   return rep;
@@ -526,8 +534,8 @@ StatusOr<TrainReport> TrainerImpl::TrainLoop(torch::optim::Optimizer& opt) {
   bool have_acc = false;
   // Corrections restart the schedule (warm-up, decay) over their extra steps.
   const int64_t schedule_start = o_.append_corrections.empty() ? 0 : start_step_;
-  const int val_every = o_.stop_at_accuracy > 0 ? std::min(25, std::max(1, cfg_.training.validate_every))
-                                                : cfg_.training.validate_every;
+  const int val_every =
+      o_.stop_at_accuracy > 0 ? std::min(25, std::max(1, cfg_.training.validate_every)) : cfg_.training.validate_every;
   for (int64_t step = start_step_; step < target_steps_; ++step) {
     const StepLosses l = TrainStep(opt, step, schedule_start);
     ema = ema < 0 ? l.total : 0.9 * ema + 0.1 * l.total;
@@ -586,7 +594,8 @@ TrainerImpl::StepLosses TrainerImpl::TrainStep(torch::optim::Optimizer& opt, int
     lt = torch::nn::functional::cross_entropy(out.translation, b.trans);
     if (cfg_.object_prior && cfg_.object_prior_get_loss > 0) lt = lt + AnchorLoss(idx, b, out);
   }
-  auto lr = torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;
+  auto lr =
+      torch::nn::functional::cross_entropy(out.rotation.reshape({-1, out.rotation.size(2)}), b.rot.reshape({-1})) * 3.0;
   auto ls = torch::nn::functional::cross_entropy(out.suction, b.suc);
   auto loss = lt + lr + ls;
   opt.zero_grad();
@@ -649,15 +658,22 @@ Status TrainerImpl::SaveCheckpoint(torch::optim::Optimizer& opt, int64_t done, C
 }
 
 void TrainerImpl::WriteReport(const TrainReport& rep) const {
-  json report = {{"steps", rep.steps}, {"final_loss", rep.final_loss}, {"val_translation_acc", rep.val_translation_acc},
-                 {"val_rotation_acc", rep.val_rotation_acc}, {"val_suction_acc", rep.val_suction_acc},
-                 {"train_samples", rep.train_samples}, {"val_samples", rep.val_samples},
-                 {"seconds", rep.seconds}, {"ms_per_step", rep.ms_per_step}};
+  json report = {{"steps", rep.steps},
+                 {"final_loss", rep.final_loss},
+                 {"val_translation_acc", rep.val_translation_acc},
+                 {"val_rotation_acc", rep.val_rotation_acc},
+                 {"val_suction_acc", rep.val_suction_acc},
+                 {"train_samples", rep.train_samples},
+                 {"val_samples", rep.val_samples},
+                 {"seconds", rep.seconds},
+                 {"ms_per_step", rep.ms_per_step}};
   // Where the held-out accuracy is lost: the last validation, per instruction.
   json per = json::object();
   for (const auto& [text, c] : val_by_instruction_) {
-    per[text] = {{"translation_acc", double(c[0]) / c[3]}, {"rotation_acc", double(c[1]) / c[3]},
-                 {"suction_acc", double(c[2]) / c[3]}, {"keyframes", c[3]}};
+    per[text] = {{"translation_acc", double(c[0]) / c[3]},
+                 {"rotation_acc", double(c[1]) / c[3]},
+                 {"suction_acc", double(c[2]) / c[3]},
+                 {"keyframes", c[3]}};
   }
   report["val_by_instruction"] = per;
   std::ofstream(run_ / "report.json") << report.dump(1) << '\n';

@@ -24,9 +24,9 @@ struct TrainOptions {
   std::string preset = "configs/actor_cpu.json";
   std::string cell = "configs/cell.json";
   std::string out_dir;
-  int steps = -1;            ///< total steps to reach; -1: the preset's
-  int batch_size = -1;       ///< -1: the preset's
-  int snapshot_every = -1;   ///< -1: the preset's (training.snapshot_every)
+  int steps = -1;           ///< total steps to reach; -1: the preset's
+  int batch_size = -1;      ///< -1: the preset's
+  int snapshot_every = -1;  ///< -1: the preset's (training.snapshot_every)
   uint64_t seed = 1;
   bool resume = false;
   std::string condition = "behavior";  ///< or "command" (PerAct-style baseline)
@@ -42,20 +42,20 @@ struct TrainOptions {
   /// HG-DAgger: a dataset dir (index.json) or an episode dir (episode.json) of corrected
   /// keyframes; copied into RUN_DIR/corrections/ and training resumes from RUN_DIR/model.pt.
   std::string append_corrections;
-  int extra_steps = -1;      ///< with append_corrections: steps to add (-1: preset steps / 4)
+  int extra_steps = -1;            ///< with append_corrections: steps to add (-1: preset steps / 4)
   bool validate_on_train = false;  ///< validate on the training samples instead of held-out episodes
   int threads = 2;
   /// Stop early once validation translation accuracy reaches this (0: never); validation then
   /// runs every `validate_every` steps of the preset or every 25 steps, whichever is smaller.
   double stop_at_accuracy = 0;
-  int progress = -1;         ///< 1 bar, 0 plain lines, -1 auto (bar when stderr is a TTY)
+  int progress = -1;  ///< 1 bar, 0 plain lines, -1 auto (bar when stderr is a TTY)
 };
 
 struct TrainReport {
   int64_t steps = 0;
   double final_loss = 0;
-  double val_translation_acc = 0;   ///< predicted voxel within one actor voxel (Chebyshev) of the label
-  double val_rotation_acc = 0;      ///< all three bins correct
+  double val_translation_acc = 0;  ///< predicted voxel within one actor voxel (Chebyshev) of the label
+  double val_rotation_acc = 0;     ///< all three bins correct
   double val_suction_acc = 0;
   int train_samples = 0, val_samples = 0;
   double seconds = 0;

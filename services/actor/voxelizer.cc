@@ -127,8 +127,8 @@ constexpr uint32_t kEmpty = 0xffffffffu;  // Voxelizer::kNoSlot
 
 // Bins one in-bounds point, with no branch on whether its voxel is new: a new voxel's slot is
 // m, and its sums start from zero through a mask.
-[[gnu::always_inline]] inline void Bin(BinState& st, int32_t flat, float x, float y, float z, float r, float g,
-                                      float b, float fi, float fj, float fk) {
+[[gnu::always_inline]] inline void Bin(BinState& st, int32_t flat, float x, float y, float z, float r, float g, float b,
+                                       float fi, float fj, float fk) {
   const uint32_t e = st.slot[flat];
   const bool fresh = e == kEmpty;
   const int32_t s = fresh ? st.m : int32_t(e);
@@ -149,7 +149,7 @@ constexpr uint32_t kEmpty = 0xffffffffu;  // Voxelizer::kNoSlot
 // i/dx, j/dy), k = k/dz. The row (x y z r | g b i j | k n) holds the sums until the final pass;
 // a new voxel's row is written outright, an occupied one's is added to (its index lanes kept).
 [[gnu::always_inline]] inline void BinVec(BinState& st, int32_t flat, __m128 xyzr, __m128 gbij, float k,
-                                         __m128 gb_mask) {
+                                          __m128 gb_mask) {
   const uint32_t e = st.slot[flat];
   if (e == kEmpty) {
     const int32_t s = st.m++;
@@ -224,9 +224,10 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
     // one byte past the colour, so their last point goes the scalar way.
     enum ColourLayout { kAnywhere, kRgb, kBgr };
     const uint8_t* c0 = std::min(pr, pb);
-    const ColourLayout layout = pg != c0 + 1 ? kAnywhere : pr == c0 && pb == c0 + 2 ? kRgb
-                                : pb == c0 && pr == c0 + 2                          ? kBgr
-                                                                                    : kAnywhere;
+    const ColourLayout layout = pg != c0 + 1               ? kAnywhere
+                                : pr == c0 && pb == c0 + 2 ? kRgb
+                                : pb == c0 && pr == c0 + 2 ? kBgr
+                                                           : kAnywhere;
     size_t vec_end_here = vec_end;
     if (layout != kAnywhere && vec_end_here == pts.count && vec_end_here > 0) --vec_end_here;
     auto bin_chunks = [&](auto layout_tag) {
@@ -253,10 +254,12 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
           // Lanes: (r, g, b, .) or, for kBgr, (b, g, r, .).
           const __m128 c = _mm_cvtepi32_ps(_mm_unpacklo_epi16(_mm_unpacklo_epi8(_mm_cvtsi32_si128(word), zero), zero));
           if constexpr (kLayout == kBgr) {
-            xyzr_buf[n] = _mm_or_ps(_mm_and_ps(p, xyz_mask), _mm_and_ps(_mm_shuffle_ps(c, c, _MM_SHUFFLE(2, 3, 3, 3)), r_lane));
+            xyzr_buf[n] =
+                _mm_or_ps(_mm_and_ps(p, xyz_mask), _mm_and_ps(_mm_shuffle_ps(c, c, _MM_SHUFFLE(2, 3, 3, 3)), r_lane));
             gbij_buf[n] = _mm_shuffle_ps(c, ijk, _MM_SHUFFLE(1, 0, 0, 1));
           } else {
-            xyzr_buf[n] = _mm_or_ps(_mm_and_ps(p, xyz_mask), _mm_and_ps(_mm_shuffle_ps(c, c, _MM_SHUFFLE(0, 3, 3, 3)), r_lane));
+            xyzr_buf[n] =
+                _mm_or_ps(_mm_and_ps(p, xyz_mask), _mm_and_ps(_mm_shuffle_ps(c, c, _MM_SHUFFLE(0, 3, 3, 3)), r_lane));
             gbij_buf[n] = _mm_shuffle_ps(c, ijk, _MM_SHUFFLE(1, 0, 2, 1));
           }
           k_buf[n] = _mm_cvtss_f32(_mm_shuffle_ps(ijk, ijk, _MM_SHUFFLE(2, 2, 2, 2)));
@@ -272,9 +275,12 @@ size_t Voxelizer::Voxelize(const PointView& pts, SparseVoxels* out) {
         landed += n;
       }
     };
-    if (layout == kRgb) bin_chunks(std::integral_constant<ColourLayout, kRgb>{});
-    else if (layout == kBgr) bin_chunks(std::integral_constant<ColourLayout, kBgr>{});
-    else bin_chunks(std::integral_constant<ColourLayout, kAnywhere>{});
+    if (layout == kRgb)
+      bin_chunks(std::integral_constant<ColourLayout, kRgb>{});
+    else if (layout == kBgr)
+      bin_chunks(std::integral_constant<ColourLayout, kBgr>{});
+    else
+      bin_chunks(std::integral_constant<ColourLayout, kAnywhere>{});
   }
 #endif
   for (; i < pts.count; ++i) {

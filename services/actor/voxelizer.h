@@ -26,10 +26,13 @@ inline constexpr int kVoxelFeatures = 10;
 
 /// Points in the base frame, structure of arrays (no per-point allocation once reserved).
 struct PointCloud {
-  std::vector<float> xyz;     ///< 3 per point, metres
-  std::vector<uint8_t> rgb;   ///< 3 per point
+  std::vector<float> xyz;    ///< 3 per point, metres
+  std::vector<uint8_t> rgb;  ///< 3 per point
   size_t size() const { return xyz.size() / 3; }
-  void clear() { xyz.clear(); rgb.clear(); }
+  void clear() {
+    xyz.clear();
+    rgb.clear();
+  }
 };
 
 /// A strided view of points, so that foreign layouts (e.g. pcl::PointXYZRGB) go through the

@@ -7,9 +7,9 @@
 #include <gtest/gtest.h>
 
 #include "services/actor/augmentation.h"
-#include "services/demos/demo_format.h"
 #include "services/actor/synthetic_scene.h"
 #include "services/common/config.h"
+#include "services/demos/demo_format.h"
 
 namespace behact::actor {
 using demos::Episode;
@@ -54,14 +54,14 @@ TEST(VoxelizerTest, FeaturesAtTheGridEdges) {
   EXPECT_FLOAT_EQ(lo[9], 1.f);
   const float* hi = at(3, 3, 3);
   EXPECT_FLOAT_EQ(hi[0], 1.f);
-  EXPECT_FLOAT_EQ(hi[5], 1.f);   // rgb 255 -> +1
-  EXPECT_FLOAT_EQ(hi[6], 0.75f); // index / size
+  EXPECT_FLOAT_EQ(hi[5], 1.f);    // rgb 255 -> +1
+  EXPECT_FLOAT_EQ(hi[6], 0.75f);  // index / size
   EXPECT_FLOAT_EQ(hi[9], 1.f);
   const float* mid = at(1, 1, 1);
   EXPECT_NEAR(mid[0], 0.35f, 1e-6);
-  EXPECT_NEAR(mid[3], 1.f, 1e-6);   // red in both
+  EXPECT_NEAR(mid[3], 1.f, 1e-6);  // red in both
   EXPECT_NEAR(mid[4], -1.f, 1e-6);
-  EXPECT_NEAR(mid[5], 0.f, 1e-6);   // blue 0 and 255 -> mean 127.5 -> 0
+  EXPECT_NEAR(mid[5], 0.f, 1e-6);  // blue 0 and 255 -> mean 127.5 -> 0
   // An empty voxel: zeros except its index features.
   const float* empty = at(2, 1, 3);
   EXPECT_FLOAT_EQ(empty[0], 0.f);
@@ -95,22 +95,46 @@ TEST(VoxelizerTest, ConsecutiveCallsMatchFreshCalls) {
       c.rgb.insert(c.rgb.end(), {uint8_t(rng()), uint8_t(rng()), uint8_t(rng())});
     }
     // The pcl::PointXYZRGB-like layout (strided, adjacent xyz) must agree with the SoA layout.
-    struct P { float x, y, z, w; uint8_t b, g, r, a; float pad[3]; };
+    struct P {
+      float x, y, z, w;
+      uint8_t b, g, r, a;
+      float pad[3];
+    };
     std::vector<P> strided(c.size());
     for (size_t i = 0; i < c.size(); ++i) {
-      strided[i] = {c.xyz[3 * i], c.xyz[3 * i + 1], c.xyz[3 * i + 2], 1.f, c.rgb[3 * i + 2], c.rgb[3 * i + 1],
-                    c.rgb[3 * i], 255, {}};
+      strided[i] = {c.xyz[3 * i],
+                    c.xyz[3 * i + 1],
+                    c.xyz[3 * i + 2],
+                    1.f,
+                    c.rgb[3 * i + 2],
+                    c.rgb[3 * i + 1],
+                    c.rgb[3 * i],
+                    255,
+                    {}};
     }
     PointView sv;
     sv.x = &strided[0].x, sv.y = &strided[0].y, sv.z = &strided[0].z;
     sv.r = &strided[0].r, sv.g = &strided[0].g, sv.b = &strided[0].b;
     sv.stride_bytes = sizeof(P), sv.count = strided.size();
     // Colour bytes that are not adjacent take the voxelizer's general colour path.
-    struct Q { float x, y, z, w; uint8_t r, pad0, g, pad1, b, pad2[3]; float pad3[2]; };
+    struct Q {
+      float x, y, z, w;
+      uint8_t r, pad0, g, pad1, b, pad2[3];
+      float pad3[2];
+    };
     std::vector<Q> spread(c.size());
     for (size_t i = 0; i < c.size(); ++i) {
-      spread[i] = {c.xyz[3 * i], c.xyz[3 * i + 1], c.xyz[3 * i + 2], 1.f, c.rgb[3 * i], 0, c.rgb[3 * i + 1], 0,
-                   c.rgb[3 * i + 2], {}, {}};
+      spread[i] = {c.xyz[3 * i],
+                   c.xyz[3 * i + 1],
+                   c.xyz[3 * i + 2],
+                   1.f,
+                   c.rgb[3 * i],
+                   0,
+                   c.rgb[3 * i + 1],
+                   0,
+                   c.rgb[3 * i + 2],
+                   {},
+                   {}};
     }
     PointView qv;
     qv.x = &spread[0].x, qv.y = &spread[0].y, qv.z = &spread[0].z;
@@ -250,7 +274,8 @@ TEST_F(SceneTest, AugmentationWithoutYawOnlyTranslates) {
   ao.max_yaw_deg = 0;
   int moved = 0;
   for (int trial = 0; trial < 50; ++trial) {
-    const Eigen::Isometry3d T = SampleAugmentation(cell_.bounds, cell_.bounds.min_m + 0.5 * cell_.bounds.extent_m(), ao, rng);
+    const Eigen::Isometry3d T =
+        SampleAugmentation(cell_.bounds, cell_.bounds.min_m + 0.5 * cell_.bounds.extent_m(), ao, rng);
     EXPECT_TRUE(T.linear().isApprox(Eigen::Matrix3d::Identity()));
     moved += T.translation().norm() > 1e-9;
   }

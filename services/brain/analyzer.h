@@ -8,9 +8,9 @@
 #include <map>
 #include <mutex>
 #include <set>
-#include <unordered_map>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 #include <vector>
 
 #include "services/brain/knowledge_base.h"
@@ -35,16 +35,16 @@ struct ActionWord {
 };
 
 struct Analysis {
-  std::vector<std::string> tokens;        // lower-case, typo-corrected
-  std::vector<Mention> mentions;          // in command order
-  std::vector<std::string> directions;    // canonical, in order
-  std::vector<std::string> actions;       // action concepts (a word may give several)
-  std::vector<ActionWord> action_words;   // the same, per word, in command order
-  std::vector<std::string> relations;     // relation concepts
-  std::vector<std::string> unknown;       // content words the lexicon does not know
-  std::vector<std::string> corrections;   // "pokr->poker"
-  std::vector<std::string> goal_commands; // from object goals whose verb appears
-  std::string first_content_word;         // the word in verb position
+  std::vector<std::string> tokens;         // lower-case, typo-corrected
+  std::vector<Mention> mentions;           // in command order
+  std::vector<std::string> directions;     // canonical, in order
+  std::vector<std::string> actions;        // action concepts (a word may give several)
+  std::vector<ActionWord> action_words;    // the same, per word, in command order
+  std::vector<std::string> relations;      // relation concepts
+  std::vector<std::string> unknown;        // content words the lexicon does not know
+  std::vector<std::string> corrections;    // "pokr->poker"
+  std::vector<std::string> goal_commands;  // from object goals whose verb appears
+  std::string first_content_word;          // the word in verb position
   bool first_content_unknown = false;
   bool negated = false;
   /// A typo fix turned a word into a stopword ("pour" -> "our"): the word may be a verb the
@@ -79,10 +79,11 @@ class Analyzer {
   // Phrases keyed by their stemmed words joined with ' '.
   std::map<std::string, std::vector<Entry>> phrases_;
   size_t max_phrase_words_ = 1;
-  std::set<std::string> vocabulary_;  // raw words of every phrase and example
+  std::set<std::string> vocabulary_;          // raw words of every phrase and example
   std::set<std::string> content_vocabulary_;  // the same without stopwords and negations
   std::set<std::string> object_names_;
-  std::map<std::string, std::vector<std::pair<std::vector<std::string>, std::string>>> goals_;  // object -> (verbs, cmd)
+  std::map<std::string, std::vector<std::pair<std::vector<std::string>, std::string>>>
+      goals_;                                    // object -> (verbs, cmd)
   std::map<std::string, std::string> inverses_;  // relation -> relation with the objects swapped
   // Typo corrections already computed (bounded; guarded by cache_mu_).
   mutable std::mutex cache_mu_;

@@ -89,7 +89,8 @@ int main(int argc, char** argv) {
   std::vector<std::string> commands;
   for (const auto& item : (*dev)["items"]) commands.push_back(item["command"]);
   // The free-form commands too: composed ones plan several clauses.
-  for (const char* path : {"services/brain/testdata/devset_free.json", "services/brain/testdata/devset_free_heldout.json"}) {
+  for (const char* path :
+       {"services/brain/testdata/devset_free.json", "services/brain/testdata/devset_free_heldout.json"}) {
     auto free_set = LoadJsonFile(ResolveProjectPath(path));
     if (!free_set.ok()) {
       std::fprintf(stderr, "bench_brain: %s\n", free_set.status().ToString().c_str());
@@ -171,7 +172,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::printf("retrieval: %d docs, dim %d, HNSW M %d efC %d ef %d built in %.1f s (%d threads)\n", docs_n,
-              embedder->dim(), hnsw_opts.hnsw.m, hnsw_opts.hnsw.ef_construction, hnsw_opts.hnsw.ef_search, build_s, threads);
+              embedder->dim(), hnsw_opts.hnsw.m, hnsw_opts.hnsw.ef_construction, hnsw_opts.hnsw.ef_search, build_s,
+              threads);
   std::vector<double> hnsw_ms, hnsw_cpu_ms, exact_ms, hybrid_ms;
   int hit = 0, total = 0;
   for (const std::string& q : queries) {
@@ -192,9 +194,11 @@ int main(int argc, char** argv) {
     }
   }
   const double recall = total ? static_cast<double>(hit) / total : 0;
-  std::printf("retrieval top-10 over %zu queries: hnsw p50 %.3f ms, exact p50 %.3f ms (hnsw is %.0fx faster), hybrid p50 %.3f ms\n",
-              queries.size(), Percentile(hnsw_ms, 0.5), Percentile(exact_ms, 0.5),
-              Percentile(exact_ms, 0.5) / std::max(1e-9, Percentile(hnsw_ms, 0.5)), Percentile(hybrid_ms, 0.5));
+  std::printf(
+      "retrieval top-10 over %zu queries: hnsw p50 %.3f ms, exact p50 %.3f ms (hnsw is %.0fx faster), hybrid p50 %.3f "
+      "ms\n",
+      queries.size(), Percentile(hnsw_ms, 0.5), Percentile(exact_ms, 0.5),
+      Percentile(exact_ms, 0.5) / std::max(1e-9, Percentile(hnsw_ms, 0.5)), Percentile(hybrid_ms, 0.5));
   std::printf("machine load average (1 min): %.2f on %u cores\n", LoadAverage(), std::thread::hardware_concurrency());
   std::printf("embedded_plan_p99_ms %.3f (bar <= 2)\n", Percentile(plan_ms, 0.99));
   std::printf("embedded_plan_cpu_p99_ms %.3f (thread CPU time, excludes preemption)\n", Percentile(plan_cpu_ms, 0.99));

@@ -30,7 +30,8 @@ StatusOr<BrainConfig> BrainConfig::FromJson(const json& j, const std::string& so
   c.retrieval.rrf_k = r.GetIntOr("retrieval.rrf_k", c.retrieval.rrf_k, &err);
   c.retrieval.candidates = r.GetIntOr("retrieval.candidates", c.retrieval.candidates, &err);
   c.retrieval.hnsw.m = r.GetIntOr("retrieval.hnsw.m", c.retrieval.hnsw.m, &err);
-  c.retrieval.hnsw.ef_construction = r.GetIntOr("retrieval.hnsw.ef_construction", c.retrieval.hnsw.ef_construction, &err);
+  c.retrieval.hnsw.ef_construction =
+      r.GetIntOr("retrieval.hnsw.ef_construction", c.retrieval.hnsw.ef_construction, &err);
   c.retrieval.hnsw.ef_search = r.GetIntOr("retrieval.hnsw.ef_search", c.retrieval.hnsw.ef_search, &err);
   BEHACT_RETURN_IF_ERROR(err);
   if (c.planner != "embedded" && c.planner != "llm") return r.Error("planner", "expected \"embedded\" or \"llm\"");
@@ -38,7 +39,8 @@ StatusOr<BrainConfig> BrainConfig::FromJson(const json& j, const std::string& so
   if (!(c.embedded.min_confidence >= 0 && c.embedded.min_confidence <= 1)) {
     return r.Error("embedded.min_confidence", "expected 0..1");
   }
-  if (c.embedder != "hashed" && c.embedder != "openai") return r.Error("retrieval.embedder", "expected \"hashed\" or \"openai\"");
+  if (c.embedder != "hashed" && c.embedder != "openai")
+    return r.Error("retrieval.embedder", "expected \"hashed\" or \"openai\"");
   if (c.dim < 16 || c.dim > 4096) return r.Error("retrieval.dim", "expected 16..4096");
   if (const json* l = r.Find("llm")) {
     BEHACT_ASSIGN_OR_RETURN(EndpointConfig e, EndpointFromJson(*l, source + ": llm"));
@@ -60,7 +62,8 @@ StatusOr<BrainConfig> BrainConfig::FromJson(const json& j, const std::string& so
     if (!ep.base_url.empty()) c.embeddings = ep;
   }
   if (c.planner == "llm" && !c.llm) return r.Error("llm", "planner \"llm\" needs llm.base_url");
-  if (c.embedder == "openai" && !c.embeddings) return r.Error("embeddings", "embedder \"openai\" needs embeddings.base_url");
+  if (c.embedder == "openai" && !c.embeddings)
+    return r.Error("embeddings", "embedder \"openai\" needs embeddings.base_url");
   return c;
 }
 
@@ -90,7 +93,8 @@ Status ValidateCommand(const std::string& command) {
   if (!IsValidUtf8(command)) return InvalidArgumentError("command is not valid UTF-8");
   bool blank = true;
   for (unsigned char c : command) {
-    if (c < 0x20 && c != '\t' && c != '\n' && c != '\r') return InvalidArgumentError("command contains control characters");
+    if (c < 0x20 && c != '\t' && c != '\n' && c != '\r')
+      return InvalidArgumentError("command contains control characters");
     if (c == 0x7F) return InvalidArgumentError("command contains control characters");
     if (!std::isspace(c)) blank = false;
   }
@@ -206,7 +210,8 @@ StatusOr<std::string> Brain::AddDocument(Document d) {
     d.id = base;
     while (s->kb.Find(d.id)) d.id = base + "-" + std::to_string(++counter);
   }
-  if (d.id.size() > 200 || !IsValidUtf8(d.id) || !IsValidUtf8(d.text) || !IsValidUtf8(d.command) || !IsValidUtf8(d.name)) {
+  if (d.id.size() > 200 || !IsValidUtf8(d.id) || !IsValidUtf8(d.text) || !IsValidUtf8(d.command) ||
+      !IsValidUtf8(d.name)) {
     return InvalidArgumentError("document fields must be valid UTF-8 and the id at most 200 bytes");
   }
   if (d.kind == "behavior" && s->kb.HasBehavior(d.name)) {

@@ -58,8 +58,8 @@ struct BrainOptions {
 
 struct PlanRequestIn {
   std::string command;
-  int top_k = 0;           // 0: the configured default
-  std::string planner;     // "", "embedded" or "llm"
+  int top_k = 0;        // 0: the configured default
+  std::string planner;  // "", "embedded" or "llm"
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
 };
 
@@ -69,7 +69,7 @@ struct PlanResult {
   PlanOutcome outcome = PlanOutcome::kPlanned;
   std::string infeasible_reason;
   std::vector<std::string> behaviors;
-  std::string planner;     // "embedded" or "llm:<model>"
+  std::string planner;  // "embedded" or "llm:<model>"
   std::vector<ContextItem> context;
   double latency_ms = 0;
   std::string fallback_reason;

@@ -72,8 +72,8 @@ grpc::Status BrainService::Plan(grpc::ServerContext* ctx, const v1::PlanRequest*
   in.deadline = DeadlineOf(ctx);
   StatusOr<PlanResult> r = brain_->Plan(in);
   if (!r.ok()) {
-    log::Info("brain.plan_refused", {{"code", std::string(StatusCodeName(r.status().code()))},
-                                     {"message", r.status().message()}});
+    log::Info("brain.plan_refused",
+              {{"code", std::string(StatusCodeName(r.status().code()))}, {"message", r.status().message()}});
     return wire::ToGrpc(r.status());
   }
   const bool infeasible = r->outcome == PlanOutcome::kInfeasible;
@@ -95,11 +95,14 @@ grpc::Status BrainService::Plan(grpc::ServerContext* ctx, const v1::PlanRequest*
   for (const std::string& w : r->not_understood) resp->add_not_understood(w);
   resp->set_rationale(r->rationale);
   if (infeasible) {
-    log::Info("brain.plan_infeasible", {{"planner", r->planner}, {"reason", r->infeasible_reason},
+    log::Info("brain.plan_infeasible", {{"planner", r->planner},
+                                        {"reason", r->infeasible_reason},
                                         {"candidates", static_cast<int>(r->candidates.size())}});
   } else {
-    log::Info("brain.plan", {{"planner", r->planner}, {"behaviors", static_cast<int>(r->behaviors.size())},
-                             {"confidence", r->confidence}, {"latency_ms", r->latency_ms}});
+    log::Info("brain.plan", {{"planner", r->planner},
+                             {"behaviors", static_cast<int>(r->behaviors.size())},
+                             {"confidence", r->confidence},
+                             {"latency_ms", r->latency_ms}});
   }
   return grpc::Status::OK;
 }

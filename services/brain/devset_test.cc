@@ -67,7 +67,7 @@ TEST(DevsetTest, EmbeddedPlannerMeetsTheBars) {
 
 struct FreeScore {
   std::map<std::string, std::pair<int, int>> tally;  // category -> (correct, total)
-  int wrong_plans = 0;       // a plan returned that is not the expected one
+  int wrong_plans = 0;                               // a plan returned that is not the expected one
   int refusals_without_reason = 0;
   int total = 0;
 };

@@ -2,8 +2,8 @@
 
 #include <set>
 
-#include <nlohmann/json.hpp>
 #include <sqlite3.h>
+#include <nlohmann/json.hpp>
 
 #include "services/common/sqlite_statement.h"
 
@@ -16,7 +16,8 @@ using Stmt = sqlite::Statement;
 
 StatusOr<std::unique_ptr<DocumentStore>> DocumentStore::Open(const std::string& path) {
   sqlite3* db = nullptr;
-  const int rc = sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX, nullptr);
+  const int rc =
+      sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX, nullptr);
   if (rc != SQLITE_OK) {
     std::string msg = db ? sqlite3_errmsg(db) : "out of memory";
     sqlite3_close(db);
@@ -25,10 +26,10 @@ StatusOr<std::unique_ptr<DocumentStore>> DocumentStore::Open(const std::string& 
   std::unique_ptr<DocumentStore> store(new DocumentStore(db));
   sqlite3_busy_timeout(db, 2000);
   if (path != ":memory:") BEHACT_RETURN_IF_ERROR(store->Exec("PRAGMA journal_mode=WAL"));
-  BEHACT_RETURN_IF_ERROR(store->Exec(
-      "CREATE TABLE IF NOT EXISTS documents (id TEXT PRIMARY KEY, kind TEXT NOT NULL, "
-      "source TEXT NOT NULL, body TEXT NOT NULL);"
-      "CREATE TABLE IF NOT EXISTS tombstones (id TEXT PRIMARY KEY);"));
+  BEHACT_RETURN_IF_ERROR(
+      store->Exec("CREATE TABLE IF NOT EXISTS documents (id TEXT PRIMARY KEY, kind TEXT NOT NULL, "
+                  "source TEXT NOT NULL, body TEXT NOT NULL);"
+                  "CREATE TABLE IF NOT EXISTS tombstones (id TEXT PRIMARY KEY);"));
   return store;
 }
 

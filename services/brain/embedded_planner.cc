@@ -121,7 +121,8 @@ EmbeddedPlanner::EmbeddedPlanner(const KnowledgeBase& kb, EmbeddedPlannerOptions
     // keeps its own words.
     t.pattern = Join(Tokenize(ex->command));
     bool renders = true;
-    for (size_t s = 0; s < t.slots.size(); ++s) renders &= ReplaceWords(&t.pattern, t.slots[s], "{" + std::to_string(s) + "}");
+    for (size_t s = 0; s < t.slots.size(); ++s)
+      renders &= ReplaceWords(&t.pattern, t.slots[s], "{" + std::to_string(s) + "}");
     if (t.has_dir) renders &= ReplaceWords(&t.pattern, dir, "{dir}");
     if (!renders) t.pattern.clear();
     for (const std::string& b : ex->behaviors) {
@@ -345,7 +346,8 @@ EmbeddedPlanner::Part EmbeddedPlanner::PlanClause(const std::vector<std::string>
       for (size_t k = 0; k < roles.size(); ++k) roles_fit &= (roles[k] == "goal") == (t.slot_roles[k] == "goal");
     }
     if (!roles_fit) {
-      if (shape_reason.empty()) shape_reason = "the command's objects do not fit the roles of the closest example '" + t.command + "'";
+      if (shape_reason.empty())
+        shape_reason = "the command's objects do not fit the roles of the closest example '" + t.command + "'";
       continue;
     }
     if (t.has_dir && a.directions.empty()) {
@@ -354,7 +356,8 @@ EmbeddedPlanner::Part EmbeddedPlanner::PlanClause(const std::vector<std::string>
     }
     if (!t.has_dir && !a.directions.empty()) {
       if (shape_reason.empty()) {
-        shape_reason = "the direction '" + a.directions.front() + "' has no place in the closest example '" + t.command + "'";
+        shape_reason =
+            "the direction '" + a.directions.front() + "' has no place in the closest example '" + t.command + "'";
       }
       continue;
     }
@@ -442,8 +445,8 @@ EmbeddedPlanner::Part EmbeddedPlanner::PlanClause(const std::vector<std::string>
       break;
     }
     if (missing_reason.empty()) {
-      missing_reason = "the library has no " + Quote(c.missing) + ", which the command needs (aligned with '" +
-                       c.t->command + "')";
+      missing_reason =
+          "the library has no " + Quote(c.missing) + ", which the command needs (aligned with '" + c.t->command + "')";
     }
   }
   for (const Candidate& c : found) {
@@ -544,9 +547,10 @@ StatusOr<PlanOutput> EmbeddedPlanner::Plan(const PlanInput& input) const {
     std::vector<std::vector<std::string>> kept;
     for (auto& c : clauses) {
       Analysis a = analyzer_.Analyze(Join(c), /*correct_typos=*/true);
-      const bool filler = a.mentions.empty() && a.actions.empty() && a.directions.empty() && a.unknown.empty() &&
-                          a.goal_commands.empty() && !a.negated &&
-                          std::all_of(a.relations.begin(), a.relations.end(), [](const std::string& r) { return r == "and"; });
+      const bool filler =
+          a.mentions.empty() && a.actions.empty() && a.directions.empty() && a.unknown.empty() &&
+          a.goal_commands.empty() && !a.negated &&
+          std::all_of(a.relations.begin(), a.relations.end(), [](const std::string& r) { return r == "and"; });
       if (filler) continue;
       kept.push_back(std::move(c));
       plain.push_back(std::move(a));
@@ -687,7 +691,7 @@ StatusOr<PlanOutput> EmbeddedPlanner::Plan(const PlanInput& input) const {
       for (const std::string& c : part->candidates) AddUnique(&candidates, c, kMaxCandidates);
     }
     PlanOutput unsure = Infeasible("not sure what is meant: the closest reading is '" + reading + "' (confidence " +
-                                   Fixed3(out.confidence) + ", below " + Fixed3(options_.min_confidence) + ")",
+                                       Fixed3(out.confidence) + ", below " + Fixed3(options_.min_confidence) + ")",
                                    std::move(candidates));
     unsure.confidence = out.confidence;
     return unsure;

@@ -56,32 +56,32 @@ class EmbeddedPlanner : public Planner {
 
  private:
   struct Step {
-    std::string prefix;  // "get ", "drop cover on ", "move "
-    int slot = -1;       // object slot, or -1
-    bool dir = false;    // direction slot
+    std::string prefix;    // "get ", "drop cover on ", "move "
+    int slot = -1;         // object slot, or -1
+    bool dir = false;      // direction slot
     std::string constant;  // the behavior as is when no slot
   };
   struct Template {
     std::string example_id;
     std::string command;
-    std::string pattern;                 // the command with "{0}", "{1}", "{dir}" for the slots
-    std::vector<std::string> slots;      // objects of the example, role-ordered
+    std::string pattern;             // the command with "{0}", "{1}", "{dir}" for the slots
+    std::vector<std::string> slots;  // objects of the example, role-ordered
     std::vector<std::string> slot_roles;
     bool has_dir = false;
-    std::string dir;                     // the example's own direction
-    std::set<std::string> constants;     // objects the behaviors use but the command does not name
+    std::string dir;                  // the example's own direction
+    std::set<std::string> constants;  // objects the behaviors use but the command does not name
     std::vector<Step> steps;
     std::map<std::string, double> features;  // concept -> weight (normalised)
-    double outcome_norm = 0;  // norm of the features that are not actions (what it produces)
+    double outcome_norm = 0;                 // norm of the features that are not actions (what it produces)
   };
   // The plan of one clause or of consecutive clauses planned together.
   struct Part {
     bool planned = false;
     std::vector<std::string> behaviors;
-    std::string reason;       // why not planned
+    std::string reason;  // why not planned
     double confidence = 0;
     std::string rationale;
-    std::string command;      // the example's command with this part's objects
+    std::string command;  // the example's command with this part's objects
     std::vector<std::string> candidates;
     std::vector<std::string> unknown;
   };
@@ -95,7 +95,7 @@ class EmbeddedPlanner : public Planner {
   Analyzer analyzer_;
   std::vector<Template> templates_;
   std::map<std::string, double> idf_;
-  std::set<std::string> separators_;   // clause separators (the lexicon's "and" phrases), tokenised
+  std::set<std::string> separators_;  // clause separators (the lexicon's "and" phrases), tokenised
   size_t max_separator_words_ = 1;
   std::set<std::string> pronouns_;
   // First word of a behavior name -> the action concepts it expresses ("drop" -> put).

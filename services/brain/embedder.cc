@@ -15,7 +15,9 @@ std::vector<std::string> WordFeatures(std::string_view text) {
 }
 
 HashedEmbedder::HashedEmbedder(int dim, Featurizer features, float trigram_weight)
-    : dim_(dim), features_(features ? std::move(features) : Featurizer(WordFeatures)), trigram_weight_(trigram_weight) {}
+    : dim_(dim),
+      features_(features ? std::move(features) : Featurizer(WordFeatures)),
+      trigram_weight_(trigram_weight) {}
 
 void HashedEmbedder::EmbedOne(std::string_view text, float* out) const {
   std::fill(out, out + dim_, 0.0f);
@@ -47,7 +49,8 @@ StatusOr<std::vector<std::vector<float>>> HashedEmbedder::Embed(const std::vecto
 
 StatusOr<std::vector<std::vector<float>>> OpenAiEmbedder::Embed(const std::vector<std::string>& texts) const {
   nlohmann::json body = {{"model", endpoint_.model}, {"input", texts}};
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(endpoint_.timeout_ms * (endpoint_.max_retries + 1));
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::milliseconds(endpoint_.timeout_ms * (endpoint_.max_retries + 1));
   BEHACT_ASSIGN_OR_RETURN(nlohmann::json j, PostJson(endpoint_, "/embeddings", body, deadline));
   if (!j.contains("data") || !j["data"].is_array() || j["data"].size() != texts.size()) {
     return DataLossError("embeddings answer: expected 'data' with one entry per input");
@@ -60,7 +63,8 @@ StatusOr<std::vector<std::vector<float>>> OpenAiEmbedder::Embed(const std::vecto
     size_t index = out.size();
     if (d.contains("index") && d["index"].is_number_unsigned()) index = d["index"].get<size_t>();
     if (index >= out.size()) {
-      for (index = 0; index < out.size() && !out[index].empty(); ++index) {}
+      for (index = 0; index < out.size() && !out[index].empty(); ++index) {
+      }
     }
     if (index >= out.size()) return DataLossError("embeddings answer: bad index");
     std::vector<float> v;
@@ -76,7 +80,8 @@ StatusOr<std::vector<std::vector<float>>> OpenAiEmbedder::Embed(const std::vecto
     }
     if (dim_ == 0) dim_ = static_cast<int>(v.size());
     if (static_cast<int>(v.size()) != dim_) {
-      return DataLossError("embeddings answer: dimension " + std::to_string(v.size()) + ", expected " + std::to_string(dim_));
+      return DataLossError("embeddings answer: dimension " + std::to_string(v.size()) + ", expected " +
+                           std::to_string(dim_));
     }
     out[index] = std::move(v);
   }

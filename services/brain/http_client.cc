@@ -36,7 +36,8 @@ namespace {
 // Splits "http://host:port/v1" into the origin and the path prefix.
 Status SplitUrl(const std::string& url, std::string* origin, std::string* prefix) {
   const size_t scheme = url.find("://");
-  if (scheme == std::string::npos) return InvalidArgumentError("base_url '" + url + "' needs a scheme (http:// or https://)");
+  if (scheme == std::string::npos)
+    return InvalidArgumentError("base_url '" + url + "' needs a scheme (http:// or https://)");
   const size_t slash = url.find('/', scheme + 3);
   *origin = slash == std::string::npos ? url : url.substr(0, slash);
   *prefix = slash == std::string::npos ? "" : url.substr(slash);
@@ -73,7 +74,8 @@ StatusOr<json> PostJson(const EndpointConfig& endpoint, const std::string& path,
   Status last = UnavailableError("no attempt made");
   for (int attempt = 0; attempt <= endpoint.max_retries; ++attempt) {
     const auto now = Clock::now();
-    if (now >= deadline) return DeadlineExceededError("deadline passed before the request to " + endpoint.base_url + path);
+    if (now >= deadline)
+      return DeadlineExceededError("deadline passed before the request to " + endpoint.base_url + path);
     const auto left_ms = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - now).count();
     const int timeout_ms = static_cast<int>(std::min<int64_t>(endpoint.timeout_ms, std::max<int64_t>(1, left_ms)));
     httplib::Client client(origin);
@@ -81,7 +83,8 @@ StatusOr<json> PostJson(const EndpointConfig& endpoint, const std::string& path,
     client.set_read_timeout(std::chrono::milliseconds(timeout_ms));
     client.set_write_timeout(std::chrono::milliseconds(timeout_ms));
     auto res = client.Post(prefix + path, headers, payload, "application/json");
-    const std::string tries = " (attempt " + std::to_string(attempt + 1) + " of " + std::to_string(endpoint.max_retries + 1) + ")";
+    const std::string tries =
+        " (attempt " + std::to_string(attempt + 1) + " of " + std::to_string(endpoint.max_retries + 1) + ")";
     if (!res) {
       // A refused connection or a read timeout is often transient (a server still loading
       // its model, a dropped keep-alive): retried like a 503, within the deadline.
@@ -104,7 +107,8 @@ StatusOr<json> PostJson(const EndpointConfig& endpoint, const std::string& path,
       if (j.is_discarded()) return DataLossError("the server's answer is not JSON");
       return j;
     }
-    const std::string msg = "HTTP " + std::to_string(code) + " from " + endpoint.base_url + path + ": " + ErrorMessage(res->body);
+    const std::string msg =
+        "HTTP " + std::to_string(code) + " from " + endpoint.base_url + path + ": " + ErrorMessage(res->body);
     if (code != 429 && code < 500) {
       if (code == 401 || code == 403) return Status(StatusCode::kPermissionDenied, msg);
       if (code == 404) return NotFoundError(msg);

@@ -11,7 +11,9 @@ namespace {
 
 Ranking TopK(std::vector<std::pair<int, float>>& scored, int k) {
   const size_t kk = std::min<size_t>(k, scored.size());
-  auto better = [](const auto& a, const auto& b) { return a.second > b.second || (a.second == b.second && a.first < b.first); };
+  auto better = [](const auto& a, const auto& b) {
+    return a.second > b.second || (a.second == b.second && a.first < b.first);
+  };
   std::partial_sort(scored.begin(), scored.begin() + kk, scored.end(), better);
   scored.resize(kk);
   return scored;
@@ -43,7 +45,8 @@ class HnswIndex : public VectorIndex {
  public:
   HnswIndex(const std::vector<float>& v, int dim, const HnswOptions& o) : space_(dim), dim_(dim) {
     const size_t n = dim ? v.size() / dim : 0;
-    index_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(&space_, std::max<size_t>(n, 1), o.m, o.ef_construction, o.seed);
+    index_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(&space_, std::max<size_t>(n, 1), o.m, o.ef_construction,
+                                                               o.seed);
     const int threads = std::max(1, o.threads);
     if (n > 0) index_->addPoint(v.data(), 0);  // the entry point first, single-threaded
     std::vector<std::thread> pool;

@@ -76,7 +76,8 @@ Status ReadStrings(const json& j, const char* key, const std::string& source, st
 
 std::string Slug(const std::string& s) {
   std::string out;
-  for (char c : s) out.push_back(std::isalnum(static_cast<unsigned char>(c)) ? static_cast<char>(std::tolower(c)) : '_');
+  for (char c : s)
+    out.push_back(std::isalnum(static_cast<unsigned char>(c)) ? static_cast<char>(std::tolower(c)) : '_');
   return out;
 }
 
@@ -145,9 +146,12 @@ StatusOr<KnowledgeBase> KnowledgeBase::FromJson(const json& j, const std::string
       d.kind = kind;
       if (d.kind == "behavior" && d.index < 0) d.index = n;
       if (d.id.empty()) {
-        if (d.kind == "behavior") d.id = "behavior/" + std::to_string(d.index) + "/" + Slug(d.name);
-        else if (d.kind == "object") d.id = "object/" + Slug(d.name);
-        else d.id = std::string(kind) + "/" + std::to_string(n);
+        if (d.kind == "behavior")
+          d.id = "behavior/" + std::to_string(d.index) + "/" + Slug(d.name);
+        else if (d.kind == "object")
+          d.id = "object/" + Slug(d.name);
+        else
+          d.id = std::string(kind) + "/" + std::to_string(n);
       }
       docs.push_back(std::move(d));
       ++n;
@@ -170,10 +174,12 @@ StatusOr<KnowledgeBase> KnowledgeBase::FromJson(const json& j, const std::string
     BEHACT_RETURN_IF_ERROR(ReadStrings(l, "negations", source + ": lexicon", &lex.negations));
     BEHACT_RETURN_IF_ERROR(ReadStrings(l, "pronouns", source + ": lexicon", &lex.pronouns));
     if (l.contains("inverses")) {
-      if (!l["inverses"].is_object()) return InvalidArgumentError(source + ": key 'lexicon.inverses': expected an object");
+      if (!l["inverses"].is_object())
+        return InvalidArgumentError(source + ": key 'lexicon.inverses': expected an object");
       for (auto it = l["inverses"].begin(); it != l["inverses"].end(); ++it) {
         if (it.key().rfind("//", 0) == 0) continue;
-        if (!it.value().is_string() || !lex.relations.count(it.key()) || !lex.relations.count(it.value().get<std::string>())) {
+        if (!it.value().is_string() || !lex.relations.count(it.key()) ||
+            !lex.relations.count(it.value().get<std::string>())) {
           return InvalidArgumentError(source + ": key 'lexicon.inverses." + it.key() +
                                       "': expected the name of a relation, and a relation as the key");
         }

@@ -37,7 +37,8 @@ bool ParseAnswer(const std::string& content, std::vector<std::string>* out, std:
   if (j.is_discarded()) {
     // Some servers wrap the JSON in prose or code fences: take the outermost object.
     const size_t a = content.find('{'), b = content.rfind('}');
-    if (a != std::string::npos && b != std::string::npos && b > a) j = json::parse(content.substr(a, b - a + 1), nullptr, false);
+    if (a != std::string::npos && b != std::string::npos && b > a)
+      j = json::parse(content.substr(a, b - a + 1), nullptr, false);
   }
   if (j.is_discarded() || !j.is_object()) {
     *error = "the answer is not a JSON object; answer exactly {\"behaviors\": [...]}";
@@ -67,11 +68,13 @@ StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
   // Only keywords that strict structured output accepts everywhere (OpenAI strict mode
   // rejects minItems/maxItems; llama.cpp, vLLM and Ollama take this shape): the 1..10 bound
   // is in the prompt and checked locally.
-  const json schema = {{"type", "object"},
-                       {"properties", {{"behaviors", {{"type", "array"}, {"items", {{"type", "string"}, {"enum", names_}}}}}}},
-                       {"required", {"behaviors"}},
-                       {"additionalProperties", false}};
-  json messages = json::array({{{"role", "system"}, {"content", system_prompt_}}, {{"role", "user"}, {"content", user}}});
+  const json schema = {
+      {"type", "object"},
+      {"properties", {{"behaviors", {{"type", "array"}, {"items", {{"type", "string"}, {"enum", names_}}}}}}},
+      {"required", {"behaviors"}},
+      {"additionalProperties", false}};
+  json messages =
+      json::array({{{"role", "system"}, {"content", system_prompt_}}, {{"role", "user"}, {"content", user}}});
   log::Info("brain.llm_prompt", {{"model", options_.endpoint.model},
                                  {"system_chars", static_cast<int64_t>(system_prompt_.size())},
                                  {"user_chars", static_cast<int64_t>(user.size())},
@@ -94,8 +97,8 @@ StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
       // A server that rejects structured output with a 400 still gets the request without
       // it; the prompt asks for the same JSON and the local validation keeps it in the library.
       log::Warn("brain.llm_schema_rejected", {{"error", posted.status().ToString()}});
-      schema_note = "; the server rejected response_format (" + posted.status().message().substr(0, 200) +
-                    "), asked without it";
+      schema_note =
+          "; the server rejected response_format (" + posted.status().message().substr(0, 200) + "), asked without it";
       use_schema = false;
       body.erase("response_format");
       posted = PostJson(options_.endpoint, "/chat/completions", body, input.deadline);
@@ -119,15 +122,17 @@ StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
       if (valid.ok()) {
         PlanOutput out;
         out.behaviors = std::move(behaviors);
-        out.rationale = "answered by " + options_.endpoint.model + " after " + std::to_string(attempt) + " repair(s)" + schema_note;
+        out.rationale =
+            "answered by " + options_.endpoint.model + " after " + std::to_string(attempt) + " repair(s)" + schema_note;
         return out;
       }
       error = valid.message();
     }
     last_error = error;
     messages.push_back({{"role", "assistant"}, {"content", content.substr(0, 2000)}});
-    messages.push_back({{"role", "user"}, {"content", "Your answer is invalid: " + error +
-                                                          ". Answer again with JSON only, using only library names."}});
+    messages.push_back(
+        {{"role", "user"},
+         {"content", "Your answer is invalid: " + error + ". Answer again with JSON only, using only library names."}});
   }
   return InternalError("the model's answers stayed invalid after " + std::to_string(options_.repair_retries) +
                        " repair(s): " + last_error);

@@ -35,8 +35,11 @@ struct Recorded {
 };
 
 json Completion(const std::string& content) {
-  return {{"id", "chatcmpl-1"}, {"object", "chat.completion"}, {"model", "replay"},
-          {"choices", {{{"index", 0}, {"message", {{"role", "assistant"}, {"content", content}}}, {"finish_reason", "stop"}}}},
+  return {{"id", "chatcmpl-1"},
+          {"object", "chat.completion"},
+          {"model", "replay"},
+          {"choices",
+           {{{"index", 0}, {"message", {{"role", "assistant"}, {"content", content}}}, {"finish_reason", "stop"}}}},
           {"usage", {{"prompt_tokens", 1}, {"completion_tokens", 1}, {"total_tokens", 2}}}};
 }
 
@@ -186,7 +189,8 @@ TEST_F(LlmPlannerTest, UnknownBehaviorIsRepaired) {
   EXPECT_EQ(out->behaviors.front(), "get oil");
   const auto reqs = server_.requests();
   ASSERT_EQ(reqs.size(), 2u);
-  EXPECT_NE(reqs[1]["messages"].back()["content"].get<std::string>().find("'format disk' is not a behavior"), std::string::npos);
+  EXPECT_NE(reqs[1]["messages"].back()["content"].get<std::string>().find("'format disk' is not a behavior"),
+            std::string::npos);
 }
 
 TEST_F(LlmPlannerTest, ElevenBehaviorsAreRejectedThenRepairsRunOut) {

@@ -64,7 +64,8 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "behact-brain: %s\n", server.status().ToString().c_str());
     return 1;
   }
-  log::Info("brain.serving", {{"port", port}, {"planner", (*b)->config().planner},
+  log::Info("brain.serving", {{"port", port},
+                              {"planner", (*b)->config().planner},
                               {"db", options.db_path.empty() ? std::string(":memory:") : options.db_path}});
   process::AnnounceListening("127.0.0.1", port);
 

@@ -73,9 +73,8 @@ StatusOr<std::vector<Hit>> Retriever::Retrieve(std::string_view query, int k) co
   std::vector<Hit> out;
   out.reserve(fused.size());
   for (auto& [i, h] : fused) out.push_back(h);
-  std::sort(out.begin(), out.end(), [](const Hit& a, const Hit& b) {
-    return a.score > b.score || (a.score == b.score && a.index < b.index);
-  });
+  std::sort(out.begin(), out.end(),
+            [](const Hit& a, const Hit& b) { return a.score > b.score || (a.score == b.score && a.index < b.index); });
   if (static_cast<int>(out.size()) > k) out.resize(k);
   return out;
 }

@@ -10,7 +10,7 @@ namespace behact {
 
 Eigen::Isometry3d LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, const Eigen::Vector3d& up) {
   const Eigen::Vector3d z = (target - eye).normalized();  // optical axis
-  Eigen::Vector3d x = z.cross(up);                         // image right
+  Eigen::Vector3d x = z.cross(up);                        // image right
   if (x.norm() < 1e-9) x = z.unitOrthogonal();
   x.normalize();
   const Eigen::Vector3d y = z.cross(x);  // image down

@@ -41,8 +41,7 @@ StatusOr<json> LoadJsonFile(const std::string& path) {
       const json reparsed = json::parse(buffer.str(), nullptr, true, true);
       (void)reparsed;
     } catch (const json::parse_error& e) {
-      return InvalidArgumentError(path + ": malformed JSON at byte " + std::to_string(e.byte) + ": " +
-                                  e.what());
+      return InvalidArgumentError(path + ": malformed JSON at byte " + std::to_string(e.byte) + ": " + e.what());
     }
     return InvalidArgumentError(path + ": malformed JSON");
   }
@@ -123,28 +122,40 @@ StatusOr<Eigen::Vector3d> ConfigReader::GetVector3(std::string_view key) const {
 double ConfigReader::GetDoubleOr(std::string_view key, double fallback, Status* error) const {
   if (!Has(key)) return fallback;
   auto v = GetDouble(key);
-  if (!v.ok()) { if (error->ok()) *error = v.status(); return fallback; }
+  if (!v.ok()) {
+    if (error->ok()) *error = v.status();
+    return fallback;
+  }
   return *v;
 }
 
 int ConfigReader::GetIntOr(std::string_view key, int fallback, Status* error) const {
   if (!Has(key)) return fallback;
   auto v = GetInt(key);
-  if (!v.ok()) { if (error->ok()) *error = v.status(); return fallback; }
+  if (!v.ok()) {
+    if (error->ok()) *error = v.status();
+    return fallback;
+  }
   return *v;
 }
 
 bool ConfigReader::GetBoolOr(std::string_view key, bool fallback, Status* error) const {
   if (!Has(key)) return fallback;
   auto v = GetBool(key);
-  if (!v.ok()) { if (error->ok()) *error = v.status(); return fallback; }
+  if (!v.ok()) {
+    if (error->ok()) *error = v.status();
+    return fallback;
+  }
   return *v;
 }
 
 std::string ConfigReader::GetStringOr(std::string_view key, std::string fallback, Status* error) const {
   if (!Has(key)) return fallback;
   auto v = GetString(key);
-  if (!v.ok()) { if (error->ok()) *error = v.status(); return fallback; }
+  if (!v.ok()) {
+    if (error->ok()) *error = v.status();
+    return fallback;
+  }
   return *v;
 }
 

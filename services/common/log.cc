@@ -4,9 +4,9 @@
 #include <cstdio>
 #include <mutex>
 
-#include <nlohmann/json.hpp>
 #include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 namespace behact::log {
 namespace {
@@ -38,10 +38,14 @@ spdlog::logger& Logger() {
 
 constexpr std::string_view LevelName(Level l) {
   switch (l) {
-    case Level::kDebug: return "debug";
-    case Level::kInfo: return "info";
-    case Level::kWarn: return "warn";
-    case Level::kError: return "error";
+    case Level::kDebug:
+      return "debug";
+    case Level::kInfo:
+      return "info";
+    case Level::kWarn:
+      return "warn";
+    case Level::kError:
+      return "error";
   }
   return "info";
 }
@@ -64,11 +68,16 @@ Field::Field(std::string_view k, double v) : key(k), quoted(false) {
 
 Status Init(std::string_view service, std::string_view level, std::string_view format) {
   Level l;
-  if (level == "debug") l = Level::kDebug;
-  else if (level == "info") l = Level::kInfo;
-  else if (level == "warn") l = Level::kWarn;
-  else if (level == "error") l = Level::kError;
-  else return InvalidArgumentError("log level must be debug, info, warn or error, got '" + std::string(level) + "'");
+  if (level == "debug")
+    l = Level::kDebug;
+  else if (level == "info")
+    l = Level::kInfo;
+  else if (level == "warn")
+    l = Level::kWarn;
+  else if (level == "error")
+    l = Level::kError;
+  else
+    return InvalidArgumentError("log level must be debug, info, warn or error, got '" + std::string(level) + "'");
   if (format != "text" && format != "json") {
     return InvalidArgumentError("log format must be text or json, got '" + std::string(format) + "'");
   }
@@ -98,8 +107,8 @@ void Write(Level level, std::string_view event, std::initializer_list<Field> fie
   std::string line;
   if (json) {
     nlohmann::json j;
-    j["ts"] = std::chrono::duration_cast<std::chrono::milliseconds>(
-                  std::chrono::system_clock::now().time_since_epoch()).count();
+    j["ts"] = std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+                  .count();
     j["level"] = LevelName(level);
     j["service"] = service;
     j["event"] = event;
@@ -125,10 +134,18 @@ void Write(Level level, std::string_view event, std::initializer_list<Field> fie
     }
   }
   switch (level) {
-    case Level::kDebug: logger.debug(line); break;
-    case Level::kInfo: logger.info(line); break;
-    case Level::kWarn: logger.warn(line); break;
-    case Level::kError: logger.error(line); break;
+    case Level::kDebug:
+      logger.debug(line);
+      break;
+    case Level::kInfo:
+      logger.info(line);
+      break;
+    case Level::kWarn:
+      logger.warn(line);
+      break;
+    case Level::kError:
+      logger.error(line);
+      break;
   }
 }
 

@@ -14,8 +14,7 @@ constexpr double kGimbalLockSin = 1.0 - 1e-10;
 }  // namespace
 
 RotationBinner::RotationBinner(double resolution_deg)
-    : resolution_deg_(resolution_deg),
-      bins_per_axis_(static_cast<int>(std::lround(360.0 / resolution_deg))) {}
+    : resolution_deg_(resolution_deg), bins_per_axis_(static_cast<int>(std::lround(360.0 / resolution_deg))) {}
 
 StatusOr<RotationBinner> RotationBinner::Create(double resolution_deg) {
   if (!std::isfinite(resolution_deg) || resolution_deg <= 0.0 || resolution_deg > 180.0) {
@@ -24,8 +23,7 @@ StatusOr<RotationBinner> RotationBinner::Create(double resolution_deg) {
   }
   const double bins = 360.0 / resolution_deg;
   if (std::abs(bins - std::round(bins)) > 1e-9) {
-    return InvalidArgumentError("rotation resolution must divide 360 degrees, got " +
-                                std::to_string(resolution_deg));
+    return InvalidArgumentError("rotation resolution must divide 360 degrees, got " + std::to_string(resolution_deg));
   }
   return RotationBinner(resolution_deg);
 }
@@ -75,9 +73,8 @@ bool RotationBinner::AreValidBins(const Eigen::Vector3i& bins) const {
 
 StatusOr<Eigen::Quaterniond> RotationBinner::BinsToQuaternion(const Eigen::Vector3i& bins) const {
   if (!AreValidBins(bins)) {
-    return InvalidArgumentError("rotation bins (" + std::to_string(bins.x()) + ", " +
-                                std::to_string(bins.y()) + ", " + std::to_string(bins.z()) +
-                                ") must be in [0, " + std::to_string(bins_per_axis_) + ")");
+    return InvalidArgumentError("rotation bins (" + std::to_string(bins.x()) + ", " + std::to_string(bins.y()) + ", " +
+                                std::to_string(bins.z()) + ") must be in [0, " + std::to_string(bins_per_axis_) + ")");
   }
   const Eigen::Vector3d euler = bins.cast<double>() * resolution_deg_ - Eigen::Vector3d::Constant(180.0);
   return EulerXyzDegToQuaternion(euler);

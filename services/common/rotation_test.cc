@@ -94,8 +94,7 @@ TEST(RotationBinnerTest, GimbalLockPutsYawIntoRoll) {
 TEST(RotationBinnerTest, BadInputIsRejected) {
   RotationBinner binner(5.0);
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_EQ(binner.QuaternionToBins(Eigen::Quaterniond(nan, 0, 0, 0)).status().code(),
-            StatusCode::kInvalidArgument);
+  EXPECT_EQ(binner.QuaternionToBins(Eigen::Quaterniond(nan, 0, 0, 0)).status().code(), StatusCode::kInvalidArgument);
   EXPECT_FALSE(binner.QuaternionToBins(Eigen::Quaterniond(0, 0, 0, 0)).ok());
   EXPECT_FALSE(binner.BinsToQuaternion({72, 0, 0}).ok());
   EXPECT_FALSE(binner.BinsToQuaternion({0, -1, 0}).ok());

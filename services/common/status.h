@@ -74,7 +74,7 @@ inline Status DataLossError(std::string m) { return {StatusCode::kDataLoss, std:
 template <typename T>
 class [[nodiscard]] StatusOr {
  public:
-  StatusOr(T value) : value_(std::move(value)) {}  // NOLINT: implicit by design
+  StatusOr(T value) : value_(std::move(value)) {}         // NOLINT: implicit by design
   StatusOr(Status status) : status_(std::move(status)) {  // NOLINT
     if (status_.ok()) status_ = InternalError("StatusOr constructed from an OK status without a value");
   }
@@ -98,9 +98,9 @@ class [[nodiscard]] StatusOr {
 }  // namespace behact
 
 /// Returns from the enclosing function when `expr` (a Status) is not OK.
-#define BEHACT_RETURN_IF_ERROR(expr)          \
-  do {                                        \
-    ::behact::Status behact_status_ = (expr); \
+#define BEHACT_RETURN_IF_ERROR(expr)                 \
+  do {                                               \
+    ::behact::Status behact_status_ = (expr);        \
     if (!behact_status_.ok()) return behact_status_; \
   } while (0)
 

@@ -22,12 +22,12 @@ std::string Vec3iToString(const Eigen::Vector3i& v) {
 
 Status SceneBounds::Validate() const {
   if (!min_m.allFinite() || !max_m.allFinite()) {
-    return InvalidArgumentError("scene bounds must be finite, got min " + Vec3ToString(min_m) +
-                                " max " + Vec3ToString(max_m));
+    return InvalidArgumentError("scene bounds must be finite, got min " + Vec3ToString(min_m) + " max " +
+                                Vec3ToString(max_m));
   }
   if ((min_m.array() >= max_m.array()).any()) {
-    return InvalidArgumentError("scene bounds need min < max on every axis, got min " +
-                                Vec3ToString(min_m) + " max " + Vec3ToString(max_m));
+    return InvalidArgumentError("scene bounds need min < max on every axis, got min " + Vec3ToString(min_m) + " max " +
+                                Vec3ToString(max_m));
   }
   return Status::Ok();
 }
@@ -37,8 +37,7 @@ bool SceneBounds::Contains(const Eigen::Vector3d& p) const {
   return (p.array() >= min_m.array()).all() && (p.array() <= max_m.array()).all();
 }
 
-VoxelGrid::VoxelGrid(const SceneBounds& bounds, const Eigen::Vector3i& dims)
-    : bounds_(bounds), dims_(dims) {
+VoxelGrid::VoxelGrid(const SceneBounds& bounds, const Eigen::Vector3i& dims) : bounds_(bounds), dims_(dims) {
   voxel_size_m_ = bounds_.extent_m().cwiseQuotient(dims_.cast<double>());
 }
 
@@ -84,8 +83,7 @@ StatusOr<Eigen::Vector3d> VoxelGrid::IndexToCenter(const Eigen::Vector3i& index)
     return InvalidArgumentError("voxel index " + Vec3iToString(index) + " is outside the grid of " +
                                 Vec3iToString(dims_));
   }
-  return Eigen::Vector3d(bounds_.min_m.array() +
-                         (index.cast<double>().array() + 0.5) * voxel_size_m_.array());
+  return Eigen::Vector3d(bounds_.min_m.array() + (index.cast<double>().array() + 0.5) * voxel_size_m_.array());
 }
 
 int64_t VoxelGrid::FlatIndex(const Eigen::Vector3i& index) const {

@@ -66,9 +66,7 @@ builtin_interfaces_msg_dds__Time_ ToRosTime(int64_t ns) {
   return t;
 }
 
-int64_t FromRosTime(const builtin_interfaces_msg_dds__Time_& t) {
-  return int64_t{t.sec} * 1000000000 + t.nanosec;
-}
+int64_t FromRosTime(const builtin_interfaces_msg_dds__Time_& t) { return int64_t{t.sec} * 1000000000 + t.nanosec; }
 
 int64_t NowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch())

@@ -16,8 +16,8 @@ uint32_t TestDomain() { return 100 + static_cast<uint32_t>(getpid() % 100); }
 TEST(DdsParticipantTest, JointStateRoundTripsOnLoopback) {
   auto pp = CreateParticipant(TestDomain());
   ASSERT_TRUE(pp.ok()) << pp.status().ToString();
-  Entity topic(dds_create_topic(pp->get(), &sensor_msgs_msg_dds__JointState__desc, dds_topics::kJointStates,
-                                nullptr, nullptr));
+  Entity topic(
+      dds_create_topic(pp->get(), &sensor_msgs_msg_dds__JointState__desc, dds_topics::kJointStates, nullptr, nullptr));
   ASSERT_TRUE(topic);
   dds_qos_t* qos = CreateCommandQos(10);
   Entity reader(dds_create_reader(pp->get(), topic.get(), qos, nullptr));

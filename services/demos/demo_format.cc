@@ -90,7 +90,6 @@ Status WriteTextAtomically(const fs::path& path, const std::string& text) {
   return Status::Ok();
 }
 
-
 // Depth in millimetres as 16-bit PNG (0 = no return), colour as 8-bit PNG.
 StatusOr<json> WriteFrame(const fs::path& dir, const std::string& prefix, const RgbdFrame& f) {
   const int w = f.intrinsics.width, h = f.intrinsics.height;
@@ -120,8 +119,12 @@ StatusOr<json> WriteFrame(const fs::path& dir, const std::string& prefix, const 
               {"depth", depth},
               {"depth_scale_m", 0.001},
               {"intrinsics",
-               {{"width", w}, {"height", h}, {"fx", f.intrinsics.fx}, {"fy", f.intrinsics.fy},
-                {"cx", f.intrinsics.cx}, {"cy", f.intrinsics.cy}}},
+               {{"width", w},
+                {"height", h},
+                {"fx", f.intrinsics.fx},
+                {"fy", f.intrinsics.fy},
+                {"cx", f.intrinsics.cx},
+                {"cy", f.intrinsics.cy}}},
               {"base_from_camera", PoseToJson(f.T_base_camera)}};
 }
 
@@ -148,7 +151,8 @@ StatusOr<Episode> LoadEpisode(const std::string& episode_dir) {
       const std::string where = file + ": keyframe " + std::to_string(kf.index);
       const json& o = k.at("observation");
       kf.observation.suction_on = o.value("suction_on", false);
-      if (o.contains("joint_positions_rad")) kf.observation.joint_positions_rad = o["joint_positions_rad"].get<std::vector<double>>();
+      if (o.contains("joint_positions_rad"))
+        kf.observation.joint_positions_rad = o["joint_positions_rad"].get<std::vector<double>>();
       for (const json& f : o.at("frames")) {
         BEHACT_ASSIGN_OR_RETURN(RgbdFrame frame, LoadFrame(ep, f, where));
         kf.observation.frames.push_back(std::move(frame));

@@ -26,7 +26,8 @@ std::mutex g_console_mutex;  // console_bridge's handler is process-global
 Eigen::Isometry3d ToIsometry(const urdf::Pose& p) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.translation() = Eigen::Vector3d(p.position.x, p.position.y, p.position.z);
-  T.linear() = Eigen::Quaterniond(p.rotation.w, p.rotation.x, p.rotation.y, p.rotation.z).normalized().toRotationMatrix();
+  T.linear() =
+      Eigen::Quaterniond(p.rotation.w, p.rotation.x, p.rotation.y, p.rotation.z).normalized().toRotationMatrix();
   return T;
 }
 
@@ -97,8 +98,8 @@ void MergeFixedSubtree(const urdf::Link& link, const Eigen::Isometry3d& T_body_l
     if (child_joint->type != urdf::Joint::FIXED) continue;
     for (const auto& cl : link.child_links) {
       if (cl->name == child_joint->child_link_name) {
-        MergeFixedSubtree(*cl, T_body_link * ToIsometry(child_joint->parent_to_joint_origin_transform), body,
-                          tool_link, T_body_tool, found_tool);
+        MergeFixedSubtree(*cl, T_body_link * ToIsometry(child_joint->parent_to_joint_origin_transform), body, tool_link,
+                          T_body_tool, found_tool);
       }
     }
   }
@@ -140,8 +141,8 @@ StatusOr<ArmModel> ArmModel::FromUrdfString(const std::string& xml, const std::s
     urdf_model = urdf::parseURDF(xml);
     console_bridge::restorePreviousOutputHandler();
     if (!urdf_model) {
-      return InvalidArgumentError(source + ": malformed URDF: " +
-                                  (handler.first_error.empty() ? "parse failed" : handler.first_error));
+      return InvalidArgumentError(
+          source + ": malformed URDF: " + (handler.first_error.empty() ? "parse failed" : handler.first_error));
     }
   }
   urdf::LinkConstSharedPtr tool = urdf_model->getLink(tool_link);
@@ -218,7 +219,8 @@ StatusOr<ArmModel> ArmModel::FromUrdfString(const std::string& xml, const std::s
                                   chain[i + 1]->name + "')");
     }
   }
-  if (!found_tool) return InvalidArgumentError(source + ": tool link '" + tool_link + "' is not rigidly attached to the last joint");
+  if (!found_tool)
+    return InvalidArgumentError(source + ": tool link '" + tool_link + "' is not rigidly attached to the last joint");
   model.T_flange_tool_ = T_body_tool;
   return model;
 }

@@ -137,8 +137,8 @@ StatusOr<IkResult> IkSolver::Solve(const Eigen::Isometry3d& target, const JointV
     return best;
   }
   std::ostringstream m;
-  m << "no IK solution within joint limits after " << options.max_attempts << " attempts (closest: "
-    << closest_pos * 1000.0 << " mm, " << closest_rot * 180.0 / M_PI << " deg)";
+  m << "no IK solution within joint limits after " << options.max_attempts
+    << " attempts (closest: " << closest_pos * 1000.0 << " mm, " << closest_rot * 180.0 / M_PI << " deg)";
   return NotFoundError(m.str());
 }
 

@@ -12,8 +12,8 @@
 namespace behact {
 
 struct IkOptions {
-  int max_iterations = 60;           ///< per attempt
-  int max_attempts = 40;             ///< the seed, then random restarts
+  int max_iterations = 60;  ///< per attempt
+  int max_attempts = 40;    ///< the seed, then random restarts
   double position_tolerance_m = 1e-6;
   double orientation_tolerance_rad = 1e-6;
   /// Solutions to collect before choosing the one nearest the seed (1: first found).
@@ -44,8 +44,8 @@ class IkSolver {
 
  private:
   /// One damped least-squares descent from q; returns true when it converged.
-  bool Descend(const Eigen::Isometry3d& target, JointVector* q, double* pos_err, double* rot_err,
-               int* iterations, const IkOptions& options) const;
+  bool Descend(const Eigen::Isometry3d& target, JointVector* q, double* pos_err, double* rot_err, int* iterations,
+               const IkOptions& options) const;
 
   const ArmModel* model_;  // not owned
   IkOptions options_;

@@ -51,8 +51,8 @@ TEST_F(IkSolverTest, RoundTripOnTenThousandRandomPoses) {
     if (pos < 1e-4 && rot < 0.05 * M_PI / 180.0) ++successes;
   }
   const double rate = static_cast<double>(successes) / kTrials;
-  std::printf("ik_round_trip success=%.4f worst_position_mm=%.6f worst_orientation_deg=%.6f\n", rate,
-              worst_pos * 1e3, worst_rot * 180.0 / M_PI);
+  std::printf("ik_round_trip success=%.4f worst_position_mm=%.6f worst_orientation_deg=%.6f\n", rate, worst_pos * 1e3,
+              worst_rot * 180.0 / M_PI);
   EXPECT_GE(rate, 0.999);
   EXPECT_LT(worst_pos, 1e-4);
   EXPECT_LT(worst_rot, 0.05 * M_PI / 180.0);

@@ -168,8 +168,8 @@ v1::Error ToProtoError(const Status& s) {
   return e;
 }
 
-StatusOr<std::unique_ptr<grpc::Server>> StartGrpcServer(grpc::Service* service, const std::string& listen,
-                                                        int* port, std::string_view service_name) {
+StatusOr<std::unique_ptr<grpc::Server>> StartGrpcServer(grpc::Service* service, const std::string& listen, int* port,
+                                                        std::string_view service_name) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), port);

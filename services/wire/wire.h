@@ -48,7 +48,7 @@ v1::Error ToProtoError(const Status& s);
 /// with grpc.health.v1 health checking, reporting SERVING overall and for `service_name` when
 /// given. Writes the bound port to `*port`; UNAVAILABLE when it cannot listen. `service` must
 /// outlive the server.
-StatusOr<std::unique_ptr<grpc::Server>> StartGrpcServer(grpc::Service* service, const std::string& listen,
-                                                        int* port, std::string_view service_name = {});
+StatusOr<std::unique_ptr<grpc::Server>> StartGrpcServer(grpc::Service* service, const std::string& listen, int* port,
+                                                        std::string_view service_name = {});
 
 }  // namespace behact::wire
