@@ -97,7 +97,10 @@ grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientCont
     bool ok = false;
     const auto next =
         cq.AsyncNext(&tag, &ok, std::chrono::system_clock::now() + std::chrono::milliseconds(kWatchTickMs));
-    if (watching_arm && arm->GetState(false) != GRPC_CHANNEL_READY) *arm_dropped = true;
+    if (watching_arm && !*arm_dropped && arm->GetState(false) != GRPC_CHANNEL_READY) {
+      *arm_dropped = true;
+      ctx->TryCancel();  // the arm's scene is gone with it; Finish completes with CANCELLED
+    }
     if (next != grpc::CompletionQueue::TIMEOUT) break;  // the call finished (or the queue is gone)
     if (!watching || peer->GetState(false) == GRPC_CHANNEL_READY) continue;
     std::string why;

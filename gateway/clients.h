@@ -47,9 +47,9 @@ bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std:
 /// Execute on the bridge while watching `peer` (the actor, when later steps need it; null for
 /// none): a peer that stops answering health checks during the motion cancels the call (the
 /// bridge stops the motion) and is reported in `*peer_lost`. `arm` (the simulator's control
-/// channel; null for a real arm) is watched without cancelling: `*arm_dropped` becomes true when
-/// its connection left READY during the motion, which a simulator that died and was restarted
-/// within the bridge's state timeout leaves as its only trace. Returns the call's status.
+/// channel; null for a real arm) is watched the same way: a connection that leaves READY during
+/// the motion means the simulator died (it may be restarted before the bridge misses a joint
+/// state), so the call is cancelled and `*arm_dropped` set. Returns the call's status.
 grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ExecuteRequest& req,
                                  v1::ExecuteResponse* resp, const std::shared_ptr<grpc::Channel>& peer,
                                  std::string* peer_lost, const std::shared_ptr<grpc::Channel>& arm, bool* arm_dropped);

@@ -321,6 +321,10 @@ Status Orchestrator::JobRun::Execute(Step& step) {
     st = UnavailableError("actor: went away while the bridge executed step " + std::to_string(step.index + 1) +
                           " (health check: " + actor_lost + "); " +
                           (st.ok() ? "the motion completed" : "the motion was stopped") + " and the job cannot go on");
+  } else if (step.sim_dropped) {
+    orch_.metrics_->CountServiceFailure("sim");
+    st = UnavailableError("sim: its connection broke while the bridge executed step " + std::to_string(step.index + 1) +
+                          "; the motion was stopped and the job cannot go on");
   }
   if (!st.ok()) return st;
   step.result = {{"position_error_m", resp.position_error_m()},
@@ -344,12 +348,7 @@ void Orchestrator::JobRun::FailStep(const Step& step, Status st) {
       (st.code() == StatusCode::kUnavailable || st.code() == StatusCode::kDeadlineExceeded ||
        st.code() == StatusCode::kAborted)) {
     const Status sim = orch_.ProbeSim();
-    if (!sim.ok()) {
-      st = Status(StatusCode::kUnavailable, sim.message() + "; " + st.message());
-    } else if (step.sim_dropped) {
-      st = Status(StatusCode::kUnavailable,
-                  "sim: its connection broke during the motion (restarted since); " + st.message());
-    }
+    if (!sim.ok()) st = Status(StatusCode::kUnavailable, sim.message() + "; " + st.message());
   }
   orch_.Update(id_, [&](JobRecord& j) { j.steps[step.index].timings_ms = step.timings; });
   orch_.Fail(id_, st, step.index);

@@ -207,13 +207,7 @@ demos::Episode ToDemoEpisode(const TaskVariation& v, uint64_t seed, const Episod
   return e;
 }
 
-Status RunExpertEvaluation(SimCore* core, const EpisodeOptions& o) {
-  Status error;
-  const auto selected = Select(*core, o, &error);
-  BEHACT_RETURN_IF_ERROR(error);
-  process::ChildProcess bridge;
-  BEHACT_ASSIGN_OR_RETURN(const std::string address, StartBridge(o, &bridge));
-  Driver driver(core, o, grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+Status RunExpertEvaluation(Driver& driver, const std::vector<const TaskVariation*>& selected, const EpisodeOptions& o) {
   int total = 0, ok = 0, seen_total = 0, seen_ok = 0;
   std::printf("%-28s %-7s %s\n", "variation", "split", "success");
   for (const TaskVariation* v : selected) {
@@ -242,13 +236,8 @@ Status RunExpertEvaluation(SimCore* core, const EpisodeOptions& o) {
   return Status::Ok();
 }
 
-Status RecordDemonstrations(SimCore* core, const EpisodeOptions& o) {
-  Status error;
-  const auto selected = Select(*core, o, &error);
-  BEHACT_RETURN_IF_ERROR(error);
-  process::ChildProcess bridge;
-  BEHACT_ASSIGN_OR_RETURN(const std::string address, StartBridge(o, &bridge));
-  Driver driver(core, o, grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+Status RecordDemonstrations(Driver& driver, const std::vector<const TaskVariation*>& selected,
+                            const EpisodeOptions& o) {
   std::vector<std::string> names;
   int ok = 0, total = 0;
   for (const TaskVariation* v : selected) {
@@ -302,9 +291,22 @@ struct CommonFlags {
   }
 };
 
+using EpisodeRunner = Status (*)(Driver&, const std::vector<const TaskVariation*>&, const EpisodeOptions&);
+
+// The selected variations, the bridge as a child on the cell's domain, and `run` driving it.
+Status RunThroughBridge(SimCore* core, const EpisodeOptions& o, EpisodeRunner run) {
+  Status error;
+  const auto selected = Select(*core, o, &error);
+  BEHACT_RETURN_IF_ERROR(error);
+  process::ChildProcess bridge;
+  BEHACT_ASSIGN_OR_RETURN(const std::string address, StartBridge(o, &bridge));
+  Driver driver(core, o, grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  return run(driver, selected, o);
+}
+
 // Runs `run` on a simulated cell behind its DDS driver, with the bridge on the same domain.
 int RunOnSimulatedCell(const char* program, const CommonFlags& f, int episodes, const std::string& out_dir,
-                       Status (*run)(SimCore*, const EpisodeOptions&)) {
+                       EpisodeRunner run) {
   if (Status s = log::Init(program, f.log_level); !s.ok()) return cli::BadFlag(program, s.message());
   auto fail = [&](const Status& s) {
     std::fprintf(stderr, "%s: %s\n", program, s.ToString().c_str());
@@ -334,7 +336,7 @@ int RunOnSimulatedCell(const char* program, const CommonFlags& f, int episodes, 
   eo.distractors = f.distractors;
   eo.out_dir = out_dir;
   log::Info("tools.episodes", {{"program", program}, {"dds_domain", static_cast<int>(domain)}});
-  const Status s = run(core->get(), eo);
+  const Status s = RunThroughBridge(core->get(), eo, run);
   (*driver)->Stop();
   return s.ok() ? 0 : fail(s);
 }
