@@ -73,6 +73,14 @@ TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
   EXPECT_NE(dom.find("drop box"), std::string::npos);
   EXPECT_NE(dom.find("voxel 50,0,0"), std::string::npos) << "each step's action is shown";
 
+  // A command the brain refuses shows its "did you mean" candidates as buttons to pick.
+  const std::string refused = "'http://127.0.0.1:" + std::to_string(*port) + "/?command=cover%20the%20poker&run=1'";
+  dom = RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + dir + "/profile-refused --dump-dom " +
+                   refused + " 2>/dev/null");
+  EXPECT_NE(dom.find("infeasible: the library has no behavior to cover an object"), std::string::npos) << dom;
+  EXPECT_NE(dom.find("Did you mean: "), std::string::npos) << dom;
+  EXPECT_NE(dom.find(">uncover the poker</button>"), std::string::npos) << dom;
+
   const std::string root = ResolveProjectPath(".");
   std::filesystem::create_directories(root + "/build/artifacts");
   const std::string shot = root + "/build/artifacts/web_client.png";
