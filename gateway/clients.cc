@@ -155,17 +155,4 @@ StatusOr<PlanResult> PlanFromProto(const v1::PlanResponse& resp) {
   return r;
 }
 
-nlohmann::json PlanDetailJson(const PlanResult& plan) {
-  nlohmann::json d = nlohmann::json::object();
-  if (plan.feasible) {
-    d["confidence"] = plan.confidence;
-    d["rationale"] = plan.rationale;
-    if (!plan.fallback_reason.empty()) d["fallback_reason"] = plan.fallback_reason;
-  } else {
-    d["candidates"] = plan.candidates;
-  }
-  if (!plan.not_understood.empty()) d["not_understood"] = plan.not_understood;
-  return d;
-}
-
 }  // namespace behact::gateway

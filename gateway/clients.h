@@ -63,9 +63,4 @@ nlohmann::json PoseToJson(const v1::Pose& p);
 /// behaviors.
 StatusOr<PlanResult> PlanFromProto(const v1::PlanResponse& resp);
 
-/// What a job records of how it was planned (JobRecord::plan): confidence, rationale and the
-/// fallback reason of a plan; the "did you mean" candidates of an infeasible command; the words
-/// no part of the plan used.
-nlohmann::json PlanDetailJson(const PlanResult& plan);
-
 }  // namespace behact::gateway

@@ -280,6 +280,7 @@ TEST(Gateway, InfeasibleCommandFailsJobAndAnswers422OnPlan) {
   EXPECT_EQ(r->status, 422);
   EXPECT_EQ(json::parse(r->body)["error"]["code"], "infeasible");
   EXPECT_EQ(json::parse(r->body)["error"]["message"], message);
+  EXPECT_EQ(json::parse(r->body)["error"]["candidates"], json({"uncover the poker"}));
 
   r = h.client->Post("/v1/plan", R"({"text": "put the poker in the box"})", "application/json");
   ASSERT_TRUE(r);
@@ -287,6 +288,7 @@ TEST(Gateway, InfeasibleCommandFailsJobAndAnswers422OnPlan) {
   json plan = json::parse(r->body);
   EXPECT_EQ(plan["behaviors"].size(), 3u);
   EXPECT_EQ(plan["context"][0]["id"], "example/put_in_poker_box");
+  EXPECT_EQ(plan["confidence"], 0.9);
 }
 
 TEST(Gateway, FailedStepEndsJobNamingTheService) {

@@ -369,16 +369,16 @@ void HttpApi::Routes() {
     }
     if (!plan->feasible) {
       const ErrorInfo e = ErrorInfo::Infeasible(plan->infeasible_reason);
-      nlohmann::json err = {{"code", e.code}, {"message", e.message}, {"candidates", plan->candidates}};
-      if (!plan->not_understood.empty()) err["not_understood"] = plan->not_understood;
+      nlohmann::json err = {{"code", e.code}, {"message", e.message}};
+      err.update(PlanDetailJson(*plan));  // the "did you mean" candidates
       SendJson(res, 422, {{"error", err}});
       return;
     }
-    nlohmann::json out = {{"behaviors", plan->behaviors},   {"planner", plan->planner},
-                          {"context", plan->context},       {"latency_ms", plan->latency_ms},
-                          {"confidence", plan->confidence}, {"rationale", plan->rationale}};
-    if (!plan->fallback_reason.empty()) out["fallback_reason"] = plan->fallback_reason;
-    if (!plan->not_understood.empty()) out["not_understood"] = plan->not_understood;
+    nlohmann::json out = {{"behaviors", plan->behaviors},
+                          {"planner", plan->planner},
+                          {"context", plan->context},
+                          {"latency_ms", plan->latency_ms}};
+    out.update(PlanDetailJson(*plan));
     SendJson(res, 200, out);
   });
   svr.Get("/v1/behaviors", [this](const Request&, Response& res) {

@@ -74,6 +74,11 @@ struct PlanResult {
   std::string rationale;                    ///< which example each part was aligned with
 };
 
+/// How the brain planned a command, as a job records it (JobRecord::plan) and /v1/plan answers it: confidence,
+/// rationale and the fallback reason of a plan; the "did you mean" candidates of an infeasible command; the words no
+/// part of the plan used.
+nlohmann::json PlanDetailJson(const PlanResult& plan);
+
 /// The latest camera image from the bridge, PNG-encoded.
 struct CameraImage {
   std::string png;
