@@ -1,4 +1,5 @@
-add_library(behact_dds_runtime participant.cc)
-target_link_libraries(behact_dds_runtime PUBLIC behact_common behact_dds)
+add_library(behact_dds_runtime participant.cc ros_interface.cc)
+target_link_libraries(behact_dds_runtime PUBLIC behact_common behact_dds PRIVATE nlohmann_json::nlohmann_json)
 
 behact_test(dds_participant_test SOURCES participant_test.cc LIBS behact_dds_runtime)
+behact_test(dds_ros_interface_test SOURCES ros_interface_test.cc LIBS behact_dds_runtime)
