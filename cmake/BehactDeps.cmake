@@ -21,6 +21,11 @@ find_package(Torch REQUIRED)
 # files need -fopenmp, without which ATen's inline at::parallel_for runs on the calling thread alone.
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(PCL REQUIRED COMPONENTS common filters)
+# eProsima Fast DDS and its IDL generator: only the ROS 2 interoperability tests (interop/) use
+# them, and that folder is skipped when they are missing.
+find_package(fastcdr QUIET)
+find_package(fastrtps QUIET)
+find_program(FASTDDSGEN_EXECUTABLE fastddsgen)
 
 # Header-only libraries without CMake packages on Debian.
 # Debian builds cpp-httplib as a compiled library (header plus libcpp-httplib.so).

@@ -2,6 +2,7 @@
 add_library(behact_gateway
   camera_png.cc
   clients.cc
+  command_request.cc
   http_api.cc
   job.cc
   job_run.cc

@@ -159,8 +159,28 @@ class FakeBridge final : public v1::RobotBridge::Service {
     ++stops;
     return grpc::Status::OK;
   }
+  grpc::Status StartRecording(grpc::ServerContext*, const v1::StartRecordingRequest* req,
+                              v1::StartRecordingResponse* resp) override {
+    std::lock_guard<std::mutex> l(mu);
+    if (refuse_recording.load()) return {grpc::StatusCode::FAILED_PRECONDITION, "recording is off"};
+    recording_paths.push_back(req->path());
+    resp->set_path(req->path());
+    return grpc::Status::OK;
+  }
+  grpc::Status StopRecording(grpc::ServerContext*, const v1::StopRecordingRequest* req,
+                             v1::StopRecordingResponse* resp) override {
+    std::lock_guard<std::mutex> l(mu);
+    recording_stops.push_back(*req);
+    if (fail_recording_stop.load()) return {grpc::StatusCode::DATA_LOSS, "disk full"};
+    resp->set_path(recording_paths.empty() ? "" : recording_paths.back());
+    return grpc::Status::OK;
+  }
   Gate gate;
   std::atomic<bool> refuse{false};
+  std::atomic<bool> refuse_recording{false}, fail_recording_stop{false};
+  std::mutex mu;  // guards the recording calls below
+  std::vector<std::string> recording_paths;
+  std::vector<v1::StopRecordingRequest> recording_stops;
   std::atomic<int> observes{0}, executes{0}, stops{0};
   std::atomic<int64_t> stamp{0};
 };

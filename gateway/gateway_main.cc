@@ -41,6 +41,9 @@ int main(int argc, char** argv) {
   app.add_option("--corrections-dir", opts.corrections_dir,
                  "record expert-sourced jobs there as behact-demos/1 episodes")
       ->type_name("DIR");
+  app.add_option("--record-dir", opts.record_dir,
+                 "the bridge records every executed job as DIR/<job id>.mcap (the bridge needs the same --record-dir)")
+      ->type_name("DIR");
   app.add_option("--db", db, "SQLite job database")->type_name("PATH")->capture_default_str();
   app.add_option("--token", http.token, "require 'Authorization: Bearer TOKEN' on /v1")
       ->type_name("TOKEN")

@@ -32,6 +32,7 @@ struct HarnessOptions {
   std::string token = {};
   std::string reset_variation = {};
   std::string corrections_dir = {};
+  std::string record_dir = {};
   bool with_sim = true;
 };
 
@@ -51,6 +52,7 @@ class Harness {
     opts.queue_capacity = o.queue_capacity;
     opts.reset_scene_variation = o.reset_variation;
     opts.corrections_dir = o.corrections_dir;
+    opts.record_dir = o.record_dir;
     orch = std::make_unique<Orchestrator>(opts, store.get(), &metrics);
     orch->Start();
     HttpOptions http;
@@ -154,6 +156,70 @@ TEST(Gateway, ExpertJobsAreRecordedAsCorrectionEpisodes) {
   EXPECT_EQ(ep["keyframes"][0]["action"]["voxel"], json({50, 0, 0}));
   const std::string color = ep["keyframes"][0]["observation"]["frames"][0]["color"];
   EXPECT_TRUE(std::filesystem::exists(dir + "/corr-" + id + "/" + color));
+}
+
+// The annotation StopRecording carried on `topic`, parsed.
+json Annotation(const v1::StopRecordingRequest& req, const std::string& topic) {
+  for (const auto& a : req.annotations()) {
+    if (a.topic() == topic) return json::parse(a.json(), nullptr, false);
+  }
+  return json();
+}
+
+TEST(Gateway, RecordDirRecordsEachJobAndClosesItBeforeTheJobEnds) {
+  FakeStack fakes;
+  const std::string dir = "/tmp/behact_gateway_recordings";
+  Harness h(&fakes, TempDb("record"), {.reset_variation = "put_in/poker_box", .record_dir = dir});
+  const std::string id = h.Submit("put the poker in the box");
+  const json job = h.WaitTerminal(id);
+  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  EXPECT_EQ(job["recording"], dir + "/" + id + ".mcap");
+  EXPECT_TRUE(job["recording_error"].is_null());
+  std::lock_guard<std::mutex> l(fakes.bridge.mu);
+  EXPECT_EQ(fakes.bridge.recording_paths, std::vector<std::string>{dir + "/" + id + ".mcap"});
+  // Stopped once, before the job was seen ended, with the job as it ended.
+  ASSERT_EQ(fakes.bridge.recording_stops.size(), 1u);
+  const json recorded = Annotation(fakes.bridge.recording_stops[0], "/behact/job");
+  EXPECT_EQ(recorded["id"], id);
+  EXPECT_EQ(recorded["status"], "succeeded");
+  ASSERT_EQ(recorded["steps"].size(), 3u);
+  EXPECT_EQ(recorded["steps"][2]["status"], "succeeded");
+  EXPECT_EQ(recorded["recording"], dir + "/" + id + ".mcap");
+  const json plan = Annotation(fakes.bridge.recording_stops[0], "/behact/plan");
+  EXPECT_EQ(plan["behaviors"], json({"get poker", "pull up", "drop box"}));
+  // The store keeps the recording fields.
+  auto stored = h.store->Load(id);
+  ASSERT_TRUE(stored.ok());
+  EXPECT_EQ(stored->recording, dir + "/" + id + ".mcap");
+}
+
+TEST(Gateway, AFailedRecordingIsShownOnTheJobWithoutFailingIt) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("record_fail"), {.reset_variation = "put_in/poker_box", .record_dir = "/tmp/rec"});
+  fakes.bridge.refuse_recording = true;
+  json job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  EXPECT_TRUE(job["recording"].is_null());
+  EXPECT_NE(job["recording_error"].get<std::string>().find("bridge: StartRecording failed (failed_precondition)"),
+            std::string::npos)
+      << job.dump();
+  fakes.bridge.refuse_recording = false;
+  fakes.bridge.fail_recording_stop = true;
+  job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  EXPECT_FALSE(job["recording"].is_null());
+  EXPECT_NE(job["recording_error"].get<std::string>().find("bridge: StopRecording failed (data_loss): disk full"),
+            std::string::npos)
+      << job.dump();
+  // A failed job's recording is closed too, with the failure in its annotation.
+  fakes.bridge.fail_recording_stop = false;
+  fakes.bridge.refuse = true;
+  job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "failed");
+  EXPECT_TRUE(job["recording_error"].is_null()) << job.dump();
+  std::lock_guard<std::mutex> l(fakes.bridge.mu);
+  ASSERT_EQ(fakes.bridge.recording_stops.size(), 2u);
+  EXPECT_EQ(Annotation(fakes.bridge.recording_stops[1], "/behact/job")["status"], "failed");
 }
 
 TEST(Gateway, ActorJobPredictsWithEachBehaviorAsInstruction) {

@@ -4,6 +4,7 @@
 
 #include <chrono>
 
+#include "gateway/command_request.h"
 #include "services/common/log.h"
 
 namespace behact::gateway {
@@ -60,29 +61,22 @@ void SendStatus(Response& res, const Status& s) {
 
 /// The body as a JSON object; on failure the 400 answer is already written.
 bool ParseObject(const Request& req, Response& res, nlohmann::json* out) {
-  *out = nlohmann::json::parse(req.body, nullptr, /*allow_exceptions=*/false);
-  if (out->is_discarded()) {
-    SendError(res, 400, "invalid_argument", "malformed JSON body (expected an object such as {\"text\": \"...\"})");
+  StatusOr<nlohmann::json> parsed = ParseJsonObjectBody(req.body);
+  if (!parsed.ok()) {
+    SendError(res, 400, "invalid_argument", parsed.status().message());
     return false;
   }
-  if (!out->is_object()) {
-    SendError(res, 400, "invalid_argument", "the body must be a JSON object");
-    return false;
-  }
+  *out = std::move(*parsed);
   return true;
 }
 
 bool GetText(const nlohmann::json& body, Response& res, std::string* text) {
-  auto it = body.find("text");
-  if (it == body.end()) {
-    SendError(res, 400, "invalid_argument", "missing required field 'text'");
+  StatusOr<std::string> field = GetTextField(body);
+  if (!field.ok()) {
+    SendError(res, 400, "invalid_argument", field.status().message());
     return false;
   }
-  if (!it->is_string()) {
-    SendError(res, 400, "invalid_argument", "'text' must be a string");
-    return false;
-  }
-  *text = it->get<std::string>();
+  *text = std::move(*field);
   return true;
 }
 
@@ -219,57 +213,20 @@ void HttpApi::Routes() {
     SendJson(res, ready ? 200 : 503, {{"ready", ready}, {"services", services}});
   });
   svr.Get("/metrics", [this](const Request&, Response& res) {
-    res.set_content(metrics_->Render(orch_->queued(), orch_->running()), "text/plain; version=0.0.4; charset=utf-8");
+    std::string text = metrics_->Render(orch_->queued(), orch_->running());
+    StatusOr<std::vector<BridgeDrop>> drops = orch_->BridgeSampleDrops();
+    Metrics::RenderBridgeDrops(drops.ok() ? *drops : std::vector<BridgeDrop>{}, &text);
+    res.set_content(text, "text/plain; version=0.0.4; charset=utf-8");
   });
 
   svr.Post("/v1/commands", [this](const Request& req, Response& res) {
-    nlohmann::json body;
-    std::string text;
-    if (!ParseObject(req, res, &body) || !GetText(body, res, &text)) return;
-    bool dry_run = false;
-    if (auto it = body.find("dry_run"); it != body.end()) {
-      if (!it->is_boolean()) {
-        SendError(res, 400, "invalid_argument", "'dry_run' must be a boolean");
-        return;
-      }
-      dry_run = it->get<bool>();
-    }
-    std::optional<ActionSource> source;
-    if (auto it = body.find("action_source"); it != body.end()) {
-      source = it->is_string() ? ParseActionSource(it->get<std::string>()) : std::nullopt;
-      if (!source) {
-        SendError(res, 400, "invalid_argument", "'action_source' must be \"actor\" or \"expert\"");
-        return;
-      }
-    }
-    Conditioning conditioning = Conditioning::kBehavior;
-    if (auto it = body.find("conditioning"); it != body.end()) {
-      const auto parsed = it->is_string() ? ParseConditioning(it->get<std::string>()) : std::nullopt;
-      if (!parsed) {
-        SendError(res, 400, "invalid_argument", "'conditioning' must be \"behavior\" or \"command\"");
-        return;
-      }
-      conditioning = *parsed;
-    }
-    const bool command = conditioning == Conditioning::kCommand;
-    int steps = 0;
-    const std::string steps_range = "an integer in [1, " + std::to_string(kMaxCommandSteps) + "]";
-    if (auto it = body.find("steps"); it != body.end()) {
-      if (!command) {
-        SendError(res, 400, "invalid_argument", "'steps' is only allowed with \"conditioning\": \"command\"");
-        return;
-      }
-      if (!it->is_number_integer() || it->get<int64_t>() < 1 || it->get<int64_t>() > kMaxCommandSteps) {
-        SendError(res, 400, "invalid_argument", "'steps' must be " + steps_range);
-        return;
-      }
-      steps = it->get<int>();
-    } else if (command) {
-      SendError(res, 400, "invalid_argument",
-                "missing field 'steps' (" + steps_range + "), required with \"conditioning\": \"command\"");
+    StatusOr<CommandRequest> request = ParseCommandRequest(req.body);
+    if (!request.ok()) {
+      SendError(res, 400, "invalid_argument", request.status().message());
       return;
     }
-    auto id = orch_->Submit(text, dry_run, source, conditioning, steps);
+    auto id = orch_->Submit(request->text, request->dry_run, request->action_source, request->conditioning,
+                            request->steps);
     if (!id.ok()) {
       SendStatus(res, id.status());
       return;

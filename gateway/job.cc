@@ -106,6 +106,8 @@ nlohmann::json JobToJson(const JobRecord& job) {
           {"steps", std::move(steps)},
           {"error", ErrorToJson(job.error)},
           {"check", job.check},
+          {"recording", job.recording.empty() ? nlohmann::json() : nlohmann::json(job.recording)},
+          {"recording_error", job.recording_error.empty() ? nlohmann::json() : nlohmann::json(job.recording_error)},
           {"created_ms", job.created_ms},
           {"updated_ms", job.updated_ms}};
 }

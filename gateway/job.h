@@ -91,6 +91,12 @@ struct JobRecord {
   ErrorInfo error;
   /// The simulator's success judgement after the last step when a sim is configured, else null.
   nlohmann::json check;
+  /// The MCAP recording of the job's motions (the gateway's --record-dir), as the bridge wrote it;
+  /// "" when the job was not recorded.
+  std::string recording;
+  /// Why the recording could not be started or completed; "" when it was (or none was asked for).
+  /// A recording failure does not fail the job.
+  std::string recording_error;
   int64_t created_ms = 0;
   int64_t updated_ms = 0;
   /// Increases with every change while the job lives in this process (SSE event ids); not persisted.

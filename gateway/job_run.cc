@@ -1,6 +1,8 @@
 // One job from the queue to its end, as named steps: reset the scene, plan, then for each
 // step observe, act (the actor's Predict or the sim's expert) and execute; finish with the
 // sim's success check. Every step that fails ends the job itself and says whether to go on.
+// With a record dir, the bridge records the job's motions from before the first step to its end.
+#include <filesystem>
 #include <functional>
 #include <string>
 #include <utility>
@@ -38,6 +40,8 @@ class Orchestrator::JobRun {
 
   bool Reset();
   bool Plan();
+  /// Asks the bridge to record the job; a refusal is the job's recording_error, not its failure.
+  void StartRecording();
   bool RunStep(int index);
   Status Observe(Step& step);
   Status Act(Step& step);
@@ -97,11 +101,20 @@ void Orchestrator::RunJob(const std::string& id) {
     job = it->second.job;
   }
   JobRun(this, job).Run();
+  // Every way a job ends closes its recording (Finalize); this catches a run that returned
+  // without ending the job.
+  bool recording = false;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    recording = recording_id_ == id;
+  }
+  if (recording) Finalize(id, [](JobRecord&) {});
 }
 
 void Orchestrator::JobRun::Run() {
   orch_.Update(id_, [](JobRecord& j) { j.status = JobStatus::kPlanning; });
   if (!Reset() || !Plan() || dry_run_) return;
+  StartRecording();
   for (int i = 0; i < static_cast<int>(behaviors_.size()); ++i) {
     if (!RunStep(i)) return;
   }
@@ -201,6 +214,27 @@ bool Orchestrator::JobRun::Plan() {
     j.status = dry_run_ ? JobStatus::kSucceeded : JobStatus::kExecuting;
   });
   return true;
+}
+
+void Orchestrator::JobRun::StartRecording() {
+  if (options_.record_dir.empty()) return;
+  v1::StartRecordingRequest req;
+  req.set_path((std::filesystem::absolute(options_.record_dir) / (id_ + ".mcap")).string());
+  v1::StartRecordingResponse resp;
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, options_.recording_deadline_ms);
+  const grpc::Status s = clients_.bridge->StartRecording(&ctx, req, &resp);
+  if (!s.ok()) {
+    const Status st = ServiceError("bridge", "StartRecording", s, options_.recording_deadline_ms);
+    log::Error("job_recording_refused", {{"id", id_}, {"path", req.path()}, {"error", st.message()}});
+    orch_.Update(id_, [&](JobRecord& j) { j.recording_error = st.message(); });
+    return;
+  }
+  {
+    std::lock_guard<std::mutex> lock(orch_.mu_);
+    orch_.recording_id_ = id_;
+  }
+  orch_.Update(id_, [&](JobRecord& j) { j.recording = resp.path(); });
 }
 
 bool Orchestrator::JobRun::RunStep(int index) {
@@ -391,7 +425,7 @@ void Orchestrator::JobRun::Finish() {
                     : nlohmann::json{{"error", cs.message()}};
   }
   WriteCorrections(check.is_object() && check.value("success", false));
-  orch_.Update(id_, [&](JobRecord& j) {
+  orch_.Finalize(id_, [&](JobRecord& j) {
     j.status = JobStatus::kSucceeded;
     j.check = check;
   });

@@ -93,6 +93,8 @@ Status JobStore::AddMissingColumns() {
       {"conditioning", "ALTER TABLE jobs ADD COLUMN conditioning TEXT NOT NULL DEFAULT 'behavior';"},
       {"requested_steps", "ALTER TABLE jobs ADD COLUMN requested_steps INTEGER NOT NULL DEFAULT 0;"},
       {"plan_json", "ALTER TABLE jobs ADD COLUMN plan_json TEXT NOT NULL DEFAULT '';"},
+      {"recording", "ALTER TABLE jobs ADD COLUMN recording TEXT NOT NULL DEFAULT '';"},
+      {"recording_error", "ALTER TABLE jobs ADD COLUMN recording_error TEXT NOT NULL DEFAULT '';"},
   };
   for (const auto& [name, sql] : added) {
     if (!columns.count(name)) BEHACT_RETURN_IF_ERROR(Exec(sql));
@@ -111,8 +113,9 @@ Status JobStore::Save(const JobRecord& job) {
   {
     Stmt s(db_,
            "INSERT OR REPLACE INTO jobs (id, text, dry_run, action_source, status, planner, behaviors, error_code, "
-           "error_message, check_json, created_ms, updated_ms, conditioning, requested_steps, plan_json) "
-           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
+           "error_message, check_json, created_ms, updated_ms, conditioning, requested_steps, plan_json, recording, "
+           "recording_error) "
+           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
     if (!s.ok()) return fail("prepare job");
     s.Text(1, job.id);
     s.Text(2, job.text);
@@ -129,6 +132,8 @@ Status JobStore::Save(const JobRecord& job) {
     s.Text(13, std::string(ConditioningName(job.conditioning)));
     s.Int(14, job.requested_steps);
     s.Text(15, job.plan.is_null() ? std::string() : job.plan.dump());
+    s.Text(16, job.recording);
+    s.Text(17, job.recording_error);
     if (s.Step() != SQLITE_DONE) return fail("write job");
   }
   {
@@ -162,7 +167,8 @@ Status JobStore::Save(const JobRecord& job) {
 StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   Stmt s(db_,
          "SELECT id, text, dry_run, action_source, status, planner, behaviors, error_code, error_message, check_json, "
-         "created_ms, updated_ms, conditioning, requested_steps, plan_json FROM jobs WHERE id = ?");
+         "created_ms, updated_ms, conditioning, requested_steps, plan_json, recording, recording_error FROM jobs "
+         "WHERE id = ?");
   if (!s.ok()) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
   s.Text(1, id);
   int rc = s.Step();
@@ -188,6 +194,8 @@ StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
   job.conditioning = ParseConditioning(s.ColText(12)).value_or(Conditioning::kBehavior);
   job.requested_steps = static_cast<int>(s.ColInt(13));
   job.plan = ParseOrNull(s.ColText(14));
+  job.recording = s.ColText(15);
+  job.recording_error = s.ColText(16);
 
   Stmt st(db_,
           "SELECT behavior, status, action, timings, result, error_code, error_message FROM steps WHERE job_id = ? "

@@ -22,4 +22,15 @@ std::string Metrics::Render(int64_t queued, int64_t running) const {
   return out;
 }
 
+void Metrics::RenderBridgeDrops(const std::vector<BridgeDrop>& drops, std::string* out) {
+  const std::string name = "behact_bridge_samples_dropped_total";
+  prometheus::AppendHeader(name,
+                           "DDS samples the robot bridge refused (unsupported image encoding, sizes that disagree, "
+                           "joint states without the arm's joints), by topic and reason.",
+                           "counter", out);
+  for (const BridgeDrop& d : drops) {
+    prometheus::AppendSample(name, {{"topic", d.topic}, {"reason", d.reason}}, double(d.count), out);
+  }
+}
+
 }  // namespace behact::gateway

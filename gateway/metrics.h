@@ -13,6 +13,13 @@ namespace behact::gateway {
 using prometheus::CounterFamily;
 using prometheus::Histogram;
 
+/// One of the robot bridge's counters of refused DDS samples (RobotBridge.GetStats).
+struct BridgeDrop {
+  std::string topic;
+  std::string reason;
+  uint64_t count = 0;
+};
+
 class Metrics {
  public:
   void CountHttp(int status_code);
@@ -24,6 +31,9 @@ class Metrics {
 
   /// Prometheus text exposition (version 0.0.4); `queued` and `running` are gauges.
   std::string Render(int64_t queued, int64_t running) const;
+  /// Appends the bridge's counters as behact_bridge_samples_dropped_total{topic, reason}
+  /// (the family's header alone when there are none or the bridge did not answer).
+  static void RenderBridgeDrops(const std::vector<BridgeDrop>& drops, std::string* out);
 
  private:
   CounterFamily http_{"code"};

@@ -320,6 +320,22 @@ components:
           type: object
           nullable: true
           description: the simulator's success judgement after the last step, when a sim is configured
+        recording:
+          type: string
+          nullable: true
+          description: >
+            With the gateway's `--record-dir DIR`: the MCAP file the bridge records the job into,
+            `DIR/<id>.mcap` (ROS 2 CDR with ros2msg schemas: joint states, /tf, cameras, the trajectory
+            and suction commands, and at the end the job's JSON on /behact/job and its plan on
+            /behact/plan). Set once the recording has started; the file is closed before the job's
+            status turns terminal. Null when the job was not recorded (no record dir, a dry run, or a
+            job that ended before executing).
+        recording_error:
+          type: string
+          nullable: true
+          description: >
+            Why the recording could not be started or closed ("bridge: StartRecording failed
+            (failed_precondition): ..."); a recording failure never fails the job, it shows here.
         created_ms: {type: integer}
         updated_ms: {type: integer}
   responses:

@@ -257,7 +257,7 @@ bool Orchestrator::CancelRequested(const std::string& id) {
 }
 
 void Orchestrator::FinishCancelled(const std::string& id, const std::string& message) {
-  Update(id, [&](JobRecord& job) {
+  Finalize(id, [&](JobRecord& job) {
     if (IsTerminal(job.status)) return;
     job.status = JobStatus::kCancelled;
     job.error = {"cancelled", message};
@@ -272,7 +272,7 @@ void Orchestrator::Fail(const std::string& id, const Status& status, int step_in
 }
 
 void Orchestrator::Fail(const std::string& id, const ErrorInfo& err, int step_index) {
-  Update(id, [&](JobRecord& job) {
+  Finalize(id, [&](JobRecord& job) {
     job.status = JobStatus::kFailed;
     job.error = err;
     if (step_index >= 0 && step_index < static_cast<int>(job.steps.size())) {
@@ -280,6 +280,50 @@ void Orchestrator::Fail(const std::string& id, const ErrorInfo& err, int step_in
       job.steps[step_index].error = err;
     }
   });
+}
+
+void Orchestrator::Finalize(const std::string& id, const std::function<void(JobRecord&)>& terminal) {
+  JobRecord ending;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = live_.find(id);
+    if (recording_id_ != id || it == live_.end()) {
+      ending.id.clear();
+    } else {
+      recording_id_.clear();  // taken by this call alone
+      ending = it->second.job;
+    }
+  }
+  if (ending.id.empty()) return Update(id, terminal);
+  terminal(ending);
+  const Status closed = StopRecording(ending);
+  Update(id, [&](JobRecord& job) {
+    terminal(job);
+    if (!closed.ok()) job.recording_error = closed.message();
+  });
+}
+
+Status Orchestrator::StopRecording(const JobRecord& job) {
+  v1::StopRecordingRequest req;
+  v1::RecordingAnnotation* a = req.add_annotations();
+  a->set_topic("/behact/job");
+  a->set_json(JobToJson(job).dump());
+  v1::RecordingAnnotation* p = req.add_annotations();
+  p->set_topic("/behact/plan");
+  p->set_json(
+      nlohmann::json{{"text", job.text}, {"planner", job.planner}, {"behaviors", job.behaviors}, {"plan", job.plan}}
+          .dump());
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, options_.recording_deadline_ms);
+  v1::StopRecordingResponse resp;
+  const grpc::Status s = clients_->bridge->StopRecording(&ctx, req, &resp);
+  if (!s.ok()) {
+    log::Error("job_recording_failed", {{"id", job.id}, {"error", s.error_message()}});
+    return ServiceError("bridge", "StopRecording", s, options_.recording_deadline_ms);
+  }
+  log::Info("job_recorded",
+            {{"id", job.id}, {"path", resp.path()}, {"messages", resp.messages()}, {"bytes", resp.bytes()}});
+  return Status::Ok();
 }
 
 Status Orchestrator::ProbeSim() {
@@ -376,6 +420,17 @@ std::map<std::string, bool> Orchestrator::ServiceHealth() {
   out["bridge"] = CheckHealth(clients_->bridge_ch, ms, nullptr);
   if (clients_->sim_ch) out["sim"] = CheckHealth(clients_->sim_ch, ms, nullptr);
   return out;
+}
+
+StatusOr<std::vector<BridgeDrop>> Orchestrator::BridgeSampleDrops() {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, options_.health_deadline_ms);
+  v1::BridgeStats stats;
+  grpc::Status s = clients_->bridge->GetStats(&ctx, v1::GetStatsRequest(), &stats);
+  if (!s.ok()) return ServiceError("bridge", "GetStats", s, options_.health_deadline_ms);
+  std::vector<BridgeDrop> drops;
+  for (const v1::SampleDrop& d : stats.drops()) drops.push_back({d.topic(), d.reason(), d.count()});
+  return drops;
 }
 
 nlohmann::json PlanDetailJson(const PlanResult& plan) {

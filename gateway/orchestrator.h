@@ -55,6 +55,11 @@ struct OrchestratorOptions {
   /// When set, every job whose actions came from the expert is recorded here as an episode
   /// of `behact-demos/1` (HG-DAgger corrections; see gateway/README.md).
   std::string corrections_dir;
+  /// When set, the bridge records every job that executes (from before its first step to its
+  /// end) as `<record_dir>/<job id>.mcap` (StartRecording / StopRecording); the bridge must be
+  /// allowed to write there (its own --record-dir). The job is ended only once the file is closed.
+  std::string record_dir;
+  int recording_deadline_ms = 10000;
 };
 
 /// The brain's answer to a plan request.
@@ -130,6 +135,9 @@ class Orchestrator {
   StatusOr<CameraImage> LatestCamera();
   /// Health of each configured service: {"brain": true, ...}.
   std::map<std::string, bool> ServiceHealth();
+  /// The bridge's counters of refused DDS samples (GetStats, with the health-check deadline);
+  /// the bridge's error, naming it, when it does not answer.
+  StatusOr<std::vector<BridgeDrop>> BridgeSampleDrops();
 
   /// The services a job needs: brain, bridge, and the actor or the sim (expert source).
   std::vector<std::string> RequiredServices() const;
@@ -155,6 +163,12 @@ class Orchestrator {
   /// Ends the job failed with `error`, also on step `step_index` when it is one.
   void Fail(const std::string& id, const ErrorInfo& error, int step_index);
   void Fail(const std::string& id, const Status& status, int step_index);
+  /// Applies `terminal` (which ends the job). When the job is being recorded, the recording is
+  /// stopped first, annotated with the job as it ends, and a failure to close it is the job's
+  /// recording_error: a client that sees the job ended finds its recording complete.
+  void Finalize(const std::string& id, const std::function<void(JobRecord&)>& terminal);
+  /// StopRecording on the bridge with `job`'s JSON on /behact/job and its plan on /behact/plan.
+  Status StopRecording(const JobRecord& job);
   void EvictOldLocked();
   Status ProbeSim();
   void RememberFrame(const void* observe_response);
@@ -171,6 +185,7 @@ class Orchestrator {
   std::deque<std::string> finished_order_;
   std::deque<std::string> queue_;
   std::string running_id_;
+  std::string recording_id_;      // the job whose recording is open on the bridge
   void* current_call_ = nullptr;  // grpc::ClientContext* of the call in flight
   bool stopping_ = false;
   bool started_ = false;

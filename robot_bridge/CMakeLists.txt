@@ -8,11 +8,12 @@ add_library(behact_bridge
   collision_checker.cc
   dds_arm_client.cc
   motion_planner.cc
+  recorder.cc
   trajectory.cc
 )
 target_link_libraries(behact_bridge
   PUBLIC behact_common behact_kinematics behact_bridge_proto behact_dds_runtime gRPC::grpc++
-  PRIVATE behact_wire behact_ompl nlohmann_json::nlohmann_json)
+  PRIVATE behact_wire behact_ompl behact_mcap behact_urdfdom nlohmann_json::nlohmann_json)
 
 add_executable(behact-bridge main.cc)
 target_link_libraries(behact-bridge PRIVATE behact_bridge)
@@ -23,6 +24,7 @@ target_link_libraries(behact_bridge_fake_arm PUBLIC behact_bridge behact_dds_run
 
 behact_test(bridge_planner_test SOURCES planner_test.cc LIBS behact_bridge)
 behact_test(bridge_test SOURCES bridge_test.cc LIBS behact_bridge behact_bridge_fake_arm behact_wire)
+behact_test(bridge_recorder_test SOURCES recorder_test.cc LIBS behact_bridge)
 
 behact_benchmark(bench_bridge SOURCES bench_bridge.cc LIBS behact_bridge behact_bridge_fake_arm)
 behact_test(bridge_main_test SOURCES bridge_main_test.cc LIBS behact_common behact_bridge_proto gRPC::grpc++)

@@ -14,6 +14,7 @@
 #include "robot_bridge/trajectory.h"
 #include "services/common/status.h"
 #include "services/common/types.h"
+#include "services/dds/sample_drops.h"
 
 namespace behact::bridge {
 
@@ -60,6 +61,17 @@ class ArmClient {
   /// in configuration order; cameras without such a pair are left out.
   virtual std::vector<RgbdFrame> LatestFrames(int64_t min_stamp_ns) const = 0;
   virtual std::vector<std::string> camera_names() const = 0;
+
+  /// OK, or why the newest colour or depth image of `camera` was refused when that image is
+  /// stamped after `newer_than_ns` (FAILED_PRECONDITION naming the camera, the topic and the
+  /// encoding or sizes); cleared by the next usable image.
+  virtual Status CameraFault(const std::string& camera, int64_t newer_than_ns) const {
+    (void)camera;
+    (void)newer_than_ns;
+    return Status::Ok();
+  }
+  /// Samples refused so far, per topic and reason.
+  virtual std::vector<dds::SampleDropCount> SampleDrops() const { return {}; }
 };
 
 }  // namespace behact::bridge

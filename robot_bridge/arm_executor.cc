@@ -352,6 +352,13 @@ StatusOr<ObserveResult> ArmExecutor::Observe(int64_t min_stamp_ns, const CallCon
       r.tool_pose = model_->ForwardKinematics(snap.position_rad);
       return r;
     }
+    // A camera whose newest image was refused (unsupported encoding, sizes that disagree) fails
+    // the call with that reason now: waiting would only end in a timeout that hides it.
+    for (const std::string& c : cameras) {
+      bool have = false;
+      for (const RgbdFrame& f : frames) have |= f.camera_name == c;
+      if (Status fault = arm_->CameraFault(c, min_stamp_ns); !have && !fault.ok()) return fault;
+    }
     const auto now = Clock::now();
     if (now >= until || (call.cancelled && call.cancelled())) {
       if (!fresh) return UnavailableError("no recent joint states from the arm");

@@ -112,7 +112,8 @@ class ArmExecutor {
   bool Stop();
 
   /// Frames from every configured camera newer than `min_stamp_ns`, the joint and suction
-  /// state and the tool pose. UNAVAILABLE when states or frames do not arrive in time.
+  /// state and the tool pose. UNAVAILABLE when states or frames do not arrive in time;
+  /// FAILED_PRECONDITION at once when a camera's newest image was refused (ArmClient::CameraFault).
   StatusOr<ObserveResult> Observe(int64_t min_stamp_ns, const CallControl& call = {});
 
   /// Checks a command without touching the arm (INVALID_ARGUMENT or FAILED_PRECONDITION)
@@ -121,6 +122,7 @@ class ArmExecutor {
 
   const CellConfig& cell() const { return cell_; }
   const ArmModel& model() const { return *model_; }
+  const ArmClient& arm() const { return *arm_; }
   const MotionPlanner& planner() const { return planner_; }
   const CollisionChecker& checker() const { return checker_; }
   TimingLimits Limits(double speed_scale) const;

@@ -26,6 +26,7 @@
 #include "robot_bridge/dds_arm_client.h"
 #include "robot_bridge/motion_planner.h"
 #include "robot_bridge/testing/fake_arm.h"
+#include "robot_bridge/testing/round_trip.h"
 #include "services/common/cell_config.h"
 #include "services/common/child_process.h"
 #include "services/common/cli.h"
@@ -38,17 +39,9 @@ using namespace behact;
 using namespace behact::bridge;
 using Clock = std::chrono::steady_clock;
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
-}
+using testing::Median;
+using testing::Percentile;
+using testing::SuctionRoundTrip;
 
 // Times the threads of process `pid` were put on a CPU so far (the sum over /proc/PID/task/*/schedstat
 // of the third field: run periods), or -1 when unreadable. The difference over a phase, per round
@@ -132,27 +125,6 @@ struct RoundTrip {
   long long bridge_periods[3] = {0, 0, 0}, arm_periods[3] = {0, 0, 0}, trips[3] = {0, 0, 0};
   std::vector<double> ddsperf_switches;
 };
-
-// One command -> state round trip: a suction toggle answered by the echo arm.
-Status SuctionRoundTrip(DdsArmClient& arm, bool on, double* us, double* listener_us = nullptr,
-                        double* write_us = nullptr) {
-  const ArmSnapshot before = arm.Snapshot();
-  const auto t0 = Clock::now();
-  BEHACT_RETURN_IF_ERROR(arm.SendSuction(on));
-  if (write_us) *write_us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
-  uint64_t v = before.version;
-  for (;;) {
-    v = arm.WaitForUpdate(v, t0 + std::chrono::seconds(1));
-    const ArmSnapshot s = arm.Snapshot();
-    if (s.suction_count > before.suction_count && s.suction_on == on) {
-      if (listener_us) *listener_us = std::chrono::duration<double, std::micro>(s.suction_received - t0).count();
-      break;
-    }
-    if (Clock::now() - t0 > std::chrono::seconds(1)) return UnavailableError("no suction state echo");
-  }
-  *us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
-  return Status::Ok();
-}
 
 Status TrajectoryRoundTrip(DdsArmClient& arm, double q0, double* us) {
   JointTrajectory one;

@@ -16,11 +16,13 @@ struct BridgeOptions {
   std::string cell_path = "configs/cell.json";
   uint32_t dds_domain = 0;
   ExecutorOptions executor;
+  /// The folder MCAP recordings are written to (StartRecording); "" turns recording off.
+  std::string record_dir;
 };
 
 class Bridge {
  public:
-  /// Loads the cell (and its optional obstacles) and the URDF, and joins the DDS domain.
+  /// Loads the cell (its optional obstacles and "ros" topics) and the URDF, and joins the DDS domain.
   /// Errors name the file or DDS call that failed.
   static StatusOr<std::unique_ptr<Bridge>> Create(const BridgeOptions& options);
   ~Bridge();
@@ -30,6 +32,7 @@ class Bridge {
   DdsArmClient& arm() { return *arm_; }
   ArmExecutor& executor() { return *executor_; }
   RobotBridgeService& service() { return *service_; }
+  Recorder& recorder() { return *recorder_; }
 
  private:
   Bridge() = default;
@@ -37,6 +40,7 @@ class Bridge {
   std::unique_ptr<ArmModel> model_;
   std::unique_ptr<DdsArmClient> arm_;
   std::unique_ptr<ArmExecutor> executor_;
+  std::unique_ptr<Recorder> recorder_;
   std::unique_ptr<RobotBridgeService> service_;
 };
 

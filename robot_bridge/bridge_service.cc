@@ -88,6 +88,48 @@ grpc::Status RobotBridgeService::GetCellInfo(grpc::ServerContext*, const v1::Get
   return grpc::Status::OK;
 }
 
+grpc::Status RobotBridgeService::GetStats(grpc::ServerContext*, const v1::GetStatsRequest*, v1::BridgeStats* response) {
+  for (const dds::SampleDropCount& d : executor_->arm().SampleDrops()) {
+    v1::SampleDrop* out = response->add_drops();
+    out->set_topic(d.topic);
+    out->set_reason(d.reason);
+    out->set_count(d.count);
+    out->set_last_detail(d.last_detail);
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status RobotBridgeService::StartRecording(grpc::ServerContext*, const v1::StartRecordingRequest* request,
+                                                v1::StartRecordingResponse* response) {
+  if (!recorder_) return wire::ToGrpc(FailedPreconditionError("this bridge has no recorder"));
+  StatusOr<std::string> path = recorder_->Start(request->path());
+  if (!path.ok()) {
+    log::Warn("bridge.recording_refused", {{"path", request->path()}, {"error", path.status().message()}});
+    return wire::ToGrpc(path.status());
+  }
+  response->set_path(*path);
+  return grpc::Status::OK;
+}
+
+grpc::Status RobotBridgeService::StopRecording(grpc::ServerContext*, const v1::StopRecordingRequest* request,
+                                               v1::StopRecordingResponse* response) {
+  if (!recorder_) return wire::ToGrpc(FailedPreconditionError("this bridge has no recorder"));
+  std::vector<RecordingAnnotation> annotations;
+  for (const v1::RecordingAnnotation& a : request->annotations()) annotations.push_back({a.topic(), a.json()});
+  StatusOr<RecordingSummary> r = recorder_->Stop(annotations);
+  if (!r.ok()) return wire::ToGrpc(r.status());
+  response->set_path(r->path);
+  response->set_messages(r->messages);
+  response->set_bytes(r->bytes);
+  for (const RecordedChannel& c : r->channels) {
+    v1::RecordedChannel* out = response->add_channels();
+    out->set_topic(c.topic);
+    out->set_type(c.type);
+    out->set_messages(c.messages);
+  }
+  return grpc::Status::OK;
+}
+
 StatusOr<std::unique_ptr<grpc::Server>> StartBridgeServer(RobotBridgeService* service, const std::string& listen,
                                                           int* bound_port) {
   return wire::StartGrpcServer(service, listen, bound_port, v1::RobotBridge::service_full_name());

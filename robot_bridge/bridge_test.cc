@@ -11,7 +11,9 @@
 
 #include "robot_bridge/bridge.h"
 #include "robot_bridge/testing/fake_arm.h"
+#include "services/common/config.h"
 #include "services/common/log.h"
+#include "services/dds/participant.h"
 #include "services/kinematics/ik_solver.h"
 #include "services/wire/wire.h"
 
@@ -341,6 +343,203 @@ TEST_F(BridgeTest, WatchdogAbortsWhenJointStatesStopAndTheBridgeRecovers) {
   WaitForStates();
   const grpc::Status again = Execute(PoseRequest(TopDownPose({0.0, -0.5, 0.2}), false), &resp);
   EXPECT_TRUE(again.ok()) << again.error_message();
+}
+
+// Observes until the camera's newest image was published after `since_ns`: the status of
+// Observe(min_stamp = since_ns), which fails fast when that image was refused.
+grpc::Status ObserveSince(v1::RobotBridge::Stub* stub, int64_t since_ns, v1::ObserveResponse* resp) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  v1::ObserveRequest req;
+  req.set_min_stamp_ns(since_ns);
+  return stub->Observe(&ctx, req, resp);
+}
+
+uint64_t DropCount(v1::RobotBridge::Stub* stub, const std::string& topic, const std::string& reason) {
+  grpc::ClientContext ctx;
+  v1::BridgeStats stats;
+  EXPECT_TRUE(stub->GetStats(&ctx, v1::GetStatsRequest(), &stats).ok());
+  for (const v1::SampleDrop& d : stats.drops()) {
+    if (d.topic() == topic && d.reason() == reason) return d.count();
+  }
+  return 0;
+}
+
+TEST_F(BridgeTest, AnUnsupportedEncodingFailsObserveWithTheReasonAndIsCounted) {
+  const std::string topic = "rt/camera/front/color/image_raw";
+  const uint64_t before = DropCount(stub_.get(), topic, "unsupported_encoding");
+  testing::FakeArmCamera images;
+  images.color_encoding = "yuv422";
+  fake_->SetCameraImages(0, images);
+  v1::ObserveResponse resp;
+  const grpc::Status s = ObserveSince(stub_.get(), dds::NowNs(), &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << s.error_message();
+  EXPECT_EQ(s.error_message(),
+            "camera front: rt/camera/front/color/image_raw has encoding 'yuv422', which is not one of rgb8, bgr8, "
+            "rgba8, bgra8, mono8");
+  EXPECT_GT(DropCount(stub_.get(), topic, "unsupported_encoding"), before);
+
+  fake_->SetCameraImages(0, testing::FakeArmCamera{});
+  const grpc::Status ok = ObserveSince(stub_.get(), dds::NowNs(), &resp);
+  EXPECT_TRUE(ok.ok()) << ok.error_message();
+}
+
+TEST_F(BridgeTest, AColourEncodingOnTheDepthTopicIsRefused) {
+  const std::string topic = "rt/camera/front/depth/image_raw";
+  const uint64_t before = DropCount(stub_.get(), topic, "unsupported_encoding");
+  testing::FakeArmCamera images;
+  images.depth_encoding = "rgb8";
+  fake_->SetCameraImages(0, images);
+  v1::ObserveResponse resp;
+  const grpc::Status s = ObserveSince(stub_.get(), dds::NowNs(), &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << s.error_message();
+  EXPECT_EQ(s.error_message(),
+            "camera front: rt/camera/front/depth/image_raw has encoding 'rgb8', which is not one of 16UC1, 32FC1 "
+            "(a colour encoding on a depth topic)");
+  EXPECT_GT(DropCount(stub_.get(), topic, "unsupported_encoding"), before);
+  fake_->SetCameraImages(0, testing::FakeArmCamera{});
+  EXPECT_TRUE(ObserveSince(stub_.get(), dds::NowNs(), &resp).ok());
+}
+
+TEST_F(BridgeTest, AnImageWhoseSizeDisagreesWithItsStepIsDroppedAndCounted) {
+  const std::string topic = "rt/camera/front/color/image_raw";
+  const uint64_t before = DropCount(stub_.get(), topic, "size_mismatch");
+  testing::FakeArmCamera images;
+  images.color_truncate_bytes = 5;  // 16x12 rgb8: 576 bytes expected
+  fake_->SetCameraImages(0, images);
+  v1::ObserveResponse resp;
+  const grpc::Status s = ObserveSince(stub_.get(), dds::NowNs(), &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << s.error_message();
+  EXPECT_EQ(s.error_message(),
+            "camera front: rt/camera/front/color/image_raw has 571 bytes of data for 12 rows of step 48 (576 "
+            "expected)");
+  EXPECT_GT(DropCount(stub_.get(), topic, "size_mismatch"), before);
+  fake_->SetCameraImages(0, testing::FakeArmCamera{});
+  EXPECT_TRUE(ObserveSince(stub_.get(), dds::NowNs(), &resp).ok());
+}
+
+// The same picture in every supported encoding (with row padding and both byte orders) decodes
+// to the same rgb and depth; topics under a namespace of their own.
+TEST(DdsArmClientImageTest, EveryEncodingDecodesToTheSamePicture) {
+  dds::RosInterface ros = dds::DefaultRosInterface({"front"});
+  ros.ns = "/encodings_test";
+  testing::FakeArmCamera cam;
+  cam.animate = false;
+  testing::FakeArmOptions arm;
+  arm.domain_id = TestDomain();
+  arm.ros = ros;
+  arm.joint_names = {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                     "wrist_1_joint",      "wrist_2_joint",       "wrist_3_joint"};
+  arm.frame_every_ticks = 2;
+  arm.cameras = {cam};
+  auto fake = testing::FakeArm::Create(arm);
+  ASSERT_TRUE(fake.ok()) << fake.status().ToString();
+  DdsArmClientOptions copt;
+  copt.domain_id = TestDomain();
+  copt.ros = ros;
+  copt.joint_names = arm.joint_names;
+  CameraConfig cc;
+  cc.name = "front";
+  cc.intrinsics = {cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy};
+  copt.cameras = {cc};
+  auto client = DdsArmClient::Create(copt);
+  ASSERT_TRUE(client.ok()) << client.status().ToString();
+
+  std::vector<uint8_t> rgb;
+  std::vector<float> depth;
+  testing::FakeArm::Picture(cam, 0, &rgb, &depth);
+  struct Case {
+    const char* color;
+    const char* depth;
+    bool big_endian;
+    int padding;
+  };
+  for (const Case& c :
+       {Case{"rgb8", "32FC1", false, 0}, Case{"bgr8", "16UC1", false, 3}, Case{"rgba8", "32FC1", true, 0},
+        Case{"bgra8", "16UC1", true, 5}, Case{"mono8", "32FC1", false, 1}}) {
+    SCOPED_TRACE(std::string(c.color) + " + " + c.depth + (c.big_endian ? " big-endian" : "") + " padding " +
+                 std::to_string(c.padding));
+    testing::FakeArmCamera images = cam;
+    images.color_encoding = c.color;
+    images.depth_encoding = c.depth;
+    images.depth_big_endian = c.big_endian;
+    images.row_padding = c.padding;
+    (*fake)->SetCameraImages(0, images);
+    const int64_t since = dds::NowNs();
+    std::vector<RgbdFrame> frames;
+    const auto until = Clock::now() + std::chrono::seconds(10);
+    while (Clock::now() < until) {
+      frames = (*client)->LatestFrames(since);
+      if (!frames.empty()) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    ASSERT_EQ(frames.size(), 1u) << (*client)->CameraFault("front", 0).ToString();
+    std::vector<uint8_t> want = rgb;
+    if (std::string(c.color) == "mono8") {
+      for (size_t i = 0; i < want.size(); i += 3) {
+        const auto grey = static_cast<uint8_t>(std::lround(0.299 * rgb[i] + 0.587 * rgb[i + 1] + 0.114 * rgb[i + 2]));
+        want[i] = want[i + 1] = want[i + 2] = grey;
+      }
+    }
+    EXPECT_EQ(frames[0].rgb, want);
+    ASSERT_EQ(frames[0].depth_m.size(), depth.size());
+    double worst = 0;
+    for (size_t i = 0; i < depth.size(); ++i)
+      worst = std::max(worst, double(std::abs(frames[0].depth_m[i] - depth[i])));
+    EXPECT_LT(worst, 1e-6);
+    EXPECT_EQ(frames[0].depth_m[1], 0.f);  // no return stays no return
+  }
+  EXPECT_TRUE((*client)->SampleDrops().empty());
+}
+
+// Joint states that do not name all six of the arm's joints are dropped and counted.
+TEST(DdsArmClientImageTest, JointStatesForOtherJointsAreDroppedAndCounted) {
+  dds::RosInterface ros = dds::DefaultRosInterface({});
+  ros.ns = "/joint_names_test";
+  const std::vector<std::string> names = {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                                          "wrist_1_joint",      "wrist_2_joint",       "wrist_3_joint"};
+  testing::FakeArmOptions arm;
+  arm.domain_id = TestDomain();
+  arm.ros = ros;
+  arm.joint_names = names;
+  arm.joint_names[2] = "finger_joint";
+  auto fake = testing::FakeArm::Create(arm);
+  ASSERT_TRUE(fake.ok());
+  DdsArmClientOptions copt;
+  copt.domain_id = TestDomain();
+  copt.ros = ros;
+  copt.joint_names = names;
+  auto client = DdsArmClient::Create(copt);
+  ASSERT_TRUE(client.ok());
+  const auto until = Clock::now() + std::chrono::seconds(10);
+  std::vector<dds::SampleDropCount> drops;
+  while (Clock::now() < until && drops.empty()) {
+    drops = (*client)->SampleDrops();
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  ASSERT_EQ(drops.size(), 1u);
+  EXPECT_EQ(drops[0].topic, "rt/joint_names_test/joint_states");
+  EXPECT_EQ(drops[0].reason, "missing_joints");
+  EXPECT_EQ(drops[0].last_detail, "lacks the positions of elbow_joint");
+  EXPECT_FALSE((*client)->Snapshot().has_joint_state);
+}
+
+// The UR ROS 2 driver example resolves to the driver's DDS topics.
+TEST(DdsArmClientImageTest, TheUrDriverExampleCellNamesTheDriversTopics) {
+  auto ros = dds::LoadRosInterface(ResolveProjectPath("configs/cell_ur5e_ros2.json"));
+  ASSERT_TRUE(ros.ok()) << ros.status().ToString();
+  EXPECT_EQ(ros->DdsTopic(ros->joint_states), "rt/joint_states");
+  EXPECT_EQ(ros->DdsTopic(ros->joint_trajectory), "rt/scaled_joint_trajectory_controller/joint_trajectory");
+  EXPECT_EQ(ros->suction, dds::SuctionInterface::kStdBool);
+  EXPECT_EQ(ros->DdsTopic(ros->suction_command), "rt/suction_gripper/command");
+  EXPECT_EQ(ros->DdsTopic(ros->suction_state), "rt/suction_gripper/holding");
+  ASSERT_NE(ros->Camera("front"), nullptr);
+  EXPECT_EQ(ros->DdsTopic(ros->Camera("front")->color), "rt/camera/camera/color/image_raw");
+  EXPECT_EQ(ros->DdsTopic(ros->Camera("front")->depth), "rt/camera/camera/aligned_depth_to_color/image_raw");
+  EXPECT_EQ(ros->DdsTopic(ros->Camera("front")->camera_info), "rt/camera/camera/color/camera_info");
+  auto cell = LoadCellConfig(ResolveProjectPath("configs/cell_ur5e_ros2.json"));
+  ASSERT_TRUE(cell.ok());
+  EXPECT_EQ(cell->cameras.size(), 1u);
 }
 
 }  // namespace

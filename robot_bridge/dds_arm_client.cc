@@ -7,7 +7,10 @@
 
 #include "behact_msgs.h"
 #include "sensor_msgs.h"
+#include "services/dds/image_encoding.h"
 #include "services/dds/participant.h"
+#include "services/dds/sample_drops.h"
+#include "std_msgs.h"
 #include "tf2_msgs.h"
 #include "topics.h"
 #include "trajectory_msgs.h"
@@ -18,7 +21,11 @@ using dds::Entity;
 
 namespace {
 
-enum class Kind { kJointState, kSuctionState, kTf, kColor, kDepth, kInfo };
+enum class Kind { kJointState, kSuctionState, kSuctionBool, kTf, kColor, kDepth, kInfo };
+
+// Drop reasons of joint states (images use those of services/dds/image_encoding.h).
+constexpr char kMissingJoints[] = "missing_joints";
+constexpr char kNonFinite[] = "non_finite";
 
 struct Image {
   int width = 0, height = 0;
@@ -30,8 +37,12 @@ struct Image {
 struct Camera {
   CameraConfig config;  // intrinsics and pose, replaced by camera_info / tf_static when they arrive
   std::string optical_frame;
+  std::string color_topic, depth_topic;  // DDS topics, for refusals
   Image color, depth;
   bool has_color = false, has_depth = false;
+  // Why the newest colour / depth image was refused, and its stamp; OK once a usable one arrives.
+  Status color_fault, depth_fault;
+  int64_t color_fault_stamp_ns = 0, depth_fault_stamp_ns = 0;
 };
 
 builtin_interfaces_msg_dds__Duration_ ToDuration(double s) {
@@ -48,10 +59,13 @@ struct ReaderContext {
   DdsArmClient::Impl* impl;
   Kind kind;
   int camera;
+  std::string topic;
 };
 
 struct DdsArmClient::Impl {
   DdsArmClientOptions options;
+  std::string joint_states_topic, trajectory_topic, suction_command_topic;
+  dds::SampleDrops drops{"bridge"};
   Entity participant;
   std::vector<Entity> topics;
   std::vector<Entity> readers;
@@ -66,6 +80,7 @@ struct DdsArmClient::Impl {
   mutable std::mutex mu;  // guards everything below
   std::condition_variable cv;
   ArmSnapshot snapshot;
+  bool commanded_suction = false;  // the last SendSuction value (std_msgs/Bool reports holding only)
   std::vector<Camera> cameras;
   std::atomic<uint64_t> version{0};  // mirrors snapshot.version for lock-free polling
   std::atomic<int> wait_spin_us{0};
@@ -74,6 +89,7 @@ struct DdsArmClient::Impl {
   void OnData(dds_entity_t reader, const ReaderContext& ctx);
   void OnJointState(const sensor_msgs_msg_dds__JointState_& m);
   void OnSuctionState(const behact_msgs_msg_dds__SuctionState_& m);
+  void OnSuctionHolding(bool holding);
   void OnTf(const tf2_msgs_msg_dds__TFMessage_& m);
   void OnImage(const sensor_msgs_msg_dds__Image_& m, int camera, bool color);
   void OnInfo(const sensor_msgs_msg_dds__CameraInfo_& m, int camera);
@@ -110,6 +126,9 @@ void DdsArmClient::Impl::OnData(dds_entity_t reader, const ReaderContext& ctx) {
       case Kind::kSuctionState:
         OnSuctionState(*static_cast<behact_msgs_msg_dds__SuctionState_*>(samples[i]));
         break;
+      case Kind::kSuctionBool:
+        OnSuctionHolding(static_cast<std_msgs_msg_dds__Bool_*>(samples[i])->data);
+        break;
       case Kind::kTf:
         OnTf(*static_cast<tf2_msgs_msg_dds__TFMessage_*>(samples[i]));
         break;
@@ -130,7 +149,11 @@ void DdsArmClient::Impl::OnJointState(const sensor_msgs_msg_dds__JointState_& m)
   const auto& names = options.joint_names;
   int found = 0;
   if (m.name._length == 0) {  // unnamed: the model's order
-    if (m.position._length < static_cast<uint32_t>(kArmDof)) return;
+    if (m.position._length < static_cast<uint32_t>(kArmDof)) {
+      drops.Count(joint_states_topic, kMissingJoints,
+                  "has no joint names and " + std::to_string(m.position._length) + " positions (6 expected)");
+      return;
+    }
     for (int j = 0; j < kArmDof; ++j) {
       q[j] = m.position._buffer[j];
       if (m.velocity._length > static_cast<uint32_t>(j)) qd[j] = m.velocity._buffer[j];
@@ -149,7 +172,22 @@ void DdsArmClient::Impl::OnJointState(const sensor_msgs_msg_dds__JointState_& m)
       }
     }
   }
-  if (found != kArmDof || !q.allFinite() || !qd.allFinite()) return;  // not our arm's full state: ignored
+  if (found != kArmDof) {
+    std::string missing;
+    for (int j = 0; j < kArmDof && j < static_cast<int>(names.size()); ++j) {
+      bool seen = false;
+      for (uint32_t k = 0; k < m.name._length && k < m.position._length; ++k) {
+        seen |= m.name._buffer[k] && names[j] == m.name._buffer[k];
+      }
+      if (!seen) missing += (missing.empty() ? "" : ", ") + names[j];
+    }
+    drops.Count(joint_states_topic, kMissingJoints, "lacks the positions of " + missing);
+    return;
+  }
+  if (!q.allFinite() || !qd.allFinite()) {
+    drops.Count(joint_states_topic, kNonFinite, "has a position or velocity that is NaN or infinite");
+    return;
+  }
   {
     std::lock_guard<std::mutex> lock(mu);
     snapshot.has_joint_state = true;
@@ -177,6 +215,20 @@ void DdsArmClient::Impl::OnSuctionState(const behact_msgs_msg_dds__SuctionState_
   cv.notify_all();
 }
 
+void DdsArmClient::Impl::OnSuctionHolding(bool holding) {
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    snapshot.has_suction_state = true;
+    snapshot.suction_on = commanded_suction;
+    snapshot.holding = holding;
+    snapshot.held_object.clear();
+    snapshot.suction_received = std::chrono::steady_clock::now();
+    ++snapshot.suction_count;
+    version.store(++snapshot.version, std::memory_order_release);
+  }
+  cv.notify_all();
+}
+
 void DdsArmClient::Impl::OnTf(const tf2_msgs_msg_dds__TFMessage_& m) {
   std::lock_guard<std::mutex> lock(mu);
   for (uint32_t k = 0; k < m.transforms._length; ++k) {
@@ -197,29 +249,40 @@ void DdsArmClient::Impl::OnTf(const tf2_msgs_msg_dds__TFMessage_& m) {
 }
 
 void DdsArmClient::Impl::OnImage(const sensor_msgs_msg_dds__Image_& m, int camera, bool color) {
-  const std::string encoding = m.encoding ? m.encoding : "";
-  const size_t w = m.width, h = m.height;
+  dds::ImageView view;
+  view.width = m.width;
+  view.height = m.height;
+  view.encoding = m.encoding ? m.encoding : "";
+  view.is_bigendian = m.is_bigendian != 0;
+  view.step = m.step;
+  view.data = m.data._buffer;
+  view.size = m.data._length;
   Image img;
-  img.width = static_cast<int>(w);
-  img.height = static_cast<int>(h);
+  img.width = static_cast<int>(m.width);
+  img.height = static_cast<int>(m.height);
   img.stamp_ns = dds::FromRosTime(m.header.stamp);
-  if (color) {
-    if (encoding != "rgb8" || m.step < w * 3 || m.data._length < m.step * h) return;
-    img.rgb.resize(w * h * 3);
-    for (size_t row = 0; row < h; ++row) std::memcpy(&img.rgb[row * w * 3], m.data._buffer + row * m.step, w * 3);
-  } else {
-    if (encoding != "32FC1" || m.is_bigendian || m.step < w * 4 || m.data._length < m.step * h) return;
-    img.depth.resize(w * h);
-    for (size_t row = 0; row < h; ++row) std::memcpy(&img.depth[row * w], m.data._buffer + row * m.step, w * 4);
+  dds::ImageRefusal refusal;
+  const bool ok =
+      color ? dds::DecodeColorImage(view, &img.rgb, &refusal) : dds::DecodeDepthImage(view, &img.depth, &refusal);
+  Camera& cam = cameras[camera];  // the vector is fixed after Create; its entries are guarded by mu
+  const std::string& topic = color ? cam.color_topic : cam.depth_topic;
+  if (!ok) {
+    drops.Count(topic, refusal.reason, refusal.detail);
+    std::lock_guard<std::mutex> lock(mu);
+    (color ? cam.color_fault : cam.depth_fault) =
+        FailedPreconditionError("camera " + cam.config.name + ": " + topic + " " + refusal.detail);
+    (color ? cam.color_fault_stamp_ns : cam.depth_fault_stamp_ns) = img.stamp_ns;
+    return;
   }
   std::lock_guard<std::mutex> lock(mu);
-  Camera& cam = cameras[camera];
   if (color) {
     cam.color = std::move(img);
     cam.has_color = true;
+    cam.color_fault = Status::Ok();
   } else {
     cam.depth = std::move(img);
     cam.has_depth = true;
+    cam.depth_fault = Status::Ok();
   }
 }
 
@@ -242,7 +305,7 @@ StatusOr<dds_entity_t> DdsArmClient::Impl::AddReader(const dds_topic_descriptor_
     dds_delete_qos(qos);
     return UnavailableError("dds_create_topic " + name + " failed");
   }
-  contexts.push_back(std::make_unique<ReaderContext>(ReaderContext{this, kind, camera}));
+  contexts.push_back(std::make_unique<ReaderContext>(ReaderContext{this, kind, camera, name}));
   dds_listener_t* listener = dds_create_listener(contexts.back().get());
   dds_lset_data_available(listener, OnDataAvailable);
   const dds_entity_t r = dds_create_reader(participant.get(), topic.get(), qos, listener);
@@ -262,67 +325,80 @@ StatusOr<std::unique_ptr<DdsArmClient>> DdsArmClient::Create(const DdsArmClientO
   impl->options = options;
   impl->wait_spin_us = options.wait_spin_us;
   impl->wait_spin_yields = options.wait_spin_yields;
+  const dds::RosInterface& ros = impl->options.ros;
   for (const CameraConfig& c : options.cameras) {
     Camera cam;
     cam.config = c;
     cam.optical_frame = c.name + "_optical_frame";
+    const dds::CameraTopics* listed = ros.Camera(c.name);
+    const dds::CameraTopics topics = listed ? *listed : dds::DefaultRosInterface({c.name}).cameras[0];
+    cam.color_topic = ros.DdsTopic(topics.color);
+    cam.depth_topic = ros.DdsTopic(topics.depth);
     impl->cameras.push_back(std::move(cam));
   }
   // joint_name_ptrs point into impl->options.joint_names, which lives as long as impl.
   for (std::string& n : impl->options.joint_names) impl->joint_name_ptrs.push_back(n.data());
+  impl->joint_states_topic = ros.DdsTopic(ros.joint_states);
+  impl->trajectory_topic = ros.DdsTopic(ros.joint_trajectory);
+  impl->suction_command_topic = ros.DdsTopic(ros.suction_command);
+  const bool std_bool = ros.suction == dds::SuctionInterface::kStdBool;
 
   BEHACT_ASSIGN_OR_RETURN(impl->participant, dds::CreateParticipant(options.domain_id));
   using namespace dds_topics;
   const int depth = kStateHistoryDepth;
-  BEHACT_RETURN_IF_ERROR(impl->AddReader(&sensor_msgs_msg_dds__JointState__desc, kJointStates,
+  BEHACT_RETURN_IF_ERROR(impl->AddReader(&sensor_msgs_msg_dds__JointState__desc, impl->joint_states_topic,
                                          dds::CreateStateQos(depth), Kind::kJointState, -1)
                              .status());
-  BEHACT_RETURN_IF_ERROR(impl->AddReader(&behact_msgs_msg_dds__SuctionState__desc, kSuctionState,
-                                         dds::CreateStateQos(depth), Kind::kSuctionState, -1)
-                             .status());
+  BEHACT_RETURN_IF_ERROR(
+      impl->AddReader(std_bool ? &std_msgs_msg_dds__Bool__desc : &behact_msgs_msg_dds__SuctionState__desc,
+                      ros.DdsTopic(ros.suction_state), dds::CreateStateQos(depth),
+                      std_bool ? Kind::kSuctionBool : Kind::kSuctionState, -1)
+          .status());
   {
     // tf_static: a latched reliable/transient-local reader (ROS 2's habit) and a
     // best-effort one that matches any writer.
+    const std::string tf = ros.DdsTopic(ros.tf_static);
     dds_qos_t* latched = dds::CreateCommandQos(100);
     dds_qset_durability(latched, DDS_DURABILITY_TRANSIENT_LOCAL);
-    BEHACT_RETURN_IF_ERROR(
-        impl->AddReader(&tf2_msgs_msg_dds__TFMessage__desc, kTfStatic, latched, Kind::kTf, -1).status());
+    BEHACT_RETURN_IF_ERROR(impl->AddReader(&tf2_msgs_msg_dds__TFMessage__desc, tf, latched, Kind::kTf, -1).status());
     dds_qos_t* plain = dds::CreateStateQos(100);
-    BEHACT_RETURN_IF_ERROR(
-        impl->AddReader(&tf2_msgs_msg_dds__TFMessage__desc, kTfStatic, plain, Kind::kTf, -1).status());
+    BEHACT_RETURN_IF_ERROR(impl->AddReader(&tf2_msgs_msg_dds__TFMessage__desc, tf, plain, Kind::kTf, -1).status());
   }
   for (size_t c = 0; c < impl->cameras.size(); ++c) {
-    const std::string base = std::string(kCameraPrefix) + impl->cameras[c].config.name;
+    const Camera& cam = impl->cameras[c];
+    const dds::CameraTopics* listed = ros.Camera(cam.config.name);
+    const dds::CameraTopics topics = listed ? *listed : dds::DefaultRosInterface({cam.config.name}).cameras[0];
     const int ci = static_cast<int>(c);
-    BEHACT_RETURN_IF_ERROR(impl->AddReader(&sensor_msgs_msg_dds__Image__desc, base + kColorImageSuffix,
+    BEHACT_RETURN_IF_ERROR(impl->AddReader(&sensor_msgs_msg_dds__Image__desc, cam.color_topic,
                                            dds::CreateStateQos(depth), Kind::kColor, ci)
                                .status());
-    BEHACT_RETURN_IF_ERROR(impl->AddReader(&sensor_msgs_msg_dds__Image__desc, base + kDepthImageSuffix,
+    BEHACT_RETURN_IF_ERROR(impl->AddReader(&sensor_msgs_msg_dds__Image__desc, cam.depth_topic,
                                            dds::CreateStateQos(depth), Kind::kDepth, ci)
                                .status());
-    BEHACT_RETURN_IF_ERROR(impl->AddReader(&sensor_msgs_msg_dds__CameraInfo__desc, base + kCameraInfoSuffix,
+    BEHACT_RETURN_IF_ERROR(impl->AddReader(&sensor_msgs_msg_dds__CameraInfo__desc, ros.DdsTopic(topics.camera_info),
                                            dds::CreateStateQos(depth), Kind::kInfo, ci)
                                .status());
   }
-  const auto make_writer = [&](const dds_topic_descriptor_t* desc, const char* name, Entity* out,
+  const auto make_writer = [&](const dds_topic_descriptor_t* desc, const std::string& name, Entity* out,
                                std::atomic<int32_t>* matched) -> Status {
-    Entity topic(dds_create_topic(impl->participant.get(), desc, name, nullptr, nullptr));
-    if (!topic) return UnavailableError(std::string("dds_create_topic ") + name + " failed");
+    Entity topic(dds_create_topic(impl->participant.get(), desc, name.c_str(), nullptr, nullptr));
+    if (!topic) return UnavailableError("dds_create_topic " + name + " failed");
     dds_qos_t* qos = dds::CreateCommandQos(kCommandHistoryDepth);
     dds_listener_t* listener = dds_create_listener(matched);
     dds_lset_publication_matched(listener, OnPublicationMatched);
     const dds_entity_t w = dds_create_writer(impl->participant.get(), topic.get(), qos, listener);
     dds_delete_listener(listener);
     dds_delete_qos(qos);
-    if (w < 0) return dds::FromDdsReturn(w, std::string("dds_create_writer ") + name);
+    if (w < 0) return dds::FromDdsReturn(w, "dds_create_writer " + name);
     *out = Entity(w);
     impl->topics.push_back(std::move(topic));
     return Status::Ok();
   };
-  BEHACT_RETURN_IF_ERROR(make_writer(&trajectory_msgs_msg_dds__JointTrajectory__desc, kJointTrajectory,
+  BEHACT_RETURN_IF_ERROR(make_writer(&trajectory_msgs_msg_dds__JointTrajectory__desc, impl->trajectory_topic,
                                      &impl->trajectory_writer, &impl->trajectory_subscribers));
-  BEHACT_RETURN_IF_ERROR(make_writer(&behact_msgs_msg_dds__SuctionCommand__desc, kSuctionCommand, &impl->suction_writer,
-                                     &impl->suction_subscribers));
+  BEHACT_RETURN_IF_ERROR(
+      make_writer(std_bool ? &std_msgs_msg_dds__Bool__desc : &behact_msgs_msg_dds__SuctionCommand__desc,
+                  impl->suction_command_topic, &impl->suction_writer, &impl->suction_subscribers));
   return std::unique_ptr<DdsArmClient>(new DdsArmClient(std::move(impl)));
 }
 
@@ -364,7 +440,7 @@ Status DdsArmClient::SendTrajectory(const JointTrajectory& trajectory) {
   const dds_entity_t w = impl_->trajectory_writer.get();
   // A stop is sent even when nobody listens (there is nothing to wait for).
   if (!trajectory.points.empty() && !AwaitSubscriber(impl_->trajectory_subscribers, std::chrono::milliseconds(500))) {
-    return UnavailableError(std::string("no trajectory controller subscribes to ") + dds_topics::kJointTrajectory);
+    return UnavailableError("no trajectory controller subscribes to " + impl_->trajectory_topic);
   }
   const size_t n = trajectory.points.size();
   std::vector<trajectory_msgs_msg_dds__JointTrajectoryPoint_> points(n);
@@ -399,7 +475,16 @@ Status DdsArmClient::SendStop() { return SendTrajectory(JointTrajectory{}); }
 Status DdsArmClient::SendSuction(bool on) {
   const dds_entity_t w = impl_->suction_writer.get();
   if (!AwaitSubscriber(impl_->suction_subscribers, std::chrono::milliseconds(500))) {
-    return UnavailableError(std::string("no suction driver subscribes to ") + dds_topics::kSuctionCommand);
+    return UnavailableError("no suction driver subscribes to " + impl_->suction_command_topic);
+  }
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    impl_->commanded_suction = on;
+  }
+  if (impl_->options.ros.suction == dds::SuctionInterface::kStdBool) {
+    std_msgs_msg_dds__Bool_ msg{};
+    msg.data = on;
+    return dds::FromDdsReturn(dds_write(w, &msg), "publishing the suction command");
   }
   behact_msgs_msg_dds__SuctionCommand_ msg{};
   msg.header.stamp = dds::ToRosTime(dds::NowNs());
@@ -473,6 +558,20 @@ std::vector<RgbdFrame> DdsArmClient::LatestFrames(int64_t min_stamp_ns) const {
   }
   return frames;
 }
+
+const dds::RosInterface& DdsArmClient::ros() const { return impl_->options.ros; }
+
+Status DdsArmClient::CameraFault(const std::string& camera, int64_t newer_than_ns) const {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  for (const Camera& cam : impl_->cameras) {
+    if (cam.config.name != camera) continue;
+    if (!cam.color_fault.ok() && cam.color_fault_stamp_ns > newer_than_ns) return cam.color_fault;
+    if (!cam.depth_fault.ok() && cam.depth_fault_stamp_ns > newer_than_ns) return cam.depth_fault;
+  }
+  return Status::Ok();
+}
+
+std::vector<dds::SampleDropCount> DdsArmClient::SampleDrops() const { return impl_->drops.Counts(); }
 
 std::vector<std::string> DdsArmClient::camera_names() const {
   std::vector<std::string> names;

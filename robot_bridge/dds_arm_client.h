@@ -1,11 +1,20 @@
 #pragma once
-/// ArmClient over Cyclone DDS, ROS 2-compatible (see proto/dds/topics.h):
-///   subscribes rt/joint_states, rt/suction/state, rt/tf_static and per camera
-///   rt/camera/<name>/{color/image_raw (rgb8), depth/image_raw (32FC1, metres), color/camera_info};
-///   publishes rt/joint_trajectory_controller/joint_trajectory and rt/suction/command (reliable).
+/// ArmClient over Cyclone DDS with ROS 2's names and types, the topics from the cell file's
+/// "ros" section (services/dds/ros_interface.h; defaults in brackets):
+///   subscribes joint_states [rt/joint_states] (sensor_msgs/JointState, mapped by joint name),
+///   suction_state [rt/suction/state] (behact_msgs/SuctionState, or std_msgs/Bool = holding),
+///   tf_static [rt/tf_static], and per camera colour [rt/camera/<name>/color/image_raw],
+///   depth [.../depth/image_raw] and camera_info [.../color/camera_info];
+///   publishes joint_trajectory [rt/joint_trajectory_controller/joint_trajectory] and
+///   suction_command [rt/suction/command] (behact_msgs/SuctionCommand, or std_msgs/Bool = on).
+/// Images are decoded by services/dds/image_encoding.h (colour rgb8, bgr8, rgba8, bgra8, mono8;
+/// depth 16UC1 mm or 32FC1 m). A sample that cannot be used (an unsupported encoding, sizes that
+/// disagree, joint states without this arm's joints) is dropped, logged (rate-limited) and
+/// counted per topic and reason (SampleDrops()); an image refusal also stays the camera's
+/// CameraFault() until a good image replaces it, so Observe fails with the reason at once.
 /// State readers are best-effort keep-last 5, so they match reliable and best-effort
-/// writers alike; tf_static is read both reliable/transient-local (ROS 2's latched
-/// habit) and best-effort/volatile.
+/// writers alike; command writers are reliable keep-last 10; tf_static is read both
+/// reliable/transient-local (ROS 2's latched habit) and best-effort/volatile.
 ///
 /// Samples are taken in Cyclone listener callbacks (its receive threads): each copies the
 /// sample under the client's one mutex and notifies waiters; no gRPC thread ever waits
@@ -20,11 +29,15 @@
 
 #include "robot_bridge/arm_client.h"
 #include "services/common/cell_config.h"
+#include "services/dds/ros_interface.h"
 
 namespace behact::bridge {
 
 struct DdsArmClientOptions {
   uint32_t domain_id = 0;
+  /// Topic names and the suction interface. A camera of `cameras` that `ros` does not list
+  /// gets the default topics (DefaultRosInterface).
+  dds::RosInterface ros;
   /// Joint order of the model; incoming joint states are mapped by name.
   std::vector<std::string> joint_names;
   /// Cameras to subscribe to, with fallback intrinsics and poses.
@@ -58,6 +71,11 @@ class DdsArmClient final : public ArmClient {
   void WakeWaiters() override;
   std::vector<RgbdFrame> LatestFrames(int64_t min_stamp_ns) const override;
   std::vector<std::string> camera_names() const override;
+  Status CameraFault(const std::string& camera, int64_t newer_than_ns) const override;
+  std::vector<dds::SampleDropCount> SampleDrops() const override;
+
+  /// The topics and suction interface in use.
+  const dds::RosInterface& ros() const;
 
   /// Changes DdsArmClientOptions::wait_spin_us and wait_spin_yields (thread-safe).
   void set_wait_spin_us(int us, bool yields = false);

@@ -40,6 +40,9 @@ int main(int argc, char** argv) {
   cli::AddPositive(app, "--max-accel-rad-s2", &ex.max_acceleration_rad_s2, "joint acceleration limit, rad/s^2");
   cli::AddPositive(app, "--goal-tolerance-rad", &ex.goal_tolerance_rad, "arrival tolerance per joint, rad");
   app.add_flag("--always-plan", always_plan, "plan with OMPL even when the straight joint motion is free");
+  app.add_option("--record-dir", options.record_dir,
+                 "allow StartRecording to write MCAP files, only inside DIR (default: recording off)")
+      ->type_name("DIR");
   cli::AddLogLevel(app, &log_level);
   if (auto code = cli::Parse(app, argc, argv)) return *code;
   options.dds_domain = static_cast<uint32_t>(dds_domain);
@@ -63,6 +66,13 @@ int main(int argc, char** argv) {
   log::Info("bridge.serving", {{"port", port},
                                {"dds_domain", static_cast<int>(options.dds_domain)},
                                {"planner", options.executor.planner.planner}});
+  const dds::RosInterface& ros = (*b)->arm().ros();
+  log::Info("bridge.topics",
+            {{"joint_states", ros.DdsTopic(ros.joint_states)},
+             {"joint_trajectory", ros.DdsTopic(ros.joint_trajectory)},
+             {"suction", ros.suction == dds::SuctionInterface::kStdBool ? "std_msgs/Bool" : "behact_msgs"},
+             {"suction_command", ros.DdsTopic(ros.suction_command)},
+             {"suction_state", ros.DdsTopic(ros.suction_state)}});
   process::AnnounceListening("127.0.0.1", port);
 
   const int sig = process::WaitForShutdownSignal();

@@ -1,6 +1,7 @@
 #include "sim/dds_driver.h"
 
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -8,7 +9,9 @@
 #include "behact_msgs.h"
 #include "sensor_msgs.h"
 #include "services/common/log.h"
+#include "services/dds/image_encoding.h"
 #include "services/dds/participant.h"
+#include "std_msgs.h"
 #include "tf2_msgs.h"
 #include "topics.h"
 #include "trajectory_msgs.h"
@@ -32,6 +35,9 @@ struct CameraWriters {
 struct DdsArmDriver::Impl {
   SimCore* core = nullptr;
   DdsDriverOptions options;
+  std::string trajectory_topic;
+  bool std_bool = false;  // suction as std_msgs/Bool
+  dds::SampleDrops drops{"sim"};
   Entity participant;
   std::vector<Entity> topics;
   dds_entity_t traj_reader = 0, suction_reader = 0;
@@ -71,6 +77,16 @@ struct DdsArmDriver::Impl {
   void PublishTf(int64_t stamp_ns);
 };
 
+namespace {
+
+std::string JoinNames(const char* const* names, uint32_t n) {
+  std::string out;
+  for (uint32_t k = 0; k < n; ++k) out += (k ? ", " : "") + std::string(names[k] ? names[k] : "");
+  return out;
+}
+
+}  // namespace
+
 void DdsArmDriver::Impl::TakeCommands() {
   void* samples[4] = {nullptr, nullptr, nullptr, nullptr};
   dds_sample_info_t infos[4];
@@ -79,50 +95,68 @@ void DdsArmDriver::Impl::TakeCommands() {
   for (int i = 0; i < n; ++i) {
     if (!infos[i].valid_data) continue;
     const auto& m = *static_cast<const trajectory_msgs_msg_dds__JointTrajectory_*>(samples[i]);
-    std::vector<int> index(joint_names.size());
-    bool ok = true;
+    // Joint k of the message is joint index[k] of the arm; every arm joint exactly once.
+    std::vector<int> index(joint_names.size(), -1);
+    std::string refusal, reason = "joint_names_mismatch";
     if (m.joint_names._length == 0) {
       for (size_t k = 0; k < index.size(); ++k) index[k] = static_cast<int>(k);
-    } else if (m.joint_names._length != joint_names.size()) {
-      ok = false;
     } else {
-      for (uint32_t k = 0; k < m.joint_names._length; ++k) {
-        int found = -1;
+      std::vector<bool> used(joint_names.size(), false);
+      bool ok = m.joint_names._length == joint_names.size();
+      for (uint32_t k = 0; ok && k < m.joint_names._length; ++k) {
         for (size_t j = 0; j < joint_names.size(); ++j) {
-          if (m.joint_names._buffer[k] && joint_names[j] == m.joint_names._buffer[k]) found = static_cast<int>(j);
+          if (!used[j] && m.joint_names._buffer[k] && joint_names[j] == m.joint_names._buffer[k]) {
+            index[k] = static_cast<int>(j);
+            used[j] = true;
+            break;
+          }
         }
-        if (found < 0) ok = false;
-        index[k] = found;
+        ok = index[k] >= 0;
+      }
+      if (!ok) {
+        refusal = "names joints [" + JoinNames(m.joint_names._buffer, m.joint_names._length) + "]; the arm's are [" +
+                  JoinNames(joint_name_ptrs.data(), static_cast<uint32_t>(joint_name_ptrs.size())) + "]";
       }
     }
     JointTrajectory tr;
-    for (uint32_t p = 0; ok && p < m.points._length; ++p) {
+    for (uint32_t p = 0; refusal.empty() && p < m.points._length; ++p) {
       const auto& pt = m.points._buffer[p];
-      if (pt.positions._length != index.size()) {
-        ok = false;
+      if (pt.positions._length != index.size() ||
+          (pt.velocities._length != 0 && pt.velocities._length != index.size())) {
+        reason = "size_mismatch";
+        refusal = "point " + std::to_string(p) + " has " + std::to_string(pt.positions._length) + " positions and " +
+                  std::to_string(pt.velocities._length) + " velocities for " + std::to_string(index.size()) + " joints";
         break;
       }
       JointVector q, v;
       for (size_t k = 0; k < index.size(); ++k) q[index[k]] = pt.positions._buffer[k];
+      const double t = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9;
+      if (!q.allFinite() || !std::isfinite(t)) {
+        reason = "non_finite";
+        refusal = "point " + std::to_string(p) + " has a position or time that is NaN or infinite";
+        break;
+      }
       tr.positions.push_back(q);
       if (pt.velocities._length == index.size()) {
         for (size_t k = 0; k < index.size(); ++k) v[index[k]] = pt.velocities._buffer[k];
         tr.velocities.push_back(v);
       }
-      tr.time_from_start_s.push_back(pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9);
+      tr.time_from_start_s.push_back(t);
     }
     if (tr.velocities.size() != tr.positions.size()) tr.velocities.clear();
-    if (!ok) {
-      log::Warn("trajectory_rejected", {{"reason", "joint names or sizes do not match the arm"}});
+    if (!refusal.empty()) {
+      drops.Count(trajectory_topic, reason, refusal);
       continue;
     }
     const Status s = core->SetTrajectory(tr);
-    if (!s.ok()) log::Warn("trajectory_rejected", {{"reason", s.message()}});
+    if (!s.ok()) drops.Count(trajectory_topic, "rejected", s.message());
   }
   if (n > 0) dds_return_loan(traj_reader, samples, n);
   n = dds_take(suction_reader, samples, infos, 4, 4);
   for (int i = 0; i < n; ++i) {
-    if (infos[i].valid_data) core->SetSuction(static_cast<const behact_msgs_msg_dds__SuctionCommand_*>(samples[i])->on);
+    if (!infos[i].valid_data) continue;
+    core->SetSuction(std_bool ? static_cast<const std_msgs_msg_dds__Bool_*>(samples[i])->data
+                              : static_cast<const behact_msgs_msg_dds__SuctionCommand_*>(samples[i])->on);
   }
   if (n > 0) dds_return_loan(suction_reader, samples, n);
 }
@@ -145,6 +179,12 @@ void DdsArmDriver::Impl::PublishJointState(const ArmSnapshot& s, int64_t stamp_n
 }
 
 void DdsArmDriver::Impl::PublishSuction(const ArmSnapshot& s, int64_t stamp_ns) {
+  if (std_bool) {
+    std_msgs_msg_dds__Bool_ b{};
+    b.data = s.holding;
+    dds_write(suction_writer, &b);
+    return;
+  }
   behact_msgs_msg_dds__SuctionState_ m{};
   m.header.stamp = dds::ToRosTime(stamp_ns);
   m.header.frame_id = base_frame;
@@ -160,22 +200,29 @@ void DdsArmDriver::Impl::PublishImages(int64_t stamp_ns, uint64_t seed) {
     auto f = core->Render(static_cast<int>(c), stamp_ns, seed + c);
     if (!f.ok()) continue;
     const CameraIntrinsics& K = f->intrinsics;
+    // The encodings were checked in Create; a frame that does not match its intrinsics is skipped.
+    StatusOr<dds::EncodedImage> color = dds::EncodeColorImage(f->rgb, K.width, K.height, options.color_encoding);
+    StatusOr<dds::EncodedImage> depth = dds::EncodeDepthImage(f->depth_m, K.width, K.height, options.depth_encoding);
+    if (!color.ok() || !depth.ok()) continue;
     std::string frame = cameras[c].optical_frame;
-    char rgb8[] = "rgb8", f32[] = "32FC1", plumb[] = "plumb_bob";
+    std::string color_encoding = options.color_encoding, depth_encoding = options.depth_encoding;
+    char plumb[] = "plumb_bob";
     sensor_msgs_msg_dds__Image_ img{};
     img.header.stamp = dds::ToRosTime(stamp_ns);
     img.header.frame_id = frame.data();
     img.height = K.height;
     img.width = K.width;
-    img.encoding = rgb8;
+    img.encoding = color_encoding.data();
     img.is_bigendian = 0;
-    img.step = K.width * 3;
-    img.data = {static_cast<uint32_t>(f->rgb.size()), static_cast<uint32_t>(f->rgb.size()), f->rgb.data(), false};
+    img.step = color->step;
+    img.data = {static_cast<uint32_t>(color->data.size()), static_cast<uint32_t>(color->data.size()),
+                color->data.data(), false};
     dds_write(cameras[c].color, &img);
-    img.encoding = f32;
-    img.step = K.width * 4;
-    const uint32_t bytes = static_cast<uint32_t>(f->depth_m.size() * sizeof(float));
-    img.data = {bytes, bytes, reinterpret_cast<uint8_t*>(f->depth_m.data()), false};
+    img.encoding = depth_encoding.data();
+    img.is_bigendian = depth->is_bigendian ? 1 : 0;
+    img.step = depth->step;
+    img.data = {static_cast<uint32_t>(depth->data.size()), static_cast<uint32_t>(depth->data.size()),
+                depth->data.data(), false};
     dds_write(cameras[c].depth, &img);
     sensor_msgs_msg_dds__CameraInfo_ info{};
     info.header = img.header;
@@ -221,30 +268,42 @@ StatusOr<std::unique_ptr<DdsArmDriver>> DdsArmDriver::Create(SimCore* core, DdsD
   BEHACT_ASSIGN_OR_RETURN(impl->participant, dds::CreateParticipant(options.domain_id));
   impl->joint_names = core->joint_names();
   for (auto& n : impl->joint_names) impl->joint_name_ptrs.push_back(n.data());
+  // Refuse unknown encodings here rather than skip every frame later.
+  BEHACT_RETURN_IF_ERROR(dds::EncodeColorImage(std::vector<uint8_t>(3), 1, 1, options.color_encoding).status());
+  BEHACT_RETURN_IF_ERROR(dds::EncodeDepthImage(std::vector<float>(1), 1, 1, options.depth_encoding).status());
   using namespace dds_topics;
+  const dds::RosInterface& ros = impl->options.ros;
+  impl->std_bool = ros.suction == dds::SuctionInterface::kStdBool;
+  impl->trajectory_topic = ros.DdsTopic(ros.joint_trajectory);
   BEHACT_ASSIGN_OR_RETURN(impl->traj_reader,
-                          impl->Reader(&trajectory_msgs_msg_dds__JointTrajectory__desc, kJointTrajectory,
+                          impl->Reader(&trajectory_msgs_msg_dds__JointTrajectory__desc, impl->trajectory_topic,
                                        dds::CreateCommandQos(kCommandHistoryDepth)));
-  BEHACT_ASSIGN_OR_RETURN(impl->suction_reader,
-                          impl->Reader(&behact_msgs_msg_dds__SuctionCommand__desc, kSuctionCommand,
-                                       dds::CreateCommandQos(kCommandHistoryDepth)));
-  BEHACT_ASSIGN_OR_RETURN(impl->joint_writer, impl->Writer(&sensor_msgs_msg_dds__JointState__desc, kJointStates,
-                                                           dds::CreateStateQos(kStateHistoryDepth)));
-  BEHACT_ASSIGN_OR_RETURN(impl->suction_writer, impl->Writer(&behact_msgs_msg_dds__SuctionState__desc, kSuctionState,
-                                                             dds::CreateStateQos(kStateHistoryDepth)));
+  BEHACT_ASSIGN_OR_RETURN(
+      impl->suction_reader,
+      impl->Reader(impl->std_bool ? &std_msgs_msg_dds__Bool__desc : &behact_msgs_msg_dds__SuctionCommand__desc,
+                   ros.DdsTopic(ros.suction_command), dds::CreateCommandQos(kCommandHistoryDepth)));
+  BEHACT_ASSIGN_OR_RETURN(impl->joint_writer,
+                          impl->Writer(&sensor_msgs_msg_dds__JointState__desc, ros.DdsTopic(ros.joint_states),
+                                       dds::CreateStateQos(kStateHistoryDepth)));
+  BEHACT_ASSIGN_OR_RETURN(
+      impl->suction_writer,
+      impl->Writer(impl->std_bool ? &std_msgs_msg_dds__Bool__desc : &behact_msgs_msg_dds__SuctionState__desc,
+                   ros.DdsTopic(ros.suction_state), dds::CreateStateQos(kStateHistoryDepth)));
   dds_qos_t* latched = dds::CreateCommandQos(1);
   dds_qset_durability(latched, DDS_DURABILITY_TRANSIENT_LOCAL);
-  BEHACT_ASSIGN_OR_RETURN(impl->tf_writer, impl->Writer(&tf2_msgs_msg_dds__TFMessage__desc, kTfStatic, latched));
+  BEHACT_ASSIGN_OR_RETURN(impl->tf_writer,
+                          impl->Writer(&tf2_msgs_msg_dds__TFMessage__desc, ros.DdsTopic(ros.tf_static), latched));
   for (const auto& cam : core->cell().cameras) {
     CameraWriters w;
     w.optical_frame = cam.name + "_optical_frame";
-    const std::string base = std::string(kCameraPrefix) + cam.name;
-    BEHACT_ASSIGN_OR_RETURN(dds_entity_t c, impl->Writer(&sensor_msgs_msg_dds__Image__desc, base + kColorImageSuffix,
+    const dds::CameraTopics* listed = ros.Camera(cam.name);
+    const dds::CameraTopics t = listed ? *listed : dds::DefaultRosInterface({cam.name}).cameras[0];
+    BEHACT_ASSIGN_OR_RETURN(dds_entity_t c, impl->Writer(&sensor_msgs_msg_dds__Image__desc, ros.DdsTopic(t.color),
                                                          dds::CreateStateQos(kStateHistoryDepth)));
-    BEHACT_ASSIGN_OR_RETURN(dds_entity_t d, impl->Writer(&sensor_msgs_msg_dds__Image__desc, base + kDepthImageSuffix,
+    BEHACT_ASSIGN_OR_RETURN(dds_entity_t d, impl->Writer(&sensor_msgs_msg_dds__Image__desc, ros.DdsTopic(t.depth),
                                                          dds::CreateStateQos(kStateHistoryDepth)));
     BEHACT_ASSIGN_OR_RETURN(dds_entity_t i,
-                            impl->Writer(&sensor_msgs_msg_dds__CameraInfo__desc, base + kCameraInfoSuffix,
+                            impl->Writer(&sensor_msgs_msg_dds__CameraInfo__desc, ros.DdsTopic(t.camera_info),
                                          dds::CreateStateQos(kStateHistoryDepth)));
     w.color = c;
     w.depth = d;
@@ -253,6 +312,8 @@ StatusOr<std::unique_ptr<DdsArmDriver>> DdsArmDriver::Create(SimCore* core, DdsD
   }
   return std::unique_ptr<DdsArmDriver>(new DdsArmDriver(std::move(impl)));
 }
+
+std::vector<dds::SampleDropCount> DdsArmDriver::SampleDrops() const { return impl_->drops.Counts(); }
 
 void DdsArmDriver::Start() {
   if (running_.exchange(true)) return;

@@ -7,6 +7,7 @@
 #include "services/common/config.h"
 #include "services/common/log.h"
 #include "services/common/process.h"
+#include "services/dds/ros_interface.h"
 #include "sim/dds_driver.h"
 #include "sim/sim_core.h"
 #include "sim/sim_service.h"
@@ -15,6 +16,7 @@ int main(int argc, char** argv) {
   using namespace behact;
   std::string listen = "127.0.0.1:50055", cell_path = DefaultCellConfigPath(), tasks_path = sim::DefaultTasksPath();
   std::string log_level = "info", variation = "put_in/poker_box";
+  std::string color_encoding = "rgb8", depth_encoding = "32FC1";
   int domain = 0, distractors = 2;
   uint64_t seed = 0;
   bool realtime = false;
@@ -25,6 +27,13 @@ int main(int argc, char** argv) {
   app.add_option("--tasks", tasks_path, "task variations")->capture_default_str();
   cli::AddDdsDomain(app, &domain);
   app.add_flag("--realtime", realtime, "pace the simulation at wall-clock speed");
+  cli::OneOf(app.add_option("--color-encoding", color_encoding, "encoding of the published colour images"),
+             {"rgb8", "bgr8", "rgba8", "bgra8", "mono8"})
+      ->capture_default_str();
+  cli::OneOf(app.add_option("--depth-encoding", depth_encoding,
+                            "encoding of the published depth images (16UC1: millimetres, 32FC1: metres)"),
+             {"16UC1", "32FC1"})
+      ->capture_default_str();
   app.add_option("--variation", variation, "initial scene")->capture_default_str();
   app.add_option("--seed", seed, "scene seed")->check(cli::NonNegative())->capture_default_str();
   app.add_option("--distractors", distractors, "distractor objects per scene")
@@ -40,6 +49,8 @@ int main(int argc, char** argv) {
   };
   auto cell = LoadCellConfig(ResolveProjectPath(cell_path));
   if (!cell.ok()) return fail(cell.status());
+  auto ros = dds::LoadRosInterface(ResolveProjectPath(cell_path));
+  if (!ros.ok()) return fail(ros.status());
   auto variations = sim::LoadTaskVariations(ResolveProjectPath(tasks_path));
   if (!variations.ok()) return fail(variations.status());
   auto core = sim::SimCore::Create(*cell, *variations);
@@ -53,6 +64,9 @@ int main(int argc, char** argv) {
   dopt.domain_id = static_cast<uint32_t>(domain);
   dopt.realtime = realtime;
   dopt.noise_seed = seed + 1;
+  dopt.ros = *ros;
+  dopt.color_encoding = color_encoding;
+  dopt.depth_encoding = depth_encoding;
   auto driver = sim::DdsArmDriver::Create(core->get(), dopt);
   if (!driver.ok()) return fail(driver.status());
   (*driver)->Start();
@@ -61,7 +75,13 @@ int main(int argc, char** argv) {
   int port = 0;
   auto server = sim::StartSimServer(&service, listen, &port);
   if (!server.ok()) return fail(server.status());
-  log::Info("sim.serving", {{"port", port}, {"dds_domain", domain}, {"realtime", realtime}});
+  log::Info("sim.serving", {{"port", port},
+                            {"dds_domain", domain},
+                            {"realtime", realtime},
+                            {"joint_states", ros->DdsTopic(ros->joint_states)},
+                            {"joint_trajectory", ros->DdsTopic(ros->joint_trajectory)},
+                            {"color_encoding", color_encoding},
+                            {"depth_encoding", depth_encoding}});
   process::AnnounceListening("127.0.0.1", port);
   const int sig = process::WaitForShutdownSignal();
   log::Info("sim.shutdown", {{"signal", sig}});

@@ -11,3 +11,20 @@ add_test(NAME table1_seen_subset COMMAND bash ${CMAKE_SOURCE_DIR}/tests/table1_s
 set_tests_properties(table1_seen_subset PROPERTIES
   LABELS "e2e;table1" TIMEOUT 600 SKIP_RETURN_CODE 77
   ENVIRONMENT "BEHACT_ROOT=${CMAKE_SOURCE_DIR};BEHACT_BIN=${CMAKE_BINARY_DIR}/bin")
+
+# The simulator's DDS driver and the bridge's DDS client on a configured ROS 2 interface.
+behact_test(sim_bridge_dds_test SOURCES sim_bridge_dds_test.cc LIBS behact_sim behact_bridge)
+
+# ROS 2 interoperability checked by Foxglove's libraries in Node (tests/node, installed by
+# scripts/test with `npm ci`); both skip when node or those packages are missing.
+# A payload of every ROS 2 type as Cyclone puts it on the wire, decoded by @foxglove/rosmsg2-serialization.
+behact_test(ros2_payload_decode_test
+  SOURCES ros2_payload_decode_test.cc
+  LIBS behact_bridge behact_mcap behact_dds_runtime nlohmann_json::nlohmann_json
+  TIMEOUT 120)
+# A recording of one job through behact-sim and behact-bridge, read by @mcap/core.
+behact_test(mcap_recording_test
+  SOURCES mcap_recording_test.cc
+  LIBS behact_common behact_bridge_proto gRPC::grpc++ nlohmann_json::nlohmann_json
+  TIMEOUT 120)
+add_dependencies(mcap_recording_test behact-sim behact-bridge)

@@ -49,6 +49,7 @@ struct Flags {
   bool expert_actions = false;
   std::string tasks = "configs/tasks.json";
   std::string kb, cell, log_level = "warn", bin_dir;
+  std::string record_dir;  // every episode's job recorded there as <job id>.mcap
   int dds_domain = -1;
   int startup_timeout_s = 180;
 };
@@ -78,6 +79,8 @@ void AddFlags(CLI::App& app, Flags* f) {
                  "episode seed = N + 1000 * variation index + episode (demonstrations use seeds below 10000)")
       ->check(cli::NonNegative())
       ->capture_default_str();
+  app.add_option("--record-dir", f->record_dir, "record every episode as an MCAP file DIR/<job id>.mcap")
+      ->type_name("DIR");
   app.add_option("--out", f->out, "also write DIR/<policy>_episodes.csv, _table.md and _summary.json")
       ->type_name("DIR")
       ->check(cli::NonEmpty());
@@ -415,6 +418,12 @@ int EvalMain(int argc, char** argv) {
   o.actor_args.insert(o.actor_args.end(), {"--translation-decode", f.translation_decode});
   if (!f.kb.empty()) o.brain_args = {"--kb", f.kb};
   o.gateway_args = {"--action-source", f.expert_actions ? "expert" : "actor", "--db", db, "--log-level", f.log_level};
+  if (!f.record_dir.empty()) {
+    // One absolute folder for both: the gateway names the files, the bridge writes them.
+    const std::string dir = std::filesystem::absolute(f.record_dir).lexically_normal().string();
+    o.gateway_args.insert(o.gateway_args.end(), {"--record-dir", dir});
+    o.bridge_args.insert(o.bridge_args.end(), {"--record-dir", dir});
+  }
 
   BlockStopSignals();
   const auto t_start = Clock::now();

@@ -208,7 +208,7 @@ void Stack::Stop() {
 int UpMain(int argc, char** argv) {
   int http_port = 8080, dds_domain = 0, startup_timeout_s = 180;
   std::string action_source = "actor", model = "models/behact_cpu.pt", variation, seed, reset_variation;
-  std::string token, db, corrections, cell, log_level, bin_dir;
+  std::string token, db, corrections, record_dir, cell, log_level, bin_dir;
   bool no_restart = false;
   if (const char* t = std::getenv("BEHACT_API_TOKEN")) token = t;
 
@@ -233,6 +233,7 @@ int UpMain(int argc, char** argv) {
   app.add_option("--token", token, "API token for the gateway (or BEHACT_API_TOKEN)");
   app.add_option("--db", db, "the gateway's job database (default behact-gateway.db)");
   app.add_option("--corrections-dir", corrections, "the gateway records expert-sourced jobs there (HG-DAgger)");
+  app.add_option("--record-dir", record_dir, "record every executed job as an MCAP file DIR/<job id>.mcap");
   cli::AddCell(app, &cell, "cell config passed to every service");
   cli::AddLogLevel(app, &log_level, "passed to every service");
   app.add_option("--bin-dir", bin_dir, "where the service binaries are (default: next to behact)");
@@ -278,6 +279,12 @@ int UpMain(int argc, char** argv) {
   if (!token.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--token", token});
   if (!db.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--db", db});
   if (!corrections.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--corrections-dir", corrections});
+  if (!record_dir.empty()) {
+    // One absolute folder for both: the gateway names the files, the bridge writes them.
+    const std::string dir = std::filesystem::absolute(record_dir).lexically_normal().string();
+    o.gateway_args.insert(o.gateway_args.end(), {"--record-dir", dir});
+    o.bridge_args.insert(o.bridge_args.end(), {"--record-dir", dir});
+  }
   if (!log_level.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--log-level", log_level});
 
   BlockStopSignals();

@@ -9,7 +9,9 @@
 
 #include "behact_msgs.h"
 #include "sensor_msgs.h"
+#include "services/dds/image_encoding.h"
 #include "services/dds/participant.h"
+#include "std_msgs.h"
 #include "tf2_msgs.h"
 #include "topics.h"
 #include "trajectory_msgs.h"
@@ -53,7 +55,7 @@ struct FakeArm::Impl {
   void PublishFrames(int tick);
   void PublishTf();
   void Run();
-  Entity Writer(const dds_topic_descriptor_t* desc, const std::string& name, bool reliable);
+  Entity Writer(const dds_topic_descriptor_t* desc, const std::string& name, bool latched);
 };
 
 namespace {
@@ -118,7 +120,9 @@ void OnSuctionCommand(dds_entity_t reader, void* arg) {
   const int n = dds_take(reader, samples, infos, 4, 4);
   for (int i = 0; i < n; ++i) {
     if (!infos[i].valid_data) continue;
-    const bool on = static_cast<const behact_msgs_msg_dds__SuctionCommand_*>(samples[i])->on;
+    const bool on = impl->options.ros.suction == dds::SuctionInterface::kStdBool
+                        ? static_cast<const std_msgs_msg_dds__Bool_*>(samples[i])->data
+                        : static_cast<const behact_msgs_msg_dds__SuctionCommand_*>(samples[i])->on;
     bool reply;
     {
       std::lock_guard<std::mutex> lock(impl->mu);
@@ -161,10 +165,10 @@ void FakeArm::Impl::Evaluate(Clock::time_point now, JointVector* q, JointVector*
   *q = pts.back().position;
 }
 
-Entity FakeArm::Impl::Writer(const dds_topic_descriptor_t* desc, const std::string& name, bool reliable) {
+Entity FakeArm::Impl::Writer(const dds_topic_descriptor_t* desc, const std::string& name, bool latched) {
   Entity topic(dds_create_topic(participant.get(), desc, name.c_str(), nullptr, nullptr));
-  dds_qos_t* qos = reliable ? dds::CreateCommandQos(10) : dds::CreateStateQos(dds_topics::kStateHistoryDepth);
-  if (name == dds_topics::kTfStatic) dds_qset_durability(qos, DDS_DURABILITY_TRANSIENT_LOCAL);
+  dds_qos_t* qos = latched ? dds::CreateCommandQos(10) : dds::CreateStateQos(dds_topics::kStateHistoryDepth);
+  if (latched) dds_qset_durability(qos, DDS_DURABILITY_TRANSIENT_LOCAL);
   Entity w(dds_create_writer(participant.get(), topic.get(), qos, nullptr));
   dds_delete_qos(qos);
   topics.push_back(std::move(topic));
@@ -187,6 +191,13 @@ void FakeArm::Impl::PublishJoints(const JointVector& q, const JointVector& qd) {
 }
 
 void FakeArm::Impl::PublishSuction(bool on) {
+  if (options.ros.suction == dds::SuctionInterface::kStdBool) {
+    std_msgs_msg_dds__Bool_ m{};
+    m.data = on && options.grips;
+    std::lock_guard<std::mutex> lock(write_mu);
+    dds_write(suction_writer.get(), &m);
+    return;
+  }
   char frame[] = "";
   char held[] = "block";
   char none[] = "";
@@ -200,33 +211,75 @@ void FakeArm::Impl::PublishSuction(bool on) {
   dds_write(suction_writer.get(), &m);
 }
 
+namespace {
+
+// Encodes `rgb` / `depth` as the camera's encodings; a name that is not a colour (depth)
+// encoding labels the rgb8 (32FC1) bytes. Row padding and truncation as configured.
+dds::EncodedImage EncodeForCamera(const FakeArmCamera& cam, const std::vector<uint8_t>& rgb,
+                                  const std::vector<float>& depth, bool color) {
+  StatusOr<dds::EncodedImage> e =
+      color ? dds::EncodeColorImage(rgb, cam.width, cam.height, cam.color_encoding)
+            : dds::EncodeDepthImage(depth, cam.width, cam.height, cam.depth_encoding, cam.depth_big_endian);
+  if (!e.ok())
+    e = color ? dds::EncodeColorImage(rgb, cam.width, cam.height, "rgb8")
+              : dds::EncodeDepthImage(depth, cam.width, cam.height, "32FC1");
+  dds::EncodedImage img = std::move(*e);
+  if (cam.row_padding > 0) {
+    const uint32_t row = img.step, step = row + static_cast<uint32_t>(cam.row_padding);
+    std::vector<uint8_t> padded(size_t(step) * cam.height, 0xee);
+    for (int v = 0; v < cam.height; ++v) std::memcpy(&padded[size_t(v) * step], &img.data[size_t(v) * row], row);
+    img.step = step;
+    img.data = std::move(padded);
+  }
+  if (color && cam.color_truncate_bytes > 0) {
+    img.data.resize(img.data.size() - std::min(img.data.size(), size_t(cam.color_truncate_bytes)));
+  }
+  return img;
+}
+
+}  // namespace
+
+void FakeArm::Picture(const FakeArmCamera& cam, int tick, std::vector<uint8_t>* rgb, std::vector<float>* depth_m) {
+  rgb->resize(size_t(cam.width) * cam.height * 3);
+  for (size_t i = 0; i < rgb->size(); ++i) (*rgb)[i] = static_cast<uint8_t>((i * 7 + tick) & 0xff);
+  depth_m->resize(size_t(cam.width) * cam.height);
+  for (size_t i = 0; i < depth_m->size(); ++i) (*depth_m)[i] = 0.75f + 0.001f * static_cast<float>(i % 37);
+  if (depth_m->size() > 1) (*depth_m)[1] = 0.0f;
+}
+
 void FakeArm::Impl::PublishFrames(int tick) {
   const int64_t stamp = dds::NowNs();
-  for (size_t c = 0; c < options.cameras.size(); ++c) {
-    const FakeArmCamera& cam = options.cameras[c];
-    std::vector<uint8_t> rgb(cam.width * cam.height * 3);
-    for (size_t i = 0; i < rgb.size(); ++i) rgb[i] = static_cast<uint8_t>((i + tick) & 0xff);
-    std::vector<float> depth(cam.width * cam.height, 0.75f);
+  std::vector<FakeArmCamera> cams;
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    cams = options.cameras;
+  }
+  for (size_t c = 0; c < cams.size(); ++c) {
+    const FakeArmCamera& cam = cams[c];
+    std::vector<uint8_t> rgb;
+    std::vector<float> depth;
+    FakeArm::Picture(cam, cam.animate ? tick : 0, &rgb, &depth);
+    dds::EncodedImage ce = EncodeForCamera(cam, rgb, depth, true);
+    dds::EncodedImage de = EncodeForCamera(cam, rgb, depth, false);
     char frame[64];
     std::snprintf(frame, sizeof(frame), "%s_optical_frame", cam.name.c_str());
-    char rgb8[] = "rgb8";
-    char f32[] = "32FC1";
+    std::string color_enc = cam.color_encoding, depth_enc = cam.depth_encoding;
     sensor_msgs_msg_dds__Image_ color{};
     color.header.stamp = dds::ToRosTime(stamp);
     color.header.frame_id = frame;
     color.width = cam.width;
     color.height = cam.height;
-    color.encoding = rgb8;
-    color.step = cam.width * 3;
-    color.data = {static_cast<uint32_t>(rgb.size()), static_cast<uint32_t>(rgb.size()), rgb.data(), false};
+    color.encoding = color_enc.data();
+    color.step = ce.step;
+    color.data = {static_cast<uint32_t>(ce.data.size()), static_cast<uint32_t>(ce.data.size()), ce.data.data(), false};
     sensor_msgs_msg_dds__Image_ d{};
     d.header = color.header;
     d.width = cam.width;
     d.height = cam.height;
-    d.encoding = f32;
-    d.step = cam.width * 4;
-    d.data = {static_cast<uint32_t>(depth.size() * 4), static_cast<uint32_t>(depth.size() * 4),
-              reinterpret_cast<uint8_t*>(depth.data()), false};
+    d.encoding = depth_enc.data();
+    d.is_bigendian = de.is_bigendian ? 1 : 0;
+    d.step = de.step;
+    d.data = {static_cast<uint32_t>(de.data.size()), static_cast<uint32_t>(de.data.size()), de.data.data(), false};
     char plumb[] = "plumb_bob";
     sensor_msgs_msg_dds__CameraInfo_ info{};
     info.header = color.header;
@@ -300,21 +353,25 @@ StatusOr<std::unique_ptr<FakeArm>> FakeArm::Create(const FakeArmOptions& options
   impl->names = options.joint_names;
   for (std::string& n : impl->names) impl->name_ptrs.push_back(n.data());
   BEHACT_ASSIGN_OR_RETURN(impl->participant, dds::CreateParticipant(options.domain_id));
-  using namespace dds_topics;
-  impl->joint_writer = impl->Writer(&sensor_msgs_msg_dds__JointState__desc, kJointStates, false);
-  impl->suction_writer = impl->Writer(&behact_msgs_msg_dds__SuctionState__desc, kSuctionState, false);
-  impl->tf_writer = impl->Writer(&tf2_msgs_msg_dds__TFMessage__desc, kTfStatic, true);
+  const dds::RosInterface& ros = impl->options.ros;
+  const bool std_bool = ros.suction == dds::SuctionInterface::kStdBool;
+  impl->joint_writer = impl->Writer(&sensor_msgs_msg_dds__JointState__desc, ros.DdsTopic(ros.joint_states), false);
+  impl->suction_writer =
+      impl->Writer(std_bool ? &std_msgs_msg_dds__Bool__desc : &behact_msgs_msg_dds__SuctionState__desc,
+                   ros.DdsTopic(ros.suction_state), false);
+  impl->tf_writer = impl->Writer(&tf2_msgs_msg_dds__TFMessage__desc, ros.DdsTopic(ros.tf_static), true);
   for (const FakeArmCamera& cam : options.cameras) {
-    const std::string base = std::string(kCameraPrefix) + cam.name;
+    const dds::CameraTopics* listed = ros.Camera(cam.name);
+    const dds::CameraTopics t = listed ? *listed : dds::DefaultRosInterface({cam.name}).cameras[0];
     Impl::CameraWriters w;
-    w.color = impl->Writer(&sensor_msgs_msg_dds__Image__desc, base + kColorImageSuffix, false);
-    w.depth = impl->Writer(&sensor_msgs_msg_dds__Image__desc, base + kDepthImageSuffix, false);
-    w.info = impl->Writer(&sensor_msgs_msg_dds__CameraInfo__desc, base + kCameraInfoSuffix, false);
+    w.color = impl->Writer(&sensor_msgs_msg_dds__Image__desc, ros.DdsTopic(t.color), false);
+    w.depth = impl->Writer(&sensor_msgs_msg_dds__Image__desc, ros.DdsTopic(t.depth), false);
+    w.info = impl->Writer(&sensor_msgs_msg_dds__CameraInfo__desc, ros.DdsTopic(t.camera_info), false);
     impl->camera_writers.push_back(std::move(w));
   }
-  const auto reader = [&](const dds_topic_descriptor_t* desc, const char* name, dds_on_data_available_fn fn) {
-    Entity topic(dds_create_topic(impl->participant.get(), desc, name, nullptr, nullptr));
-    dds_qos_t* qos = dds::CreateCommandQos(kCommandHistoryDepth);
+  const auto reader = [&](const dds_topic_descriptor_t* desc, const std::string& name, dds_on_data_available_fn fn) {
+    Entity topic(dds_create_topic(impl->participant.get(), desc, name.c_str(), nullptr, nullptr));
+    dds_qos_t* qos = dds::CreateCommandQos(dds_topics::kCommandHistoryDepth);
     dds_listener_t* l = dds_create_listener(impl.get());
     dds_lset_data_available(l, fn);
     Entity r(dds_create_reader(impl->participant.get(), topic.get(), qos, l));
@@ -323,8 +380,10 @@ StatusOr<std::unique_ptr<FakeArm>> FakeArm::Create(const FakeArmOptions& options
     impl->topics.push_back(std::move(topic));
     return r;
   };
-  impl->trajectory_reader = reader(&trajectory_msgs_msg_dds__JointTrajectory__desc, kJointTrajectory, OnTrajectory);
-  impl->suction_reader = reader(&behact_msgs_msg_dds__SuctionCommand__desc, kSuctionCommand, OnSuctionCommand);
+  impl->trajectory_reader =
+      reader(&trajectory_msgs_msg_dds__JointTrajectory__desc, ros.DdsTopic(ros.joint_trajectory), OnTrajectory);
+  impl->suction_reader = reader(std_bool ? &std_msgs_msg_dds__Bool__desc : &behact_msgs_msg_dds__SuctionCommand__desc,
+                                ros.DdsTopic(ros.suction_command), OnSuctionCommand);
   if (!impl->joint_writer || !impl->suction_writer || !impl->trajectory_reader || !impl->suction_reader) {
     return UnavailableError("fake arm: DDS entities could not be created");
   }
@@ -350,6 +409,18 @@ FakeArm::~FakeArm() {
 void FakeArm::SetPublishing(bool on) {
   std::lock_guard<std::mutex> lock(impl_->mu);
   impl_->publishing = on;
+}
+
+void FakeArm::SetCameraImages(size_t index, const FakeArmCamera& images) {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  if (index >= impl_->options.cameras.size()) return;
+  FakeArmCamera& cam = impl_->options.cameras[index];
+  cam.color_encoding = images.color_encoding;
+  cam.depth_encoding = images.depth_encoding;
+  cam.depth_big_endian = images.depth_big_endian;
+  cam.row_padding = images.row_padding;
+  cam.color_truncate_bytes = images.color_truncate_bytes;
+  cam.animate = images.animate;
 }
 
 JointVector FakeArm::position() const {

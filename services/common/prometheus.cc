@@ -11,7 +11,29 @@ std::string Num(double v) {
   return buf;
 }
 
+std::string Escaped(const std::string& value) {
+  std::string escaped;
+  for (char c : value) {
+    if (c == '\\' || c == '"') escaped += '\\';
+    if (c == '\n') {
+      escaped += "\\n";
+      continue;
+    }
+    escaped += c;
+  }
+  return escaped;
+}
+
 }  // namespace
+
+void AppendSample(const std::string& name, const std::vector<std::pair<std::string, std::string>>& labels, double value,
+                  std::string* out) {
+  *out += name + "{";
+  for (size_t i = 0; i < labels.size(); ++i) {
+    *out += (i ? "," : "") + labels[i].first + "=\"" + Escaped(labels[i].second) + "\"";
+  }
+  *out += "} " + Num(value) + "\n";
+}
 
 void AppendHeader(const std::string& name, const std::string& help, const char* type, std::string* out) {
   *out += "# HELP " + name + " " + help + "\n# TYPE " + name + " " + type + "\n";
@@ -40,18 +62,8 @@ uint64_t CounterFamily::Get(const std::string& label_value) const {
 void CounterFamily::Render(const std::string& name, const std::string& help, std::string* out) const {
   AppendHeader(name, help, "counter", out);
   std::lock_guard<std::mutex> lock(mu_);
-  for (const auto& [value, n] : counts_) {
-    std::string escaped;
-    for (char c : value) {
-      if (c == '\\' || c == '"') escaped += '\\';
-      if (c == '\n') {
-        escaped += "\\n";
-        continue;
-      }
-      escaped += c;
-    }
-    *out += name + "{" + label_ + "=\"" + escaped + "\"} " + std::to_string(n) + "\n";
-  }
+  for (const auto& [value, n] : counts_)
+    *out += name + "{" + label_ + "=\"" + Escaped(value) + "\"} " + std::to_string(n) + "\n";
 }
 
 Histogram::Histogram(std::vector<double> upper_bounds)

@@ -7,6 +7,7 @@
 #include <map>
 #include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace behact::prometheus {
@@ -16,6 +17,11 @@ void AppendHeader(const std::string& name, const std::string& help, const char* 
 
 /// Appends the header and one unlabelled sample (type: counter or gauge).
 void AppendValue(const std::string& name, const std::string& help, const char* type, double value, std::string* out);
+
+/// Appends one sample with labels: `name{k1="v1",k2="v2"} value`, the values escaped. For
+/// counters kept elsewhere (another process's counts mirrored here), after AppendHeader.
+void AppendSample(const std::string& name, const std::vector<std::pair<std::string, std::string>>& labels, double value,
+                  std::string* out);
 
 /// A counter with one label ("code", "service"), one sample per label value seen; the values in
 /// `always` are rendered even at 0, so that a dashboard's series exist from the start.

@@ -1,5 +1,6 @@
-add_library(behact_dds_runtime participant.cc ros_interface.cc)
+add_library(behact_dds_runtime participant.cc ros_interface.cc image_encoding.cc sample_drops.cc)
 target_link_libraries(behact_dds_runtime PUBLIC behact_common behact_dds PRIVATE nlohmann_json::nlohmann_json)
 
 behact_test(dds_participant_test SOURCES participant_test.cc LIBS behact_dds_runtime)
 behact_test(dds_ros_interface_test SOURCES ros_interface_test.cc LIBS behact_dds_runtime)
+behact_test(dds_image_encoding_test SOURCES image_encoding_test.cc LIBS behact_dds_runtime)
