@@ -159,6 +159,13 @@ class FakeBridge final : public v1::RobotBridge::Service {
     ++stops;
     return grpc::Status::OK;
   }
+  grpc::Status GetStats(grpc::ServerContext*, const v1::GetStatsRequest*, v1::BridgeStats* resp) override {
+    v1::SampleDrop* d = resp->add_drops();
+    d->set_topic("rt/camera/front/color/image_raw");
+    d->set_reason("unsupported_encoding");
+    d->set_count(3);
+    return grpc::Status::OK;
+  }
   grpc::Status StartRecording(grpc::ServerContext*, const v1::StartRecordingRequest* req,
                               v1::StartRecordingResponse* resp) override {
     std::lock_guard<std::mutex> l(mu);

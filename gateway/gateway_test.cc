@@ -610,6 +610,11 @@ TEST(Gateway, ServesCameraBehaviorsAndMetrics) {
   EXPECT_NE(r->body.find("behact_gateway_jobs_total{status=\"succeeded\"} 1"), std::string::npos) << r->body;
   EXPECT_NE(r->body.find("behact_gateway_step_seconds_count 3"), std::string::npos);
   EXPECT_NE(r->body.find("# TYPE behact_gateway_http_requests_total counter"), std::string::npos);
+  // The bridge's refused DDS samples, mirrored from its GetStats.
+  EXPECT_NE(r->body.find("behact_bridge_samples_dropped_total{topic=\"rt/camera/front/color/image_raw\","
+                         "reason=\"unsupported_encoding\"} 3"),
+            std::string::npos)
+      << r->body;
   r = h.client->Get("/readyz");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 200) << r->body;

@@ -28,11 +28,11 @@ std::string Escaped(const std::string& value) {
 
 void AppendSample(const std::string& name, const std::vector<std::pair<std::string, std::string>>& labels, double value,
                   std::string* out) {
-  *out += name + "{";
+  *out += name;
   for (size_t i = 0; i < labels.size(); ++i) {
-    *out += (i ? "," : "") + labels[i].first + "=\"" + Escaped(labels[i].second) + "\"";
+    *out += (i ? "," : "{") + labels[i].first + "=\"" + Escaped(labels[i].second) + "\"";
   }
-  *out += "} " + Num(value) + "\n";
+  *out += (labels.empty() ? " " : "} ") + Num(value) + "\n";
 }
 
 void AppendHeader(const std::string& name, const std::string& help, const char* type, std::string* out) {

@@ -20,6 +20,17 @@ TEST(PrometheusTest, CounterFamilyRendersEveryLabelValue) {
             "jobs_total{status=\"succeeded\"} 0\n");
 }
 
+TEST(PrometheusTest, SamplesWithSeveralLabelsAreEscaped) {
+  std::string out;
+  AppendHeader("drops_total", "Drops.", "counter", &out);
+  AppendSample("drops_total", {{"topic", "rt/a"}, {"reason", "odd \"r\"\\\n"}}, 3, &out);
+  AppendSample("drops_total", {}, 0.5, &out);
+  EXPECT_EQ(out,
+            "# HELP drops_total Drops.\n# TYPE drops_total counter\n"
+            "drops_total{topic=\"rt/a\",reason=\"odd \\\"r\\\"\\\\\\n\"} 3\n"
+            "drops_total 0.5\n");
+}
+
 TEST(PrometheusTest, HistogramIsCumulative) {
   Histogram h({0.1, 1.0});
   h.Observe(0.05);
