@@ -8,6 +8,7 @@ add_library(behact_tools
   plan_cli.cc
   probe.cc
   report_cli.cc
+  soak_cli.cc
   train_cli.cc
   up_cli.cc
 )
@@ -15,7 +16,7 @@ target_link_libraries(behact_tools
   PUBLIC behact_common nlohmann_json::nlohmann_json
   PRIVATE behact_brain behact_actor_training behact_sim behact_demos behact_charts behact_wire behact_dds_runtime
           behact_sim_proto behact_bridge_proto behact_health_proto
-          behact_httplib gRPC::grpc++ ${OpenCV_LIBS})
+          behact_httplib SQLite::SQLite3 gRPC::grpc++ ${OpenCV_LIBS})
 
 add_executable(behact main.cc)
 target_link_libraries(behact PRIVATE behact_tools)

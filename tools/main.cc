@@ -6,6 +6,7 @@
 #include "tools/plan_cli.h"
 #include "tools/probe.h"
 #include "tools/report_cli.h"
+#include "tools/soak_cli.h"
 #include "tools/train_cli.h"
 #include "tools/up_cli.h"
 
@@ -27,6 +28,8 @@ constexpr Subcommand kSubcommands[] = {
     {"record-demos", "record the scripted expert's demonstrations through the bridge", behact::tools::RecordDemosMain},
     {"expert-eval", "the scripted expert on every expressible variation through the bridge",
      behact::tools::ExpertEvalMain},
+    {"soak", "the whole stack under load while services are killed; checks that no job is lost",
+     behact::tools::SoakMain},
     {"probe", "health probe: grpc://HOST:PORT or http://HOST:PORT/PATH (exit 0 = healthy)", behact::tools::ProbeMain},
 };
 

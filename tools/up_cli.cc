@@ -135,6 +135,20 @@ Stack::~Stack() { Stop(); }
 
 const StackAddresses& Stack::addresses() const { return impl_->addresses; }
 
+int Stack::Pid(const std::string& name) const {
+  for (Child* c : impl_->all()) {
+    if (c->name == name && !c->address.empty()) return c->process.pid();
+  }
+  return 0;
+}
+
+bool Stack::Kill(const std::string& name, int signal) {
+  for (Child* c : impl_->all()) {
+    if (c->name == name && !c->address.empty()) return c->process.Signal(signal);
+  }
+  return false;
+}
+
 Status Stack::Start() {
   Impl& m = *impl_;
   std::string missing;

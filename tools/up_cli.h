@@ -66,6 +66,11 @@ class Stack {
   /// SIGKILL after 15 s each. Idempotent.
   void Stop();
   const StackAddresses& addresses() const;
+  /// The process id of service `name` ("behact-sim", ..., "behact-gateway"); 0 when it is not running.
+  int Pid(const std::string& name) const;
+  /// Sends `signal` to service `name` (fault injection: Supervise() restarts it). False when
+  /// no such service runs.
+  bool Kill(const std::string& name, int signal);
 
  private:
   struct Impl;
