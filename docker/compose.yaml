@@ -75,7 +75,11 @@ services:
     build: { <<: *build, target: gateway }
     image: localhost/behact-gateway:latest
     command:
+      # 0.0.0.0 inside the container's own network namespace; the port is published on the host's
+      # loopback only (below). Set BEHACT_API_TOKEN to require a token (it then applies; the
+      # opt-out only allows starting without one).
       - --listen=0.0.0.0:8080
+      - --insecure-no-token
       - --brain=brain:50051
       - --actor=actor:50052
       - --bridge=sim:50054

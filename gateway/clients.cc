@@ -5,7 +5,7 @@
 namespace behact::gateway {
 namespace {
 
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address) {
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const grpc_security::Credentials& credentials) {
   grpc::ChannelArguments args;
   // Reconnect quickly once a restarted service is back; calls never wait for a connection
   // (no wait_for_ready), so a dead service fails them at once.
@@ -15,7 +15,7 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address) {
   args.SetInt(GRPC_ARG_MAX_RECEIVE_MESSAGE_LENGTH, 64 * 1024 * 1024);
   // Each channel gets its own connection so one service's failure never touches another.
   args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  return credentials.Channel(address, args);
 }
 
 std::string GrpcCodeName(grpc::StatusCode code) {
@@ -24,15 +24,15 @@ std::string GrpcCodeName(grpc::StatusCode code) {
 
 }  // namespace
 
-Clients::Clients(const Endpoints& e) {
-  brain_ch = MakeChannel(e.brain);
+Clients::Clients(const Endpoints& e, const grpc_security::Credentials& credentials) {
+  brain_ch = MakeChannel(e.brain, credentials);
   brain = v1::Brain::NewStub(brain_ch);
-  actor_ch = MakeChannel(e.actor);
+  actor_ch = MakeChannel(e.actor, credentials);
   actor = v1::Actor::NewStub(actor_ch);
-  bridge_ch = MakeChannel(e.bridge);
+  bridge_ch = MakeChannel(e.bridge, credentials);
   bridge = v1::RobotBridge::NewStub(bridge_ch);
   if (!e.sim.empty()) {
-    sim_ch = MakeChannel(e.sim);
+    sim_ch = MakeChannel(e.sim, credentials);
     sim = v1::SimControl::NewStub(sim_ch);
   }
 }

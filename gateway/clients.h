@@ -22,7 +22,7 @@ namespace behact::gateway {
 struct Clients {
   /// One channel per service, so that one service's failure never touches another; no sim
   /// channel or stub when its address is empty.
-  explicit Clients(const Endpoints& endpoints);
+  Clients(const Endpoints& endpoints, const grpc_security::Credentials& credentials);
 
   std::shared_ptr<grpc::Channel> brain_ch, actor_ch, bridge_ch, sim_ch;
   std::unique_ptr<v1::Brain::Stub> brain;

@@ -52,7 +52,8 @@ StatusOr<CommandRequest> ParseCommandRequest(std::string_view text_body) {
     }
     request.steps = it->get<int>();
   } else if (command) {
-    return InvalidArgumentError("missing field 'steps' (" + steps_range + "), required with \"conditioning\": \"command\"");
+    return InvalidArgumentError("missing field 'steps' (" + steps_range +
+                                "), required with \"conditioning\": \"command\"");
   }
   return request;
 }

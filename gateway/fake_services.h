@@ -130,6 +130,7 @@ class FakeBridge final : public v1::RobotBridge::Service {
  public:
   grpc::Status Observe(grpc::ServerContext*, const v1::ObserveRequest*, v1::ObserveResponse* resp) override {
     ++observes;
+    if (arm_down.load()) return {grpc::StatusCode::UNAVAILABLE, "no recent joint states from the arm"};
     auto* f = resp->mutable_observation()->add_frames();
     f->set_camera_name("front");
     f->mutable_intrinsics()->set_width(8);
@@ -184,6 +185,8 @@ class FakeBridge final : public v1::RobotBridge::Service {
   }
   Gate gate;
   std::atomic<bool> refuse{false};
+  /// The arm behind the bridge publishes nothing: Observe answers UNAVAILABLE.
+  std::atomic<bool> arm_down{false};
   std::atomic<bool> refuse_recording{false}, fail_recording_stop{false};
   std::mutex mu;  // guards the recording calls below
   std::vector<std::string> recording_paths;
@@ -202,8 +205,8 @@ class FakeSim final : public v1::SimControl::Service {
   }
   grpc::Status CheckSuccess(grpc::ServerContext*, const v1::CheckSuccessRequest*,
                             v1::CheckSuccessResponse* resp) override {
-    resp->set_success(true);
-    resp->set_reason("the poker rests inside the box");
+    resp->set_success(check_success.load());
+    resp->set_reason(check_success.load() ? "the poker rests inside the box" : "the poker is not inside the box");
     return grpc::Status::OK;
   }
   grpc::Status ExpertAction(grpc::ServerContext*, const v1::ExpertActionRequest* req,
@@ -216,6 +219,7 @@ class FakeSim final : public v1::SimControl::Service {
     return grpc::Status::OK;
   }
   std::atomic<int> resets{0};
+  std::atomic<bool> check_success{true};
   std::mutex mu;
   std::vector<std::string> behaviors;
 };

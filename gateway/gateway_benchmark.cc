@@ -111,7 +111,8 @@ int main(int argc, char** argv) {
       }
     }
     double ms = Ms(Clock::now() - t0);
-    if (job.status != JobStatus::kSucceeded) {
+    // Without a sim nothing verifies the task: a job that ran every step ends `executed`.
+    if (job.status != JobStatus::kExecuted && job.status != JobStatus::kSucceeded) {
       std::fprintf(stderr, "job failed: %s\n", job.error.message.c_str());
       return 1;
     }
@@ -138,6 +139,8 @@ int main(int argc, char** argv) {
   // POST /v1/plan throughput.
   HttpOptions http;
   http.threads = threads + 2;
+  // One client address at thousands of requests a second: measure throughput, not the rate limit.
+  http.server.rate_limit_per_s = 0;
   HttpApi api(&orch, &metrics, http);
   auto port = api.Bind("127.0.0.1", 0);
   if (!port.ok()) return 1;

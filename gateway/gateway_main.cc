@@ -7,10 +7,13 @@
 #include "gateway/http_api.h"
 #include "gateway/job_store.h"
 #include "gateway/orchestrator.h"
+#include "gateway/request_policy.h"
 #include "services/common/cli.h"
 #include "services/common/config.h"
+#include "services/common/grpc_security.h"
 #include "services/common/log.h"
 #include "services/common/process.h"
+#include "services/common/secrets.h"
 
 int main(int argc, char** argv) {
   using namespace behact::gateway;
@@ -48,8 +51,30 @@ int main(int argc, char** argv) {
   app.add_option("--token", http.token, "require 'Authorization: Bearer TOKEN' on /v1")
       ->type_name("TOKEN")
       ->envname("BEHACT_API_TOKEN");
-  app.add_option("--cors-origin", http.cors_origin, "send Access-Control-Allow-Origin: ORIGIN (default: no CORS)")
+  std::string token_file;
+  app.add_option("--token-file", token_file,
+                 "like --token, TOKEN read from PATH (whitespace trimmed; the file must not be readable by others)")
+      ->type_name("PATH");
+  bool insecure_no_token = false;
+  app.add_flag("--insecure-no-token", insecure_no_token,
+               "serve a non-loopback --listen address without a token (anyone who reaches it can move the arm)");
+  app.add_option("--allowed-host", http.allowed_hosts,
+                 "a Host name this gateway answers to, NAME or NAME:PORT, repeatable (default: localhost, 127.0.0.1, "
+                 "[::1] and the --listen address)")
+      ->type_name("NAME");
+  app.add_option("--cors-origin", http.cors_origins,
+                 "a foreign origin allowed to call the API from a browser, repeatable; '*' allows any (default: none)")
       ->type_name("ORIGIN");
+  auto* tls_cert = app.add_option("--tls-cert", http.tls_cert_file, "serve HTTPS only, with this PEM certificate chain")
+                       ->type_name("PATH")
+                       ->check(CLI::ExistingFile);
+  auto* tls_key = app.add_option("--tls-key", http.tls_key_file, "the PEM private key of --tls-cert")
+                      ->type_name("PATH")
+                      ->check(CLI::ExistingFile);
+  tls_cert->needs(tls_key);
+  tls_key->needs(tls_cert);
+  behact::grpc_security::Options grpc_security;
+  behact::grpc_security::AddClientFlags(app, &grpc_security);
   cli::AddPositive(app, "--queue-capacity", &opts.queue_capacity, "jobs that may wait for the arm");
   app.add_option("--web-dir", web_dir, "web client files (default gateway/web under the project root)")
       ->type_name("DIR");
@@ -62,6 +87,26 @@ int main(int argc, char** argv) {
   if (opts.action_source == ActionSource::kExpert && opts.endpoints.sim.empty()) {
     return bad_flag("--action-source expert needs --sim");
   }
+  if (!token_file.empty() && !http.token.empty()) {
+    return bad_flag("--token-file and --token (or BEHACT_API_TOKEN) exclude each other");
+  }
+  if (!token_file.empty()) {
+    auto token = behact::ReadSecretFile(token_file);
+    if (!token.ok()) return bad_flag("--token-file: " + token.status().message());
+    http.token = std::move(*token);
+  } else if (!http.token.empty()) {
+    if (auto s = behact::CheckSecret(http.token, "the token"); !s.ok()) return bad_flag(s.message());
+  }
+  if (http.token.empty() && !behact::IsLoopbackAddress(host) && !insecure_no_token) {
+    std::fprintf(stderr,
+                 "behact-gateway: refusing to serve %s without a token: set one with --token-file PATH (or --token, "
+                 "BEHACT_API_TOKEN), or pass --insecure-no-token\n",
+                 listen.c_str());
+    return 2;
+  }
+  auto grpc_credentials = behact::grpc_security::Credentials::Load(grpc_security);
+  if (!grpc_credentials.ok()) return bad_flag(grpc_credentials.status().message());
+  opts.grpc_credentials = *grpc_credentials;
   if (auto s = behact::log::Init("gateway", log_level); !s.ok()) return bad_flag(s.message());
   http.web_dir = behact::ResolveProjectPath(web_dir.empty() ? "gateway/web" : web_dir);
 
@@ -95,6 +140,13 @@ int main(int argc, char** argv) {
     orch.Stop(std::chrono::milliseconds(10000));
     api.Stop();
   });
+  if (http.token.empty() && !behact::IsLoopbackAddress(host)) {
+    behact::log::Warn("insecure_no_token",
+                      {{"address", host + ":" + std::to_string(*bound)},
+                       {"message",
+                        "INSECURE: serving a non-loopback address without a token; anyone who can reach "
+                        "it can move the arm (--insecure-no-token)"}});
+  }
   behact::log::Info("serving", {{"address", host + ":" + std::to_string(*bound)}, {"db", db}});
   behact::process::AnnounceListening(host, *bound);
   api.Serve();

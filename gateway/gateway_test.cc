@@ -11,6 +11,7 @@
 #include "gateway/http_api.h"
 #include "gateway/job_store.h"
 #include "gateway/orchestrator.h"
+#include "gateway/raw_http_client.h"
 
 namespace behact::gateway {
 namespace {
@@ -306,8 +307,9 @@ TEST(Gateway, ActorJobRunsWithoutASim) {
   FakeStack fakes;
   Harness h(&fakes, TempDb("nosim"), {.source = ActionSource::kActor, .corrections_dir = "unused", .with_sim = false});
   json job = h.WaitTerminal(h.Submit("put the poker in the box"));
-  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  EXPECT_EQ(job["status"], "executed") << "every step ran, nothing verified it: " << job.dump();
   EXPECT_TRUE(job["check"].is_null());
+  EXPECT_TRUE(job["error"].is_null()) << job.dump();
   auto r = h.client->Post("/v1/commands", R"({"text": "put the poker in the box", "action_source": "expert"})",
                           "application/json");
   ASSERT_TRUE(r);
@@ -364,7 +366,8 @@ TEST(Gateway, FailedStepEndsJobNamingTheService) {
   json job = h.WaitTerminal(h.Submit("put the poker in the box"));
   EXPECT_EQ(job["status"], "failed");
   EXPECT_EQ(job["steps"][0]["status"], "failed");
-  EXPECT_EQ(job["steps"][1]["status"], "pending");
+  EXPECT_EQ(job["steps"][1]["status"], "skipped") << "no step of a terminal job stays pending";
+  EXPECT_EQ(job["steps"][2]["status"], "skipped");
   EXPECT_EQ(job["error"]["message"].get<std::string>().rfind("actor: Predict", 0), 0u) << job.dump();
 
   fakes.actor.fail = false;
@@ -511,11 +514,102 @@ TEST(Gateway, TokenIsRequiredOnApiCallsButNotOnHealth) {
   r = anon.Post("/v1/commands", R"({"text": "put the poker in the box"})", "application/json");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 401);
+  EXPECT_EQ(json::parse(r->body)["error"]["message"], "wrong bearer token");
+  EXPECT_EQ(r->get_header_value("WWW-Authenticate"), "Bearer");
+  EXPECT_EQ(fakes.brain.plans.load(), 0);
   EXPECT_EQ(anon.Get("/healthz")->status, 200);
   EXPECT_EQ(anon.Get("/metrics")->status, 200);
   auto list = h.store->List(10);
   ASSERT_TRUE(list.ok());
   EXPECT_TRUE(list->empty()) << "a rejected request must not write";
+}
+
+TEST(Gateway, BrowserAttacksAreRefusedBeforeAnyHandlerAndCreateNoJob) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("browser"));
+  const std::string body = R"({"text": "put the poker in the box"})";
+  // A page on another site posting a CORS "simple" request (text/plain needs no preflight).
+  httplib::Headers foreign = {{"Origin", "https://evil.example.com"}};
+  auto r = h.client->Post("/v1/commands", foreign, body, "text/plain");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 403) << r->body;
+  EXPECT_EQ(json::parse(r->body)["error"]["code"], "cross_origin_refused");
+  EXPECT_TRUE(r->get_header_value("Access-Control-Allow-Origin").empty());
+  // The same with a JSON body, and a foreign origin reading the job list.
+  r = h.client->Post("/v1/commands", foreign, body, "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 403);
+  r = h.client->Get("/v1/commands", foreign);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 403);
+  // A body that is not JSON, even without an Origin (an HTML form, a careless script).
+  r = h.client->Post("/v1/commands", body, "text/plain");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 415);
+  EXPECT_EQ(json::parse(r->body)["error"]["code"], "unsupported_media_type");
+  r = h.client->Post("/v1/commands", "text=put+the+poker", "application/x-www-form-urlencoded");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 415);
+  // DNS rebinding: the browser sends the attacker's name as Host.
+  r = h.client->Post("/v1/commands", {{"Host", "evil.example.com:" + std::to_string(h.port)}}, body,
+                     "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 421) << r->body;
+  EXPECT_EQ(json::parse(r->body)["error"]["code"], "misdirected_request");
+  r = h.client->Get("/", {{"Host", "evil.example.com"}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 421) << "the web page is not served to a foreign name either";
+  EXPECT_EQ(fakes.brain.plans.load(), 0);
+  auto list = h.store->List(10);
+  ASSERT_TRUE(list.ok());
+  EXPECT_TRUE(list->empty()) << "a refused request must not create a job";
+
+  // The page's own origin, and localhost (a loopback name), still work.
+  r = h.client->Post("/v1/commands", {{"Origin", "http://127.0.0.1:" + std::to_string(h.port)}}, body,
+                     "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 202) << r->body;
+  EXPECT_EQ(h.client->Get("/v1/behaviors", {{"Host", "localhost:" + std::to_string(h.port)}})->status, 200);
+}
+
+TEST(Gateway, ReadyzIsNotReadyWhileTheSimOrTheArmIsDown) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("ready"), {.source = ActionSource::kActor});
+  auto r = h.client->Get("/readyz");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200) << r->body;
+  EXPECT_EQ(json::parse(r->body)["services"]["arm"], "serving");
+  // The arm behind a healthy bridge stops publishing.
+  fakes.bridge.arm_down = true;
+  r = h.client->Get("/readyz");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 503) << r->body;
+  EXPECT_EQ(json::parse(r->body)["services"]["bridge"], "serving");
+  EXPECT_EQ(json::parse(r->body)["services"]["arm"], "not_serving");
+  fakes.bridge.arm_down = false;
+  EXPECT_EQ(h.client->Get("/readyz")->status, 200);
+  // The sim that checks every job is gone.
+  fakes.sim_server.Shutdown();
+  r = h.client->Get("/readyz");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 503) << r->body;
+  EXPECT_EQ(json::parse(r->body)["ready"], false);
+  EXPECT_EQ(json::parse(r->body)["services"]["sim"], "not_serving");
+  EXPECT_EQ(r->get_header_value("Retry-After"), "1");
+}
+
+TEST(Gateway, AJobWhoseCheckFailsIsNotSucceeded) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("check"));
+  fakes.sim.check_success = false;
+  json job = h.WaitTerminal(h.Submit("put the poker in the box"));
+  EXPECT_EQ(job["status"], "failed") << job.dump();
+  EXPECT_EQ(job["error"]["code"], "verification_failed");
+  EXPECT_EQ(job["error"]["message"], "sim: the task is not done: the poker is not inside the box");
+  EXPECT_EQ(job["check"]["success"], false);
+  for (const json& s : job["steps"]) EXPECT_EQ(s["status"], "succeeded") << "every step executed";
+  fakes.sim.check_success = true;
+  EXPECT_EQ(h.WaitTerminal(h.Submit("put the poker in the box"))["status"], "succeeded");
 }
 
 TEST(Gateway, BadInputGetsClear4xxAndWritesNothing) {
@@ -618,6 +712,48 @@ TEST(Gateway, ServesCameraBehaviorsAndMetrics) {
   r = h.client->Get("/readyz");
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 200) << r->body;
+}
+
+TEST(Gateway, ServerLimitsGuardTheApi) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("limits"));
+  const std::string host = "Host: 127.0.0.1\r\n";
+  // A wrong method on a real route: 405 with the methods it has.
+  testing::Reply r = testing::Exchange(h.port, "DELETE /v1/commands HTTP/1.1\r\n" + host + "\r\n", 40);
+  EXPECT_EQ(r.status, 405);
+  EXPECT_NE(r.head.find("Allow: POST, GET, HEAD, OPTIONS"), std::string::npos) << r.head;
+  // 101 headers: 431 before the request policy or a handler sees them.
+  std::string many = "GET /v1/commands HTTP/1.1\r\n" + host;
+  for (int i = 0; i < 101; ++i) many += "X-H" + std::to_string(i) + ": v\r\n";
+  r = testing::Exchange(h.port, many + "\r\n", 41);
+  EXPECT_EQ(r.status, 431);
+  EXPECT_NE(r.body.find("request_header_fields_too_large"), std::string::npos);
+  // A burst of 300 pipelined requests from one address: the burst allowance (100) answers,
+  // then 429 with Retry-After; /healthz stays exempt.
+  const int fd = testing::Connect(h.port, 42);
+  ASSERT_GE(fd, 0);
+  std::string burst;
+  for (int i = 0; i < 300; ++i) burst += "GET /v1/commands?limit=1 HTTP/1.1\r\n" + host + "\r\n";
+  ASSERT_TRUE(testing::SendAll(fd, burst));
+  auto replies = testing::ParseReplies(testing::ReadUntil(
+      fd, [](const std::string& b) { return testing::CountReplies(b) >= 300; }, std::chrono::milliseconds(20000)));
+  ::close(fd);
+  ASSERT_EQ(replies.size(), 300u);
+  int limited = 0;
+  for (size_t i = 0; i < replies.size(); ++i) {
+    if (i < 100) EXPECT_EQ(replies[i].status, 200) << i;
+    if (replies[i].status != 429) continue;
+    ++limited;
+    EXPECT_NE(replies[i].head.find("Retry-After: "), std::string::npos);
+    EXPECT_NE(replies[i].body.find(R"("code":"rate_limited")"), std::string::npos);
+  }
+  EXPECT_GE(limited, 1);
+  EXPECT_EQ(testing::Exchange(h.port, "GET /healthz HTTP/1.1\r\n" + host + "\r\n", 42).status, 200);
+  r = testing::Exchange(h.port, "GET /metrics HTTP/1.1\r\n" + host + "\r\n", 43);
+  EXPECT_NE(r.body.find("behact_http_refused_requests_total{reason=\"rate_limited\"} " + std::to_string(limited)),
+            std::string::npos)
+      << r.body;
+  EXPECT_NE(r.body.find("behact_http_refused_requests_total{reason=\"header_limit\"} 1"), std::string::npos);
 }
 
 }  // namespace

@@ -1,21 +1,26 @@
 #include "gateway/http_api.h"
 
-#include <httplib.h>
-
+#include <algorithm>
 #include <chrono>
+#include <condition_variable>
+#include <list>
+#include <mutex>
+#include <thread>
 
 #include "gateway/command_request.h"
+#include "gateway/http_server.h"
 #include "services/common/log.h"
 
 namespace behact::gateway {
 namespace {
 
-using httplib::Request;
-using httplib::Response;
+using http::Lane;
+using http::Request;
+using http::Response;
 
 void SendJson(Response& res, int http_status, const nlohmann::json& body) {
   res.status = http_status;
-  res.set_content(body.dump(), "application/json");
+  res.SetContent(body.dump(), "application/json");
 }
 
 void SendError(Response& res, int http_status, const std::string& code, const std::string& message) {
@@ -38,11 +43,11 @@ void SendStatus(Response& res, const Status& s) {
       break;
     case StatusCode::kResourceExhausted:
       http = 503;
-      res.set_header("Retry-After", "5");
+      res.headers.Set("Retry-After", "5");
       break;
     case StatusCode::kUnavailable:
       http = 503;
-      res.set_header("Retry-After", "1");
+      res.headers.Set("Retry-After", "1");
       break;
     case StatusCode::kDeadlineExceeded:
       http = 504;
@@ -80,144 +85,280 @@ bool GetText(const nlohmann::json& body, Response& res, std::string* text) {
   return true;
 }
 
-bool ConstantTimeEquals(const std::string& a, const std::string& b) {
-  if (a.size() != b.size()) return false;
-  unsigned char diff = 0;
-  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
-  return diff == 0;
-}
-
-const char* ReasonFor(int status) {
-  switch (status) {
-    case 400:
-      return "bad request";
-    case 401:
-      return "missing or wrong bearer token";
-    case 404:
-      return "no such resource";
-    case 405:
-      return "method not allowed";
-    case 413:
-      return "request body too large";
-    case 414:
-      return "request URI too long";
-    default:
-      return "request failed";
-  }
-}
-
-std::string CodeFor(int status) {
-  switch (status) {
-    case 400:
-      return "invalid_argument";
-    case 401:
-      return "unauthenticated";
-    case 404:
-      return "not_found";
-    case 413:
-      return "payload_too_large";
-    default:
-      return "http_" + std::to_string(status);
-  }
+/// The head of `req` as the RequestPolicy reads it.
+RequestHead HeadOf(const Request& req) {
+  RequestHead head;
+  head.method = req.method;
+  head.path = req.path;
+  const auto header = [&req](const char* name) -> std::optional<std::string> {
+    if (!req.headers.Has(name)) return std::nullopt;
+    return req.headers.Get(name);
+  };
+  head.host = header("Host");
+  head.origin = header("Origin");
+  head.authorization = header("Authorization");
+  head.content_type = header("Content-Type");
+  head.content_length = header("Content-Length");
+  head.transfer_encoding = header("Transfer-Encoding");
+  return head;
 }
 
 }  // namespace
 
+RequestPolicyOptions PolicyOptionsFor(const HttpOptions& options, const std::string& listen_host, int port) {
+  RequestPolicyOptions p;
+  p.token = options.token;
+  p.cors_origins = options.cors_origins;
+  p.allowed_hosts = options.allowed_hosts.empty() ? LoopbackHostNames() : options.allowed_hosts;
+  // A gateway bound to one address also answers to that address (http://10.0.0.5:8080/).
+  if (listen_host != "0.0.0.0" && listen_host != "::" && listen_host != "[::]" && !listen_host.empty()) {
+    const bool v6 = listen_host.find(':') != std::string::npos && listen_host.front() != '[';
+    p.allowed_hosts.push_back(v6 ? "[" + listen_host + "]" : listen_host);
+  }
+  p.port = port;
+  p.tls = options.tls;
+  return p;
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr auto kKeepaliveEvery = std::chrono::milliseconds(1000);
+
+std::string JobEvent(const JobRecord& job) {
+  return "id: " + std::to_string(job.version) + "\nevent: job\ndata: " + JobToJson(job).dump() + "\n\n";
+}
+
+std::string EndEvent(JobStatus status) {
+  return "event: end\ndata: {\"status\":\"" + std::string(JobStatusName(status)) + "\"}\n\n";
+}
+
+/// The server's refusals as Prometheus counters (appended to /metrics).
+void RenderServerStats(const http::HttpServerStats& s, std::string* out) {
+  *out += "# HELP behact_http_connections_refused_total Connections closed at accept, by the limit they met.\n";
+  *out += "# TYPE behact_http_connections_refused_total counter\n";
+  *out +=
+      "behact_http_connections_refused_total{limit=\"total\"} " + std::to_string(s.connections_refused_total) + "\n";
+  *out += "behact_http_connections_refused_total{limit=\"per_address\"} " +
+          std::to_string(s.connections_refused_address) + "\n";
+  *out += "# HELP behact_http_refused_requests_total Requests refused by a server limit, by reason.\n";
+  *out += "# TYPE behact_http_refused_requests_total counter\n";
+  *out += "behact_http_refused_requests_total{reason=\"rate_limited\"} " + std::to_string(s.rate_limited) + "\n";
+  *out += "behact_http_refused_requests_total{reason=\"overloaded\"} " + std::to_string(s.overloaded) + "\n";
+  *out += "behact_http_refused_requests_total{reason=\"request_timeout\"} " + std::to_string(s.request_timeouts) + "\n";
+  *out += "behact_http_refused_requests_total{reason=\"header_limit\"} " + std::to_string(s.header_limit) + "\n";
+  *out +=
+      "behact_http_refused_requests_total{reason=\"slow_stream_reader\"} " + std::to_string(s.streams_dropped) + "\n";
+  *out += "# HELP behact_http_open_connections Client connections open now.\n";
+  *out += "# TYPE behact_http_open_connections gauge\n";
+  *out += "behact_http_open_connections " + std::to_string(s.open_connections) + "\n";
+}
+
+}  // namespace
+
+/// Every open /v1/commands/{id}/events stream, followed by one thread: it waits for any job
+/// change (Orchestrator::WaitForAnyUpdate) or the next keepalive, then writes each stream's
+/// new snapshot, keepalive or end. A stream costs a list entry, not a thread.
+class HttpApi::EventPump {
+ public:
+  explicit EventPump(Orchestrator* orch) : orch_(orch), thread_([this] { Loop(); }) {}
+  ~EventPump() { Stop(); }
+
+  /// A stream of `job`'s events, starting with its current snapshot.
+  std::shared_ptr<http::Stream> Follow(const JobRecord& job) {
+    auto stream = std::make_shared<http::Stream>();
+    std::string first = JobEvent(job);
+    if (IsTerminal(job.status)) {
+      stream->Write(first + EndEvent(job.status));
+      stream->End();
+      return stream;
+    }
+    stream->Write(std::move(first));
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (stop_) {
+        stream->End();
+        return stream;
+      }
+      subs_.push_back(Sub{job.id, stream, job.version, Clock::now() + kKeepaliveEvery});
+    }
+    cv_.notify_all();
+    return stream;
+  }
+
+  /// Ends every stream and joins the thread.
+  void Stop() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (stop_) return;
+      stop_ = true;
+    }
+    cv_.notify_all();
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  struct Sub {
+    std::string id;
+    std::shared_ptr<http::Stream> stream;
+    int64_t last_version;
+    Clock::time_point next_keepalive;
+  };
+
+  void Loop() {
+    int64_t seq = 0;
+    std::unique_lock<std::mutex> lock(mu_);
+    while (!stop_) {
+      if (subs_.empty()) {
+        cv_.wait(lock, [&] { return stop_ || !subs_.empty(); });
+        continue;
+      }
+      Clock::time_point next = subs_.front().next_keepalive;
+      for (const Sub& sub : subs_) next = std::min(next, sub.next_keepalive);
+      lock.unlock();
+      const auto wait = std::clamp(std::chrono::duration_cast<std::chrono::milliseconds>(next - Clock::now()),
+                                   std::chrono::milliseconds(0), kKeepaliveEvery);
+      const int64_t now_seq = orch_->WaitForAnyUpdate(seq, wait);
+      const bool changed = now_seq != seq;
+      seq = now_seq;
+      const bool stopping = orch_->stopping();
+      lock.lock();
+      const Clock::time_point now = Clock::now();
+      for (auto it = subs_.begin(); it != subs_.end();) {
+        it = Step(*it, changed || stopping, stopping, now) ? std::next(it) : subs_.erase(it);
+      }
+      // The orchestrator stopping ends every stream; wait for new ones rather than spin.
+      if (stopping) cv_.wait_for(lock, std::chrono::milliseconds(100));
+    }
+    for (Sub& sub : subs_) sub.stream->End();
+    subs_.clear();
+  }
+
+  /// Writes what `sub` is owed; false when it is finished.
+  bool Step(Sub& sub, bool look, bool stopping, Clock::time_point now) {
+    if (sub.stream->closed()) return false;
+    std::string chunk;
+    bool end = stopping;
+    if (look) {
+      auto snap = orch_->Get(sub.id);
+      if (!snap.ok()) {
+        sub.stream->End();
+        return false;
+      }
+      if (snap->version != sub.last_version) {
+        sub.last_version = snap->version;
+        chunk = JobEvent(*snap);
+        sub.next_keepalive = now + kKeepaliveEvery;
+      }
+      if (IsTerminal(snap->status)) {
+        chunk += EndEvent(snap->status);
+        end = true;
+      }
+    }
+    if (chunk.empty() && (now >= sub.next_keepalive || stopping)) {
+      chunk = ": keepalive\n\n";
+      sub.next_keepalive = now + kKeepaliveEvery;
+    }
+    if (!chunk.empty() && !sub.stream->Write(std::move(chunk))) return false;
+    if (end) {
+      sub.stream->End();
+      return false;
+    }
+    return true;
+  }
+
+  Orchestrator* orch_;
+  std::mutex mu_;  // guards subs_, stop_
+  std::condition_variable cv_;
+  std::list<Sub> subs_;
+  bool stop_ = false;
+  std::thread thread_;
+};
+
 HttpApi::HttpApi(Orchestrator* orchestrator, Metrics* metrics, HttpOptions options)
-    : orch_(orchestrator),
-      metrics_(metrics),
-      options_(std::move(options)),
-      server_(std::make_unique<httplib::Server>()) {
-  const int threads = options_.threads;
-  server_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
-  server_->set_payload_max_length(options_.max_body_bytes);
-  // Headers and body go out in separate writes; without TCP_NODELAY, Nagle plus the
-  // peer's delayed ACK add ~40 ms to every keep-alive request.
-  server_->set_tcp_nodelay(true);
-  server_->set_keep_alive_max_count(100000);
-  server_->set_keep_alive_timeout(30);
-  server_->set_read_timeout(10, 0);
-  Routes();
+    : orch_(orchestrator), metrics_(metrics), options_(std::move(options)) {
+  if (!options_.tls_cert_file.empty()) options_.tls = true;
+  pump_ = std::make_unique<EventPump>(orch_);
+  http::HttpServerOptions server = options_.server;
+  server.worker_threads = options_.threads;
+  server.max_body_bytes = options_.max_body_bytes;
+  server.tls_cert_file = options_.tls_cert_file;
+  server.tls_key_file = options_.tls_key_file;
+  server.static_dir = options_.web_dir;
+  auto pre_routing = [this](const Request& req, Response& res) {
+    if (!policy_) {  // Bind builds the policy; never serve without it
+      SendError(res, 503, "unavailable", "the gateway is not bound yet");
+      return true;
+    }
+    const PolicyDecision d = policy_->Check(HeadOf(req));
+    for (const auto& [name, value] : d.headers) res.headers.Set(name, value);
+    switch (d.kind) {
+      case PolicyDecision::Kind::kPass:
+        return false;
+      case PolicyDecision::Kind::kPreflight:
+        res.status = d.http_status;
+        return true;
+      case PolicyDecision::Kind::kRefuse:
+        SendError(res, d.http_status, d.code, d.message);
+        return true;
+    }
+    return false;
+  };
+  server_ = std::make_unique<http::HttpServer>(Routes(), std::move(server), std::move(pre_routing),
+                                               [this](int status) { metrics_->CountHttp(status); });
 }
 
 HttpApi::~HttpApi() { Stop(); }
 
 StatusOr<int> HttpApi::Bind(const std::string& host, int port) {
-  if (port == 0) {
-    int bound = server_->bind_to_any_port(host.c_str());
-    if (bound <= 0) return UnavailableError("http: cannot bind " + host + ":0");
-    return bound;
-  }
-  if (!server_->bind_to_port(host.c_str(), port)) {
-    return UnavailableError("http: cannot bind " + host + ":" + std::to_string(port) + " (in use?)");
-  }
-  return port;
+  StatusOr<int> bound = server_->Bind(host, port);
+  if (!bound.ok()) return bound.status();
+  policy_ = std::make_unique<RequestPolicy>(PolicyOptionsFor(options_, host, *bound));
+  return *bound;
 }
 
-void HttpApi::Serve() { server_->listen_after_bind(); }
+void HttpApi::Serve() { server_->Serve(); }
 
 void HttpApi::Stop() {
-  if (server_) server_->stop();
+  if (pump_) pump_->Stop();
+  if (server_) server_->Stop();
 }
 
-void HttpApi::Routes() {
-  httplib::Server& svr = *server_;
+http::Router HttpApi::Routes() {
+  http::Router svr;
 
-  svr.set_pre_routing_handler([this](const Request& req, Response& res) {
-    if (!options_.cors_origin.empty()) {
-      res.set_header("Access-Control-Allow-Origin", options_.cors_origin);
-      res.set_header("Access-Control-Allow-Headers", "Authorization, Content-Type");
-      res.set_header("Access-Control-Allow-Methods", "GET, POST, OPTIONS");
-      res.set_header("Access-Control-Max-Age", "600");
-      if (req.method == "OPTIONS") {
-        res.status = 204;
-        return httplib::Server::HandlerResponse::Handled;
-      }
-    }
-    if (!options_.token.empty() && req.path.rfind("/v1/", 0) == 0) {
-      const std::string auth = req.get_header_value("Authorization");
-      const std::string prefix = "Bearer ";
-      if (auth.rfind(prefix, 0) != 0 || !ConstantTimeEquals(auth.substr(prefix.size()), options_.token)) {
-        res.set_header("WWW-Authenticate", "Bearer");
-        SendError(res, 401, "unauthenticated",
-                  auth.empty() ? "missing 'Authorization: Bearer <token>' header" : "wrong bearer token");
-        return httplib::Server::HandlerResponse::Handled;
-      }
-    }
-    return httplib::Server::HandlerResponse::Unhandled;
-  });
-  svr.set_error_handler(httplib::Server::HandlerWithResponse([](const Request&, Response& res) {
-    if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
-    std::string message = ReasonFor(res.status);
-    if (res.status == 413) message = "request body over the limit";
-    SendError(res, res.status, CodeFor(res.status), message);
-    return httplib::Server::HandlerResponse::Handled;
-  }));
-  svr.set_post_routing_handler([this](const Request&, Response& res) { metrics_->CountHttp(res.status); });
-
-  if (!options_.web_dir.empty() && !svr.set_mount_point("/", options_.web_dir)) {
-    log::Warn("web_client_missing", {{"dir", options_.web_dir}});
-  }
-
-  svr.Get("/healthz", [](const Request&, Response& res) { SendJson(res, 200, {{"status", "ok"}}); });
-  svr.Get("/readyz", [this](const Request&, Response& res) {
-    auto health = orch_->ServiceHealth();
-    bool ready = !orch_->stopping();
-    nlohmann::json services = nlohmann::json::object();
-    for (const auto& [name, ok] : health) services[name] = ok ? "serving" : "not_serving";
-    for (const std::string& name : orch_->RequiredServices()) {
-      auto it = health.find(name);
-      if (it == health.end() || !it->second) ready = false;
-    }
-    if (!ready) res.set_header("Retry-After", "1");
-    SendJson(res, ready ? 200 : 503, {{"ready", ready}, {"services", services}});
-  });
-  svr.Get("/metrics", [this](const Request&, Response& res) {
-    std::string text = metrics_->Render(orch_->queued(), orch_->running());
-    StatusOr<std::vector<BridgeDrop>> drops = orch_->BridgeSampleDrops();
-    Metrics::RenderBridgeDrops(drops.ok() ? *drops : std::vector<BridgeDrop>{}, &text);
-    res.set_content(text, "text/plain; version=0.0.4; charset=utf-8");
-  });
+  // Never blocks: answered on the I/O thread, so it stays fast while every worker is busy.
+  svr.Get(
+      "/healthz",
+      [](const Request&, Response& res) {
+        SendJson(res, 200, {{"status", "ok"}});
+      },
+      Lane::kInline);
+  svr.Get(
+      "/readyz",
+      [this](const Request&, Response& res) {
+        auto health = orch_->ServiceHealth();
+        bool ready = !orch_->stopping();
+        nlohmann::json services = nlohmann::json::object();
+        for (const auto& [name, ok] : health) services[name] = ok ? "serving" : "not_serving";
+        for (const std::string& name : orch_->RequiredServices()) {
+          auto it = health.find(name);
+          if (it == health.end() || !it->second) ready = false;
+        }
+        if (!ready) res.headers.Set("Retry-After", "1");
+        SendJson(res, ready ? 200 : 503, {{"ready", ready}, {"services", services}});
+      },
+      Lane::kControl);
+  svr.Get(
+      "/metrics",
+      [this](const Request&, Response& res) {
+        std::string text = metrics_->Render(orch_->queued(), orch_->running());
+        StatusOr<std::vector<BridgeDrop>> drops = orch_->BridgeSampleDrops();
+        Metrics::RenderBridgeDrops(drops.ok() ? *drops : std::vector<BridgeDrop>{}, &text);
+        RenderServerStats(server_->stats(), &text);
+        res.SetContent(text, "text/plain; version=0.0.4; charset=utf-8");
+      },
+      Lane::kControl);
 
   svr.Post("/v1/commands", [this](const Request& req, Response& res) {
     StatusOr<CommandRequest> request = ParseCommandRequest(req.body);
@@ -225,20 +366,20 @@ void HttpApi::Routes() {
       SendError(res, 400, "invalid_argument", request.status().message());
       return;
     }
-    auto id = orch_->Submit(request->text, request->dry_run, request->action_source, request->conditioning,
-                            request->steps);
+    auto id =
+        orch_->Submit(request->text, request->dry_run, request->action_source, request->conditioning, request->steps);
     if (!id.ok()) {
       SendStatus(res, id.status());
       return;
     }
-    res.set_header("Location", "/v1/commands/" + *id);
+    res.headers.Set("Location", "/v1/commands/" + *id);
     SendJson(res, 202, {{"id", *id}, {"status", JobStatusName(JobStatus::kQueued)}});
   });
   svr.Get("/v1/commands", [this](const Request& req, Response& res) {
     int limit = 20;
-    if (req.has_param("limit")) {
+    if (req.HasParam("limit")) {
       try {
-        limit = std::stoi(req.get_param_value("limit"));
+        limit = std::stoi(req.Param("limit"));
       } catch (const std::exception&) {
         limit = -1;
       }
@@ -264,16 +405,18 @@ void HttpApi::Routes() {
     }
     SendJson(res, 200, JobToJson(*job));
   });
-  svr.Post(R"(/v1/commands/([^/]+)/cancel)", [this](const Request& req, Response& res) {
-    const std::string id = req.matches[1];
-    Status s = orch_->Cancel(id);
-    if (!s.ok()) {
-      SendStatus(res, s);
-      return;
-    }
-    auto job = orch_->Get(id);
-    SendJson(res, 202, job.ok() ? JobToJson(*job) : nlohmann::json{{"id", id}});
-  });
+  svr.Post(R"(/v1/commands/([^/]+)/cancel)",
+           [this](const Request& req, Response& res) {
+             const std::string id = req.matches[1];
+             Status s = orch_->Cancel(id);
+             if (!s.ok()) {
+               SendStatus(res, s);
+               return;
+             }
+             auto job = orch_->Get(id);
+             SendJson(res, 202, job.ok() ? JobToJson(*job) : nlohmann::json{{"id", id}});
+           },
+           Lane::kControl);
   svr.Get(R"(/v1/commands/([^/]+)/events)", [this](const Request& req, Response& res) {
     const std::string id = req.matches[1];
     auto job = orch_->Get(id);
@@ -281,39 +424,10 @@ void HttpApi::Routes() {
       SendStatus(res, job.status());
       return;
     }
-    res.set_header("Cache-Control", "no-cache");
-    res.set_header("X-Accel-Buffering", "no");
-    struct StreamState {
-      int64_t last_version = -1;
-      bool done = false;
-    };
-    auto state = std::make_shared<StreamState>();
-    res.set_chunked_content_provider("text/event-stream", [this, id, state](size_t, httplib::DataSink& sink) {
-      if (state->done) {
-        sink.done();
-        return true;
-      }
-      auto snap = orch_->WaitForUpdate(id, state->last_version, std::chrono::milliseconds(1000));
-      if (!sink.is_writable()) return false;
-      if (!snap.ok()) {
-        sink.done();
-        return true;
-      }
-      std::string chunk;
-      if (snap->version != state->last_version || state->last_version < 0) {
-        state->last_version = snap->version;
-        chunk = "id: " + std::to_string(snap->version) + "\nevent: job\ndata: " + JobToJson(*snap).dump() + "\n\n";
-      } else {
-        chunk = ": keepalive\n\n";
-      }
-      if (IsTerminal(snap->status)) {
-        chunk += "event: end\ndata: {\"status\":\"" + std::string(JobStatusName(snap->status)) + "\"}\n\n";
-        state->done = true;
-      }
-      if (!sink.write(chunk.data(), chunk.size())) return false;
-      if (state->done || orch_->stopping()) sink.done();
-      return true;
-    });
+    res.headers.Set("Cache-Control", "no-cache");
+    res.headers.Set("X-Accel-Buffering", "no");
+    res.content_type = "text/event-stream";
+    res.stream = pump_->Follow(*job);
   });
   svr.Post("/v1/plan", [this](const Request& req, Response& res) {
     nlohmann::json body;
@@ -352,11 +466,12 @@ void HttpApi::Routes() {
       SendStatus(res, img.status());
       return;
     }
-    res.set_header("Cache-Control", "no-store");
-    res.set_header("X-Camera-Name", img->camera_name);
-    res.set_header("X-Camera-Stamp-Ns", std::to_string(img->stamp_ns));
-    res.set_content(img->png, "image/png");
+    res.headers.Set("Cache-Control", "no-store");
+    res.headers.Set("X-Camera-Name", img->camera_name);
+    res.headers.Set("X-Camera-Stamp-Ns", std::to_string(img->stamp_ns));
+    res.SetContent(img->png, "image/png");
   });
+  return svr;
 }
 
 }  // namespace behact::gateway

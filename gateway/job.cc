@@ -30,6 +30,8 @@ std::string_view JobStatusName(JobStatus s) {
       return "failed";
     case JobStatus::kCancelled:
       return "cancelled";
+    case JobStatus::kExecuted:
+      return "executed";
   }
   return "failed";
 }
@@ -59,7 +61,7 @@ std::string_view ConditioningName(Conditioning c) { return c == Conditioning::kC
 std::optional<JobStatus> ParseJobStatus(std::string_view name) {
   return ParseName(name,
                    {JobStatus::kQueued, JobStatus::kPlanning, JobStatus::kExecuting, JobStatus::kSucceeded,
-                    JobStatus::kFailed, JobStatus::kCancelled},
+                    JobStatus::kFailed, JobStatus::kCancelled, JobStatus::kExecuted},
                    JobStatusName);
 }
 

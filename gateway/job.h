@@ -15,18 +15,25 @@
 
 namespace behact::gateway {
 
-enum class JobStatus { kQueued, kPlanning, kExecuting, kSucceeded, kFailed, kCancelled };
+/// A job's state. Terminal: kSucceeded (every step executed and the sim's success check says
+/// the task is done: executed and verified; a dry run: planned), kExecuted (every step executed
+/// but no check was available: no sim configured, or the check call failed; `check` says which),
+/// kFailed (a step failed, the plan was refused, or the check says the task failed: error
+/// code "verification_failed"), kCancelled.
+enum class JobStatus { kQueued, kPlanning, kExecuting, kSucceeded, kFailed, kCancelled, kExecuted };
 
-/// "queued", "planning", "executing", "succeeded", "failed", "cancelled".
+/// "queued", "planning", "executing", "succeeded", "failed", "cancelled", "executed".
 std::string_view JobStatusName(JobStatus s);
 std::optional<JobStatus> ParseJobStatus(std::string_view name);
 inline bool IsTerminal(JobStatus s) {
-  return s == JobStatus::kSucceeded || s == JobStatus::kFailed || s == JobStatus::kCancelled;
+  return s == JobStatus::kSucceeded || s == JobStatus::kFailed || s == JobStatus::kCancelled ||
+         s == JobStatus::kExecuted;
 }
 
 enum class StepStatus { kPending, kRunning, kSucceeded, kFailed, kCancelled, kSkipped };
 
-/// "pending", "running", "succeeded", "failed", "cancelled", "skipped" (dry runs).
+/// "pending", "running", "succeeded" (executed), "failed", "cancelled", "skipped" (not run:
+/// a dry run, or a step after the one that failed or was cancelled).
 std::string_view StepStatusName(StepStatus s);
 std::optional<StepStatus> ParseStepStatus(std::string_view name);
 
@@ -89,7 +96,8 @@ struct JobRecord {
   std::vector<std::string> behaviors;
   std::vector<StepRecord> steps;
   ErrorInfo error;
-  /// The simulator's success judgement after the last step when a sim is configured, else null.
+  /// The simulator's success judgement after the last step when a sim is configured
+  /// ({"success", "reason"}, or {"error"} when the check call failed), else null.
   nlohmann::json check;
   /// The MCAP recording of the job's motions (the gateway's --record-dir), as the bridge wrote it;
   /// "" when the job was not recorded.

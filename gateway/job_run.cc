@@ -1,6 +1,8 @@
 // One job from the queue to its end, as named steps: reset the scene, plan, then for each
 // step observe, act (the actor's Predict or the sim's expert) and execute; finish with the
-// sim's success check. Every step that fails ends the job itself and says whether to go on.
+// sim's success check, which decides between succeeded (verified), executed (no check to be
+// had) and failed (verification_failed). Every step that fails ends the job itself and says
+// whether to go on.
 // With a record dir, the bridge records the job's motions from before the first step to its end.
 #include <filesystem>
 #include <functional>
@@ -128,6 +130,9 @@ Status Orchestrator::JobRun::Call(const std::string& service, const char* rpc, i
   {
     std::lock_guard<std::mutex> lock(orch_.mu_);
     orch_.current_call_ = &ctx;
+    // A cancel that came between two calls found none to abort: this one ends at once.
+    auto it = orch_.live_.find(id_);
+    if (it != orch_.live_.end() && it->second.cancel_requested) ctx.TryCancel();
   }
   grpc::Status s = fn(&ctx);
   {
@@ -424,10 +429,21 @@ void Orchestrator::JobRun::Finish() {
     check = cs.ok() ? nlohmann::json{{"success", resp.success()}, {"reason", resp.reason()}}
                     : nlohmann::json{{"error", cs.message()}};
   }
-  WriteCorrections(check.is_object() && check.value("success", false));
+  const bool verified = check.is_object() && check.contains("success");
+  const bool success = verified && check.value("success", false);
+  WriteCorrections(success);
+  // succeeded = executed and verified; executed = no verdict to be had; a verdict that the task
+  // is not done fails the job, since every step ran but the command was not carried out.
   orch_.Finalize(id_, [&](JobRecord& j) {
-    j.status = JobStatus::kSucceeded;
     j.check = check;
+    if (success) {
+      j.status = JobStatus::kSucceeded;
+    } else if (!verified) {
+      j.status = JobStatus::kExecuted;
+    } else {
+      j.status = JobStatus::kFailed;
+      j.error = {"verification_failed", "sim: the task is not done: " + check.value("reason", std::string())};
+    }
   });
 }
 

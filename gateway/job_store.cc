@@ -257,6 +257,15 @@ StatusOr<int> JobStore::MarkInFlightFailed(const std::string& reason) {
     s.Text(1, reason);
     if (s.Step() != SQLITE_DONE) return fail("mark steps");
   }
+  {
+    // The steps that never ran end skipped, as after any failed step.
+    Stmt s(db_, (std::string("UPDATE steps SET status = 'skipped' WHERE status = 'pending' AND job_id IN "
+                             "(SELECT id FROM jobs WHERE status IN ") +
+                 kInFlight + ")")
+                    .c_str());
+    if (!s.ok()) return fail("prepare");
+    if (s.Step() != SQLITE_DONE) return fail("mark pending steps");
+  }
   int marked = 0;
   {
     Stmt s(db_, (std::string("UPDATE jobs SET status = 'failed', error_code = 'aborted', error_message = ?, "

@@ -88,7 +88,11 @@ TEST(JobStore, MarksInFlightJobsFailedOnRestart) {
   EXPECT_EQ(r->error.message, "gateway restarted");
   EXPECT_EQ(r->steps[0].status, StepStatus::kSucceeded);
   EXPECT_EQ(r->steps[1].status, StepStatus::kFailed);
-  EXPECT_EQ((*store)->Load("cmd_queued")->status, JobStatus::kFailed);
+  auto queued = (*store)->Load("cmd_queued");
+  ASSERT_TRUE(queued.ok());
+  EXPECT_EQ(queued->status, JobStatus::kFailed);
+  ASSERT_FALSE(queued->steps.empty());
+  for (const StepRecord& step : queued->steps) EXPECT_EQ(step.status, StepStatus::kSkipped);  // never ran
   EXPECT_EQ((*store)->Load("cmd_done")->status, JobStatus::kSucceeded);
   auto list = (*store)->List(10);
   ASSERT_TRUE(list.ok());

@@ -37,7 +37,7 @@ class Metrics {
 
  private:
   CounterFamily http_{"code"};
-  CounterFamily jobs_{"status", {"succeeded", "failed", "cancelled"}};
+  CounterFamily jobs_{"status", {"succeeded", "executed", "failed", "cancelled"}};
   CounterFamily service_failures_{"service"};
   // Seconds, from half a millisecond to five seconds.
   static std::vector<double> SecondsBounds() {

@@ -6,8 +6,28 @@ info:
     Commands in plain language become jobs: the brain plans them into library behaviors,
     then each behavior runs as Observe (robot bridge) -> act (actor, or the simulator's
     expert) -> Execute (robot bridge). One job executes at a time per arm; others queue.
-    With a token configured (`--token` or BEHACT_API_TOKEN) every /v1 call needs
-    `Authorization: Bearer <token>`; /healthz, /readyz and /metrics stay open.
+    With a token configured (`--token-file`, `--token` or BEHACT_API_TOKEN) every /v1 call needs
+    `Authorization: Bearer <token>`; /healthz, /readyz and /metrics stay open. The gateway refuses
+    to start on a non-loopback address without a token (unless `--insecure-no-token`).
+
+    Before any handler, every request passes these checks, in this order:
+    - `Host` must be a name the gateway serves (localhost, 127.0.0.1, [::1], the --listen address,
+      and each `--allowed-host`): otherwise 421 `misdirected_request` (DNS rebinding). GET
+      /healthz, /readyz and /metrics answer any Host (probes use the pod's address).
+    - an `Origin` header must be the page's own origin (scheme + Host) or listed with
+      `--cors-origin`: otherwise 403 `cross_origin_refused`. A listed origin gets
+      Access-Control-Allow-Origin and its OPTIONS preflight is answered 204.
+    - the bearer token on /v1 (when configured): otherwise 401 `unauthenticated`.
+    - a request with a body must send `Content-Type: application/json`: otherwise 415
+      `unsupported_media_type` (an HTML form or a "simple" cross-site fetch cannot).
+
+    Job states. Terminal: `succeeded` = every step executed AND verified (the simulator's success
+    check says the task is done; for a dry run: planned); `executed` = every step executed but not
+    verified (no sim configured, or the check call failed: `check.error` says why); `failed` = a
+    step failed, the command was refused, or every step executed and the check says the task is not
+    done (error code `verification_failed`, the check's reason in `check`); `cancelled`. A step's
+    `succeeded` means executed (the bridge reached the pose); steps that never ran in a terminal job
+    are `skipped`.
     Request bodies are limited to 64 KB. Errors are always `{"error": {"code", "message"}}`.
 servers:
   - url: http://127.0.0.1:8080
@@ -59,6 +79,9 @@ paths:
                   id: {type: string, example: cmd_5f423c36ddee9b51}
                   status: {type: string, example: queued}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '403': {$ref: '#/components/responses/CrossOrigin'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '421': {$ref: '#/components/responses/MisdirectedRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '413': {$ref: '#/components/responses/TooLarge'}
         '503': {$ref: '#/components/responses/Unavailable'}
@@ -217,10 +240,14 @@ paths:
         '200': {description: '{"status": "ok"}'}
   /readyz:
     get:
-      summary: Readiness (the services a job needs answer their health checks)
+      summary: >
+        Readiness: every service a job needs answers its health check, and the arm behind the
+        bridge is live (the bridge's Observe returns fresh joint states and camera frames;
+        "arm" in services). Needed: brain, bridge, arm, the actor (actor source), the sim when
+        one is configured (expert, scene reset, success check).
       security: []
       responses:
-        '200': {description: '{"ready": true, "services": {"brain": "serving", ...}}'}
+        '200': {description: '{"ready": true, "services": {"brain": "serving", "arm": "serving", ...}}'}
         '503': {description: 'not ready; same body with "ready": false, and Retry-After'}
   /metrics:
     get:
@@ -258,14 +285,20 @@ components:
           example: unavailable
           description: >-
             a canonical code name (unavailable, deadline_exceeded, internal, ...), "cancelled", "aborted"
-            (the gateway restarted), or "infeasible" when the behavior library cannot express the command
-            (message "infeasible: <reason>")
+            (the gateway restarted), "infeasible" when the behavior library cannot express the command
+            (message "infeasible: <reason>"), or "verification_failed" when every step executed and the
+            sim's check says the task is not done
         message: {type: string, example: 'actor: Predict failed (unavailable: service not reachable): ...'}
     Step:
       type: object
       properties:
         behavior: {type: string, example: get poker}
-        status: {type: string, enum: [pending, running, succeeded, failed, cancelled, skipped]}
+        status:
+          type: string
+          enum: [pending, running, succeeded, failed, cancelled, skipped]
+          description: >
+            succeeded = executed (the bridge reached the step's pose; verification is the job's);
+            skipped = never ran (a dry run, or after the step that failed)
         action:
           type: object
           nullable: true
@@ -294,7 +327,13 @@ components:
         action_source: {type: string, enum: [actor, expert]}
         conditioning: {type: string, enum: [behavior, command]}
         requested_steps: {type: integer, description: 'the `steps` of a command-conditioned job; 0 otherwise'}
-        status: {type: string, enum: [queued, planning, executing, succeeded, failed, cancelled]}
+        status:
+          type: string
+          enum: [queued, planning, executing, succeeded, executed, failed, cancelled]
+          description: >
+            succeeded = executed and verified by the sim's check; executed = executed, not verified
+            (no check available); failed with error code verification_failed = executed, and the check
+            says the task is not done
         planner: {type: string, description: 'the brain''s planner; "none" for command conditioning'}
         plan:
           type: object
@@ -319,7 +358,9 @@ components:
         check:
           type: object
           nullable: true
-          description: the simulator's success judgement after the last step, when a sim is configured
+          description: >
+            the simulator's success judgement after the last step, when a sim is configured:
+            {"success", "reason"}, or {"error"} when the check call failed (the job is then `executed`)
         recording:
           type: string
           nullable: true
@@ -346,6 +387,21 @@ components:
           schema: {$ref: '#/components/schemas/Error'}
     Unauthorized:
       description: Missing or wrong bearer token (WWW-Authenticate Bearer)
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    CrossOrigin:
+      description: An Origin that is neither the gateway's own nor in --cors-origin (cross_origin_refused)
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    UnsupportedMediaType:
+      description: A body sent without Content-Type application/json (unsupported_media_type)
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    MisdirectedRequest:
+      description: A Host the gateway does not serve (misdirected_request; add it with --allowed-host)
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}

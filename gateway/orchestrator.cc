@@ -32,7 +32,7 @@ Orchestrator::Orchestrator(OrchestratorOptions options, JobStore* store, Metrics
     : options_(std::move(options)),
       store_(store),
       metrics_(metrics),
-      clients_(std::make_unique<Clients>(options_.endpoints)) {}
+      clients_(std::make_unique<Clients>(options_.endpoints, options_.grpc_credentials)) {}
 
 Orchestrator::~Orchestrator() { Stop(std::chrono::milliseconds(0)); }
 
@@ -172,10 +172,17 @@ StatusOr<JobRecord> Orchestrator::WaitForUpdate(const std::string& id, int64_t a
   return store_->Load(id);
 }
 
+int64_t Orchestrator::WaitForAnyUpdate(int64_t after_seq, std::chrono::milliseconds timeout) {
+  std::unique_lock<std::mutex> lock(mu_);
+  cv_.wait_for(lock, timeout, [&] { return stopping_ || update_seq_ > after_seq; });
+  return update_seq_;
+}
+
 std::vector<std::string> Orchestrator::RequiredServices() const {
-  std::vector<std::string> out = {"brain", "bridge"};
-  out.push_back(options_.action_source == ActionSource::kExpert ? "sim" : "actor");
-  if (!options_.reset_scene_variation.empty() && out.back() != "sim") out.push_back("sim");
+  std::vector<std::string> out = {"brain", "bridge", "arm"};
+  if (options_.action_source == ActionSource::kActor) out.push_back("actor");
+  // A configured sim is needed by every job: the expert, the scene reset, the success check.
+  if (!options_.endpoints.sim.empty()) out.push_back("sim");
   return out;
 }
 
@@ -240,6 +247,7 @@ void Orchestrator::Update(const std::string& id, const std::function<void(JobRec
   job.updated_ms = NowMs();
   Status saved = store_->Save(job);
   if (!saved.ok()) log::Error("job_store_write_failed", {{"id", id}, {"error", saved.message()}});
+  ++update_seq_;
   if (!was_terminal && IsTerminal(job.status)) {
     finished_order_.push_back(id);
     metrics_->CountJob(std::string(JobStatusName(job.status)));
@@ -278,6 +286,10 @@ void Orchestrator::Fail(const std::string& id, const ErrorInfo& err, int step_in
     if (step_index >= 0 && step_index < static_cast<int>(job.steps.size())) {
       job.steps[step_index].status = StepStatus::kFailed;
       job.steps[step_index].error = err;
+    }
+    // A terminal job has no step still waiting: what never ran is skipped.
+    for (StepRecord& s : job.steps) {
+      if (s.status == StepStatus::kPending) s.status = StepStatus::kSkipped;
     }
   });
 }
@@ -418,8 +430,21 @@ std::map<std::string, bool> Orchestrator::ServiceHealth() {
   out["brain"] = CheckHealth(clients_->brain_ch, ms, nullptr);
   out["actor"] = CheckHealth(clients_->actor_ch, ms, nullptr);
   out["bridge"] = CheckHealth(clients_->bridge_ch, ms, nullptr);
+  // The arm behind the bridge: Observe succeeds only with fresh joint states and a current
+  // frame from every camera, so a stopped simulator or driver shows here, not at the first job.
+  out["arm"] = out["bridge"] && ProbeArm().ok();
   if (clients_->sim_ch) out["sim"] = CheckHealth(clients_->sim_ch, ms, nullptr);
   return out;
+}
+
+Status Orchestrator::ProbeArm() {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, options_.health_deadline_ms);
+  v1::ObserveResponse resp;
+  const grpc::Status s = clients_->bridge->Observe(&ctx, v1::ObserveRequest(), &resp);
+  if (!s.ok()) return ServiceError("bridge", "Observe", s, options_.health_deadline_ms);
+  RememberFrame(&resp);
+  return Status::Ok();
 }
 
 StatusOr<std::vector<BridgeDrop>> Orchestrator::BridgeSampleDrops() {

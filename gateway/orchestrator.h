@@ -24,6 +24,7 @@
 #include "gateway/job.h"
 #include "gateway/job_store.h"
 #include "gateway/metrics.h"
+#include "services/common/grpc_security.h"
 #include "services/common/status.h"
 
 namespace behact::gateway {
@@ -60,6 +61,8 @@ struct OrchestratorOptions {
   /// allowed to write there (its own --record-dir). The job is ended only once the file is closed.
   std::string record_dir;
   int recording_deadline_ms = 10000;
+  /// TLS and the shared token for the calls to the services (default: insecure, no token).
+  grpc_security::Credentials grpc_credentials;
 };
 
 /// The brain's answer to a plan request.
@@ -125,6 +128,10 @@ class Orchestrator {
   /// Blocks until job `id` has a version above `after_version`, it is terminal, the
   /// orchestrator stops, or `timeout` passes; returns the current snapshot.
   StatusOr<JobRecord> WaitForUpdate(const std::string& id, int64_t after_version, std::chrono::milliseconds timeout);
+  /// Blocks until any job changed after `after_seq` (a value this returned before; 0 at first), the
+  /// orchestrator stops, or `timeout` passes; returns the current change sequence number. One thread
+  /// can follow every job with it (the HTTP event streams' pump).
+  int64_t WaitForAnyUpdate(int64_t after_seq, std::chrono::milliseconds timeout);
 
   /// Plans without executing. A result with `feasible` false when the library cannot
   /// express the command; INVALID_ARGUMENT for bad text; the brain's other errors name it.
@@ -133,13 +140,15 @@ class Orchestrator {
   StatusOr<nlohmann::json> ListBehaviors();
   /// The bridge's latest camera frame as PNG (cached for 200 ms).
   StatusOr<CameraImage> LatestCamera();
-  /// Health of each configured service: {"brain": true, ...}.
+  /// Health of each configured service, and of the arm behind the bridge (its Observe answers
+  /// with fresh joint states and camera frames): {"brain": true, "arm": false, ...}.
   std::map<std::string, bool> ServiceHealth();
   /// The bridge's counters of refused DDS samples (GetStats, with the health-check deadline);
   /// the bridge's error, naming it, when it does not answer.
   StatusOr<std::vector<BridgeDrop>> BridgeSampleDrops();
 
-  /// The services a job needs: brain, bridge, and the actor or the sim (expert source).
+  /// What a job needs (the names of ServiceHealth): brain, bridge, arm, the actor (actor
+  /// source) and the sim whenever one is configured (expert, scene reset, success check).
   std::vector<std::string> RequiredServices() const;
 
   int64_t queued() const;
@@ -171,6 +180,8 @@ class Orchestrator {
   Status StopRecording(const JobRecord& job);
   void EvictOldLocked();
   Status ProbeSim();
+  /// OK when the bridge's Observe answers within the health-check deadline.
+  Status ProbeArm();
   void RememberFrame(const void* observe_response);
   void RememberFrameLocked(const void* observe_response);  // camera_mu_ held
 
@@ -181,6 +192,7 @@ class Orchestrator {
 
   mutable std::mutex mu_;
   std::condition_variable cv_;        // job changes and queue arrivals
+  int64_t update_seq_ = 0;            // bumped by every job change (WaitForAnyUpdate)
   std::map<std::string, Live> live_;  // recent jobs by id
   std::deque<std::string> finished_order_;
   std::deque<std::string> queue_;

@@ -1,13 +1,16 @@
-// The web client in headless Chromium against the gateway over in-process fakes: the
-// page runs a command from its URL, follows the job's events and shows the result. The
-// screenshot is kept in build/artifacts/web_client.png.
+// The web client in headless Chromium against the gateway over in-process fakes: a command
+// in the page's URL only fills the form (a link never moves the arm); pressing Run (a script
+// on the page's own origin clicks it) runs it, follows the job's events and shows the result.
+// The screenshot is kept in build/artifacts/web_client.png.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <array>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <memory>
+#include <sstream>
 #include <thread>
 
 #include "gateway/fake_services.h"
@@ -53,28 +56,50 @@ TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
   opts.action_source = ActionSource::kExpert;
   Orchestrator orch(opts, store->get(), &metrics);
   orch.Start();
+  // The shipped page, plus click.html: the same page with a script that presses Run once loaded
+  // (a user's click; --dump-dom cannot click).
+  const std::string shipped = ResolveProjectPath("gateway/web");
+  ASSERT_TRUE(std::filesystem::exists(shipped + "/index.html")) << shipped;
   HttpOptions http;
-  http.web_dir = ResolveProjectPath("gateway/web");
-  ASSERT_TRUE(std::filesystem::exists(http.web_dir + "/index.html")) << http.web_dir;
+  http.web_dir = dir + "/web";
+  std::filesystem::remove_all(http.web_dir);
+  std::filesystem::copy(shipped, http.web_dir, std::filesystem::copy_options::recursive);
+  std::stringstream index;
+  index << std::ifstream(shipped + "/index.html").rdbuf();
+  std::string click = index.str();
+  const size_t body_end = click.rfind("</body>");
+  ASSERT_NE(body_end, std::string::npos);
+  click.insert(body_end, "  <script>document.getElementById('run-btn').click();</script>\n");
+  std::ofstream(http.web_dir + "/click.html") << click;
   HttpApi api(&orch, &metrics, http);
   auto port = api.Bind("127.0.0.1", 0);
   ASSERT_TRUE(port.ok());
   std::thread serve([&] { api.Serve(); });
 
-  const std::string url =
-      "'http://127.0.0.1:" + std::to_string(*port) + "/?command=put%20the%20poker%20in%20the%20box&run=1'";
+  const std::string base = "'http://127.0.0.1:" + std::to_string(*port);
   const std::string flags =
       " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking"
       " --disable-component-update --disable-sync --disable-dev-shm-usage --virtual-time-budget=15000";
+  // A crafted link, run=1 included, only fills the form: no plan, no job.
+  std::string dom =
+      RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + dir + "/profile-link --dump-dom " + base +
+                 "/?command=put%20the%20poker%20in%20the%20box&run=1'" + " 2>/dev/null");
+  EXPECT_NE(dom.find("Press Run to run this command."), std::string::npos) << dom;
+  EXPECT_EQ(fakes.brain.plans.load(), 0) << "the link must not plan or run anything";
+  auto listed = orch.List(10);
+  ASSERT_TRUE(listed.ok());
+  EXPECT_TRUE(listed->empty()) << "the link must not create a job";
+
+  const std::string url = base + "/click.html?command=put%20the%20poker%20in%20the%20box'";
   std::string profile = dir + "/profile-dom";
-  std::string dom = RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + profile + " --dump-dom " + url +
-                               " 2>/dev/null");
+  dom = RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + profile + " --dump-dom " + url +
+                   " 2>/dev/null");
   EXPECT_NE(dom.find("succeeded: put the poker in the box"), std::string::npos) << dom;
   EXPECT_NE(dom.find("drop box"), std::string::npos);
   EXPECT_NE(dom.find("voxel 50,0,0"), std::string::npos) << "each step's action is shown";
 
   // A command the brain refuses shows its "did you mean" candidates as buttons to pick.
-  const std::string refused = "'http://127.0.0.1:" + std::to_string(*port) + "/?command=cover%20the%20poker&run=1'";
+  const std::string refused = base + "/click.html?command=cover%20the%20poker'";
   dom = RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + dir + "/profile-refused --dump-dom " +
                    refused + " 2>/dev/null");
   EXPECT_NE(dom.find("infeasible: the library has no behavior to cover an object"), std::string::npos) << dom;

@@ -16,7 +16,7 @@ target_link_libraries(behact_bridge
   PRIVATE behact_wire behact_ompl behact_mcap behact_urdfdom nlohmann_json::nlohmann_json)
 
 add_executable(behact-bridge main.cc)
-target_link_libraries(behact-bridge PRIVATE behact_bridge)
+target_link_libraries(behact-bridge PRIVATE behact_bridge behact_grpc_security)
 
 # A fake arm on DDS for the tests and the benchmark (a mock of the part next to us).
 add_library(behact_bridge_fake_arm testing/fake_arm.cc)

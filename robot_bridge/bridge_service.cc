@@ -131,8 +131,10 @@ grpc::Status RobotBridgeService::StopRecording(grpc::ServerContext*, const v1::S
 }
 
 StatusOr<std::unique_ptr<grpc::Server>> StartBridgeServer(RobotBridgeService* service, const std::string& listen,
-                                                          int* bound_port) {
-  return wire::StartGrpcServer(service, listen, bound_port, v1::RobotBridge::service_full_name());
+                                                          int* bound_port,
+                                                          std::shared_ptr<grpc::ServerCredentials> credentials) {
+  return wire::StartGrpcServer(service, listen, bound_port, v1::RobotBridge::service_full_name(),
+                               std::move(credentials));
 }
 
 }  // namespace behact::bridge

@@ -14,7 +14,8 @@
 
 namespace grpc {
 class Server;
-}
+class ServerCredentials;
+}  // namespace grpc
 
 namespace behact::bridge {
 
@@ -47,7 +48,8 @@ class RobotBridgeService final : public v1::RobotBridge::Service {
 /// Starts a server for `service` on `listen` ("host:port", port 0 = ephemeral) with
 /// grpc.health.v1 health checking on. `*bound_port` receives the port. UNAVAILABLE when
 /// the address cannot be bound.
-StatusOr<std::unique_ptr<grpc::Server>> StartBridgeServer(RobotBridgeService* service, const std::string& listen,
-                                                          int* bound_port);
+StatusOr<std::unique_ptr<grpc::Server>> StartBridgeServer(
+    RobotBridgeService* service, const std::string& listen, int* bound_port,
+    std::shared_ptr<grpc::ServerCredentials> credentials = nullptr);
 
 }  // namespace behact::bridge

@@ -12,6 +12,7 @@
 
 #include "robot_bridge/bridge.h"
 #include "services/common/cli.h"
+#include "services/common/grpc_security.h"
 #include "services/common/log.h"
 #include "services/common/process.h"
 
@@ -29,6 +30,8 @@ int main(int argc, char** argv) {
       "over Cyclone DDS.",
       "behact-bridge");
   cli::AddListen(app, &listen, "gRPC");
+  grpc_security::Options grpc_options;
+  grpc_security::AddServerFlags(app, &grpc_options);
   cli::AddDdsDomain(app, &dds_domain, "DDS domain of the arm");
   cli::AddCell(app, &options.cell_path);
   cli::OneOf(app.add_option("--planner", ex.planner.planner, "default OMPL planner"),
@@ -45,6 +48,8 @@ int main(int argc, char** argv) {
       ->type_name("DIR");
   cli::AddLogLevel(app, &log_level);
   if (auto code = cli::Parse(app, argc, argv)) return *code;
+  auto grpc_credentials = grpc_security::ServerCredentialsFor(grpc_options, listen);
+  if (!grpc_credentials.ok()) return cli::BadFlag("behact-bridge", grpc_credentials.status().message());
   options.dds_domain = static_cast<uint32_t>(dds_domain);
   if (always_plan) ex.planner.direct_first = false;
   if (Status s = log::Init("behact-bridge", log_level); !s.ok()) return cli::BadFlag("behact-bridge", s.message());
@@ -58,7 +63,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   int port = 0;
-  StatusOr<std::unique_ptr<grpc::Server>> server = bridge::StartBridgeServer(&(*b)->service(), listen, &port);
+  StatusOr<std::unique_ptr<grpc::Server>> server =
+      bridge::StartBridgeServer(&(*b)->service(), listen, &port, *grpc_credentials);
   if (!server.ok()) {
     std::fprintf(stderr, "behact-bridge: %s\n", server.status().ToString().c_str());
     return 1;

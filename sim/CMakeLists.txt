@@ -12,7 +12,7 @@ target_link_libraries(behact_sim
 set_source_files_properties(arm_dynamics.cc PROPERTIES COMPILE_OPTIONS "-std=c++17")
 
 add_executable(behact-sim main.cc)
-target_link_libraries(behact-sim PRIVATE behact_sim)
+target_link_libraries(behact-sim PRIVATE behact_sim behact_grpc_security)
 
 behact_test(sim_test
   SOURCES sim_test.cc sim_service_test.cc

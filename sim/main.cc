@@ -5,6 +5,7 @@
 #include "services/common/cell_config.h"
 #include "services/common/cli.h"
 #include "services/common/config.h"
+#include "services/common/grpc_security.h"
 #include "services/common/log.h"
 #include "services/common/process.h"
 #include "services/dds/ros_interface.h"
@@ -23,6 +24,8 @@ int main(int argc, char** argv) {
 
   CLI::App app("Serves the simulated cell: SimControl on gRPC, the arm driver on DDS.", "behact-sim");
   cli::AddListen(app, &listen, "gRPC");
+  grpc_security::Options grpc_options;
+  grpc_security::AddServerFlags(app, &grpc_options);
   cli::AddCell(app, &cell_path);
   app.add_option("--tasks", tasks_path, "task variations")->capture_default_str();
   cli::AddDdsDomain(app, &domain);
@@ -41,6 +44,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   cli::AddLogLevel(app, &log_level);
   if (auto code = cli::Parse(app, argc, argv)) return *code;
+  auto grpc_credentials = grpc_security::ServerCredentialsFor(grpc_options, listen);
+  if (!grpc_credentials.ok()) return cli::BadFlag("behact-sim", grpc_credentials.status().message());
   if (Status s = log::Init("behact-sim", log_level); !s.ok()) return cli::BadFlag("behact-sim", s.message());
 
   auto fail = [](const Status& s) {
@@ -73,7 +78,7 @@ int main(int argc, char** argv) {
 
   sim::SimControlService service(core->get());
   int port = 0;
-  auto server = sim::StartSimServer(&service, listen, &port);
+  auto server = sim::StartSimServer(&service, listen, &port, *grpc_credentials);
   if (!server.ok()) return fail(server.status());
   log::Info("sim.serving", {{"port", port},
                             {"dds_domain", domain},

@@ -75,9 +75,9 @@ grpc::Status SimControlService::ExpertAction(grpc::ServerContext*, const v1::Exp
   return grpc::Status::OK;
 }
 
-StatusOr<std::unique_ptr<grpc::Server>> StartSimServer(SimControlService* service, const std::string& listen,
-                                                       int* port) {
-  return wire::StartGrpcServer(service, listen, port, v1::SimControl::service_full_name());
+StatusOr<std::unique_ptr<grpc::Server>> StartSimServer(SimControlService* service, const std::string& listen, int* port,
+                                                       std::shared_ptr<grpc::ServerCredentials> credentials) {
+  return wire::StartGrpcServer(service, listen, port, v1::SimControl::service_full_name(), std::move(credentials));
 }
 
 }  // namespace behact::sim

@@ -35,7 +35,7 @@ class SimControlService final : public v1::SimControl::Service {
 
 /// Starts a server for `service` on `listen` ("HOST:PORT", port 0 = ephemeral) with health
 /// checking on; `*port` receives the bound port. UNAVAILABLE when it cannot bind.
-StatusOr<std::unique_ptr<grpc::Server>> StartSimServer(SimControlService* service, const std::string& listen,
-                                                       int* port);
+StatusOr<std::unique_ptr<grpc::Server>> StartSimServer(SimControlService* service, const std::string& listen, int* port,
+                                                       std::shared_ptr<grpc::ServerCredentials> credentials = nullptr);
 
 }  // namespace behact::sim

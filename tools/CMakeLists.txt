@@ -14,7 +14,7 @@ add_library(behact_tools
 )
 target_link_libraries(behact_tools
   PUBLIC behact_common nlohmann_json::nlohmann_json
-  PRIVATE behact_brain behact_actor_training behact_sim behact_demos behact_charts behact_wire behact_dds_runtime
+  PRIVATE behact_grpc_security behact_brain behact_actor_training behact_sim behact_demos behact_charts behact_wire behact_dds_runtime
           behact_sim_proto behact_bridge_proto behact_health_proto
           behact_httplib SQLite::SQLite3 gRPC::grpc++ ${OpenCV_LIBS})
 

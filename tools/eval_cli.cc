@@ -263,7 +263,10 @@ EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bo
       job = json::parse(got->body, nullptr, false);
       if (job.is_object()) {
         last_status = job.value("status", "");
-        if (last_status == "succeeded" || last_status == "failed" || last_status == "cancelled") break;
+        if (last_status == "succeeded" || last_status == "executed" || last_status == "failed" ||
+            last_status == "cancelled") {
+          break;
+        }
       }
     }
     const bool stop = StopSignalWithin(50);
@@ -273,8 +276,8 @@ EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bo
       for (int i = 0; i < 300; ++i) {
         auto g = ctx.http->Get(path.c_str());
         json j = g && g->status == 200 ? json::parse(g->body, nullptr, false) : json();
-        if (!j.is_object() || j.value("status", "") == "cancelled" || j.value("status", "") == "failed" ||
-            j.value("status", "") == "succeeded") {
+        const std::string st = j.is_object() ? j.value("status", "") : "";
+        if (!j.is_object() || st == "cancelled" || st == "failed" || st == "succeeded" || st == "executed") {
           break;
         }
         std::this_thread::sleep_for(std::chrono::milliseconds(50));

@@ -194,7 +194,10 @@ bool JobSuccess(const nlohmann::json& job, std::string* reason) {
   const nlohmann::json& err = job.contains("error") ? job["error"] : nlohmann::json();
   std::string message = err.is_object() ? err.value("message", "") : "";
   if (message.empty() && err.is_object()) message = err.value("code", "");
-  if (status == "succeeded") {
+  // "succeeded" is verified by the check; "executed" had none; "failed" with verification_failed
+  // ran every step and the check said no. The check decides all three.
+  const std::string code = err.is_object() ? err.value("code", "") : "";
+  if (status == "succeeded" || status == "executed" || (status == "failed" && code == "verification_failed")) {
     const nlohmann::json& check = job.contains("check") ? job["check"] : nlohmann::json();
     if (!check.is_object()) {
       *reason = "no success check (the gateway has no sim)";
@@ -224,7 +227,7 @@ std::string FailureCategory(const nlohmann::json& job, const SceneChange& change
   const nlohmann::json& err = job.contains("error") ? job["error"] : nlohmann::json();
   const std::string code = err.is_object() ? err.value("code", "") : "";
   const std::string message = err.is_object() ? err.value("message", "") : "";
-  if (status != "succeeded") {
+  if (status != "succeeded" && status != "executed" && code != "verification_failed") {
     if (code == "infeasible") return "planner refusal";
     if (message.rfind("actor: Predict failed (invalid_argument", 0) == 0) return "instruction rejected";
     if (message.rfind("bridge: Execute failed (failed_precondition", 0) == 0) return "unreachable pose";

@@ -51,7 +51,8 @@ struct SceneChange {
 };
 
 /// Success and reason from a terminal job (GET /v1/commands/{id}): success only when the job
-/// `succeeded` and the sim's check says so; the reason is the check's reason, or the job's
+/// `succeeded` and the sim's check says so (a job that ran every step, `executed` or `failed`
+/// with code verification_failed, takes the check's reason); the reason is the check's reason, or the job's
 /// error message ("actor: Predict failed ...") when it failed.
 bool JobSuccess(const nlohmann::json& job, std::string* reason);
 

@@ -74,8 +74,15 @@ TEST(EvalReport, JudgesJobsAndCategorisesFailures) {
   EXPECT_EQ(FailureCategory(down, {}, put, all), "service error");
   EXPECT_EQ(FailureCategory(nullptr, {}, put, all), "service error");
 
-  json missed = {{"status", "succeeded"}, {"check", {{"success", false}, {"reason", "poker is not inside the box"}}}};
+  json missed = {{"status", "failed"},
+                 {"error", {{"code", "verification_failed"}, {"message", "sim: the task is not done: ..."}}},
+                 {"check", {{"success", false}, {"reason", "poker is not inside the box"}}}};
   EXPECT_FALSE(JobSuccess(missed, &reason));
+  EXPECT_EQ(reason, "poker is not inside the box") << "the check's reason, not the job's error";
+  json unverified = {{"status", "executed"}, {"check", {{"error", "sim: CheckSuccess failed"}}}};
+  EXPECT_FALSE(JobSuccess(unverified, &reason));
+  EXPECT_EQ(reason, "sim: CheckSuccess failed");
+  EXPECT_EQ(FailureCategory(unverified, {}, put, all), "service error");
   SceneChange wrong{true, {"poker", "box", "nuts", "bowl"}, {"nuts"}};
   EXPECT_EQ(FailureCategory(missed, wrong, put, all), "wrong object");
   SceneChange nothing{true, {"poker", "box", "nuts"}, {}};
@@ -83,7 +90,9 @@ TEST(EvalReport, JudgesJobsAndCategorisesFailures) {
   SceneChange right{true, {"poker", "box", "nuts"}, {"poker"}};
   EXPECT_EQ(FailureCategory(missed, right, put, all), "other");
   // The bowl is Cover's instrument: moving it is not the wrong object.
-  json not_covered = {{"status", "succeeded"}, {"check", {{"success", false}, {"reason", "the bowl does not cover"}}}};
+  json not_covered = {{"status", "failed"},
+                      {"error", {{"code", "verification_failed"}}},
+                      {"check", {{"success", false}, {"reason", "the bowl does not cover"}}}};
   SceneChange bowl{true, {"bowl", "oil", "poker"}, {"bowl"}};
   EXPECT_EQ(FailureCategory(not_covered, bowl, all[1], all), "other");
   // The verb of "cover the oil" does not name the cover (the lid object).

@@ -9,15 +9,16 @@
 
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "services/common/cli.h"
+#include "services/common/grpc_security.h"
 
 namespace behact::tools {
 namespace {
 
-int ProbeGrpc(const std::string& rest, int timeout_ms) {
+int ProbeGrpc(const std::string& rest, int timeout_ms, const grpc_security::Credentials& credentials) {
   const size_t slash = rest.find('/');
   const std::string target = rest.substr(0, slash);
   const std::string service = slash == std::string::npos ? "" : rest.substr(slash + 1);
-  auto channel = grpc::CreateChannel(target, grpc::InsecureChannelCredentials());
+  auto channel = credentials.Channel(target);
   auto stub = grpc::health::v1::Health::NewStub(channel);
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(timeout_ms));
@@ -64,8 +65,14 @@ int ProbeMain(int argc, char** argv) {
                "behact probe");
   app.add_option("url", url, "grpc://HOST:PORT[/SERVICE] or http://HOST:PORT/PATH")->type_name("URL");
   cli::AddPositive(app, "--timeout-ms", &timeout_ms, "connection and answer timeout, ms");
+  grpc_security::Options security;
+  grpc_security::AddClientFlags(app, &security);
   if (auto code = cli::Parse(app, argc, argv)) return *code;
-  if (url.rfind("grpc://", 0) == 0) return ProbeGrpc(url.substr(7), timeout_ms);
+  if (url.rfind("grpc://", 0) == 0) {
+    auto credentials = grpc_security::Credentials::Load(security);
+    if (!credentials.ok()) return cli::BadFlag(app.get_name(), credentials.status().message());
+    return ProbeGrpc(url.substr(7), timeout_ms, *credentials);
+  }
   if (url.rfind("http://", 0) == 0) return ProbeHttp(url.substr(7), timeout_ms);
   return cli::BadFlag(app.get_name(), "expected grpc://HOST:PORT or http://HOST:PORT/PATH, got '" + url + "'");
 }

@@ -335,8 +335,13 @@ int SoakMain(int argc, char** argv) {
     ++by_status[status];
     if (!Terminal(status)) ++not_terminal;
     if (status != "succeeded") {
+      // The reason: the error's code, or for `executed` (not verified) the failed check's error.
       const json& err = it->second["error"];
-      const std::string code = err.is_object() ? err.value("code", "") : "";
+      const json& check = it->second["check"];
+      std::string code = err.is_object() ? err.value("code", "") : "";
+      if (code.empty() && status == "executed" && check.is_object() && check.contains("error")) {
+        code = "not_verified";
+      }
       if (code.empty()) ++without_reason;
       ++by_reason[code.empty() ? "(none)" : code];
     }

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -17,8 +18,10 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "services/common/child_process.h"
 #include "services/common/cli.h"
+#include "services/common/grpc_security.h"
 #include "services/common/path_list.h"
 #include "services/common/process.h"
+#include "services/common/secrets.h"
 
 namespace behact::tools {
 namespace {
@@ -49,8 +52,8 @@ Status Spawn(Child* c) {
   return c->process.Start(argv, o);
 }
 
-bool GrpcHealthy(const std::string& address) {
-  auto ch = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
+bool GrpcHealthy(const std::string& address, const grpc_security::Credentials& credentials) {
+  auto ch = credentials.Channel(address);
   auto stub = grpc::health::v1::Health::NewStub(ch);
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(500));
@@ -70,12 +73,12 @@ bool HttpHealthy(const std::string& address) {
 }
 
 /// Waits for the LISTENING line and for health. Returns "" or the reason it failed.
-std::string AwaitReady(Child* c, std::chrono::seconds timeout) {
+std::string AwaitReady(Child* c, std::chrono::seconds timeout, const grpc_security::Credentials& credentials) {
   const auto deadline = Clock::now() + timeout;
   auto address = c->process.WaitForListening(timeout, [] { return StopSignalWithin(0); });
   if (!address.ok()) return address.status().message();
   c->address = *address;
-  while (!(c->grpc ? GrpcHealthy(c->address) : HttpHealthy(c->address))) {
+  while (!(c->grpc ? GrpcHealthy(c->address, credentials) : HttpHealthy(c->address))) {
     std::string how;
     if (!c->process.Running(&how)) return c->name + " exited before it was healthy (" + how + ")";
     if (Clock::now() > deadline) return c->name + " at " + c->address + " never became healthy";
@@ -102,6 +105,7 @@ struct Stack::Impl {
   StackOptions options;
   Child sim, bridge, actor, brain, gateway;
   StackAddresses addresses;
+  grpc_security::Credentials credentials;  // for the health checks
   std::vector<Child*> stop_order() { return {&gateway, &brain, &actor, &bridge, &sim}; }
   std::vector<Child*> all() { return {&sim, &bridge, &actor, &brain, &gateway}; }
 };
@@ -127,6 +131,7 @@ Stack::Stack(StackOptions options) : impl_(std::make_unique<Impl>()) {
   m.gateway.listen = "127.0.0.1:" + std::to_string(o.http_port);
   for (Child* c : {&m.sim, &m.bridge, &m.actor, &m.brain}) {
     c->args.insert(c->args.end(), o.common_args.begin(), o.common_args.end());
+    if (!o.grpc_token_file.empty()) c->args.insert(c->args.end(), {"--grpc-token-file", o.grpc_token_file});
   }
   for (Child* c : m.all()) c->path = bin_dir + "/" + c->name;
 }
@@ -158,6 +163,9 @@ Status Stack::Start() {
     }
   }
   if (!missing.empty()) return NotFoundError("missing service binary " + missing + " (build it with scripts/build)");
+  auto credentials = grpc_security::Credentials::Load({.token_file = m.options.grpc_token_file});
+  if (!credentials.ok()) return credentials.status();
+  m.credentials = *credentials;
   auto fail = [&](const std::string& why) {
     Stop();
     if (why.rfind("interrupted", 0) == 0) return CancelledError(why);
@@ -169,16 +177,19 @@ Status Stack::Start() {
   }
   const auto timeout = std::chrono::seconds(m.options.startup_timeout_s);
   for (Child* c : services) {
-    std::string err = AwaitReady(c, timeout);
+    std::string err = AwaitReady(c, timeout, m.credentials);
     if (!err.empty()) return fail(err);
     c->listen = c->address;  // a restart comes back on the same port
     std::fprintf(stderr, "up: started %s pid=%d address=%s\n", c->name.c_str(), c->process.pid(), c->address.c_str());
   }
   m.gateway.args = {"--brain",  m.brain.address,  "--actor", m.actor.address,
                     "--bridge", m.bridge.address, "--sim",   m.sim.address};
+  if (!m.options.grpc_token_file.empty()) {
+    m.gateway.args.insert(m.gateway.args.end(), {"--grpc-token-file", m.options.grpc_token_file});
+  }
   m.gateway.args.insert(m.gateway.args.end(), m.options.gateway_args.begin(), m.options.gateway_args.end());
   if (Status s = Spawn(&m.gateway); !s.ok()) return fail("cannot start behact-gateway: " + s.message());
-  if (std::string err = AwaitReady(&m.gateway, timeout); !err.empty()) return fail(err);
+  if (std::string err = AwaitReady(&m.gateway, timeout, m.credentials); !err.empty()) return fail(err);
   m.gateway.listen = m.gateway.address;
   std::fprintf(stderr, "up: started %s pid=%d address=%s\n", m.gateway.name.c_str(), m.gateway.process.pid(),
                m.gateway.address.c_str());
@@ -200,7 +211,7 @@ bool Stack::Supervise(bool restart) {
       std::fprintf(stderr, "up: restart failed: %s\n", s.message().c_str());
       continue;
     }
-    std::string err = AwaitReady(c, std::chrono::seconds(m.options.startup_timeout_s));
+    std::string err = AwaitReady(c, std::chrono::seconds(m.options.startup_timeout_s), m.credentials);
     if (err.rfind("interrupted", 0) == 0) {
       std::fprintf(stderr, "up: %s\n", err.c_str());
       return false;
@@ -222,7 +233,7 @@ void Stack::Stop() {
 int UpMain(int argc, char** argv) {
   int http_port = 8080, dds_domain = 0, startup_timeout_s = 180;
   std::string action_source = "actor", model = "models/behact_cpu.pt", variation, seed, reset_variation;
-  std::string token, db, corrections, record_dir, cell, log_level, bin_dir;
+  std::string token, db, corrections, record_dir, cell, log_level, bin_dir, grpc_token_file, run_dir;
   bool no_restart = false;
   if (const char* t = std::getenv("BEHACT_API_TOKEN")) token = t;
 
@@ -255,6 +266,11 @@ int UpMain(int argc, char** argv) {
       ->check(CLI::Range(1, 3600))
       ->capture_default_str();
   app.add_flag("--no-restart", no_restart, "do not restart a service that dies");
+  app.add_option("--grpc-token-file", grpc_token_file,
+                 "the token every gRPC call in the stack carries (default: a new random one in the run folder)")
+      ->type_name("PATH");
+  app.add_option("--run-dir", run_dir, "where the generated token file goes (default: a new private folder in TMPDIR)")
+      ->type_name("DIR");
   if (auto code = cli::Parse(app, argc, argv)) return *code;
   const bool restart = !no_restart;
 
@@ -301,6 +317,36 @@ int UpMain(int argc, char** argv) {
   }
   if (!log_level.empty()) o.gateway_args.insert(o.gateway_args.end(), {"--log-level", log_level});
 
+  // The generated token lives as long as the stack: removed at exit, with a folder made for it.
+  std::string generated_token, generated_dir;
+  if (grpc_token_file.empty()) {
+    if (run_dir.empty()) {
+      const char* tmp = std::getenv("TMPDIR");
+      std::string pattern = std::string(tmp && *tmp ? tmp : "/tmp") + "/behact-up-XXXXXX";
+      if (::mkdtemp(pattern.data()) == nullptr) {
+        std::fprintf(stderr, "up: cannot create a run folder in %s\n", pattern.c_str());
+        return 1;
+      }
+      run_dir = generated_dir = pattern;
+    } else {
+      std::error_code ec;
+      std::filesystem::create_directories(run_dir, ec);
+    }
+    generated_token = grpc_token_file = run_dir + "/grpc-token";
+    if (auto made = WriteRandomSecretFile(grpc_token_file); !made.ok()) {
+      std::fprintf(stderr, "up: %s\n", made.status().message().c_str());
+      return 1;
+    }
+  }
+  o.grpc_token_file = grpc_token_file;
+  const auto remove_generated = [&] {
+    std::error_code ec;
+    if (!generated_token.empty()) std::filesystem::remove(generated_token, ec);
+    if (!generated_dir.empty()) std::filesystem::remove(generated_dir, ec);
+  };
+  std::fprintf(stderr, "up: gRPC token file %s (pass it as --grpc-token-file to clients of the services)\n",
+               grpc_token_file.c_str());
+
   BlockStopSignals();
   Stack stack(o);
   if (Status s = stack.Start(); !s.ok()) {
@@ -309,6 +355,7 @@ int UpMain(int argc, char** argv) {
     } else {
       std::fprintf(stderr, "up: %s; stopping\n", s.message().c_str());
     }
+    remove_generated();
     return 1;
   }
   std::printf("ready http://%s\n", stack.addresses().gateway.c_str());
@@ -319,6 +366,7 @@ int UpMain(int argc, char** argv) {
       std::fprintf(stderr, "up: stopping the stack\n");
       stack.Stop();
       std::fprintf(stderr, "up: stopped\n");
+      remove_generated();
       return 0;
     }
   }

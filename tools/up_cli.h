@@ -4,7 +4,9 @@
 /// the running binary) as child processes, each on `--listen 127.0.0.1:0` (the gateway on
 /// `--http-port`), reads the `LISTENING 127.0.0.1:<port>` line each prints, waits until
 /// each is healthy (grpc.health.v1 Check; the gateway's /healthz), and prints
-/// `ready http://127.0.0.1:<port>`. A child that dies is restarted on its old port
+/// `ready http://127.0.0.1:<port>`. Every gRPC call in the stack carries a shared token: a new
+/// random one in a private run folder (mode 0600, removed at exit) unless --grpc-token-file
+/// names one. A child that dies is restarted on its old port
 /// (unless --no-restart). SIGINT/SIGTERM drain and stop all of them (gateway first), exit 0.
 /// A missing binary is named and the exit code is 1; bad flags exit 2.
 ///
@@ -32,6 +34,9 @@ struct StackOptions {
   int startup_timeout_s = 180;
   /// Passed to sim, bridge, actor and brain (e.g. --cell, --log-level).
   std::vector<std::string> common_args;
+  /// A token file (services/common/secrets.h) given to every service and to the gateway as
+  /// --grpc-token-file, so that every gRPC call in the stack carries it; empty: no token.
+  std::string grpc_token_file;
   /// Extra arguments per service (the gateway also gets --brain/--actor/--bridge/--sim).
   std::vector<std::string> sim_args, bridge_args, actor_args, brain_args, gateway_args;
 };

@@ -4,8 +4,18 @@
 
 const $ = (id) => document.getElementById(id);
 const state = { jobId: null, abort: null };
+// succeeded: executed and verified by the sim's check; executed: every step ran, nothing
+// could verify it; failed (verification_failed when the check says the task is not done).
+const TERMINAL = ['succeeded', 'executed', 'failed', 'cancelled'];
 
-function headers(json) {
+// The token goes only to the page's own origin: every call is a relative path, and a URL
+// that resolves elsewhere is refused here rather than sent with the token.
+function sameOrigin(path) {
+  return new URL(path, location.href).origin === location.origin;
+}
+
+function headers(path, json) {
+  if (!sameOrigin(path)) throw new Error('refusing to send the token to another origin: ' + path);
   const h = {};
   const token = $('token').value.trim();
   if (token) h['Authorization'] = 'Bearer ' + token;
@@ -14,7 +24,7 @@ function headers(json) {
 }
 
 async function api(method, path, body) {
-  const res = await fetch(path, { method, headers: headers(body !== undefined),
+  const res = await fetch(path, { method, headers: headers(path, body !== undefined), credentials: 'same-origin',
                                   body: body === undefined ? undefined : JSON.stringify(body) });
   let data = null;
   try { data = await res.json(); } catch (e) { data = null; }
@@ -86,10 +96,12 @@ function renderJob(job) {
   if (job.error) text += ' \u2014 ' + job.error.message;
   if (job.check && job.check.success !== undefined) {
     text += job.check.success ? ' \u2014 task check: success' : ' \u2014 task check: not done (' + job.check.reason + ')';
+  } else if (job.status === 'executed') {
+    text += job.check && job.check.error ? ' \u2014 not verified: ' + job.check.error : ' \u2014 not verified (no sim check)';
   }
   const candidates = job.plan && Array.isArray(job.plan.candidates) ? job.plan.candidates : [];
   setBanner(job.status, text, candidates);
-  const terminal = ['succeeded', 'failed', 'cancelled'].includes(job.status);
+  const terminal = TERMINAL.includes(job.status);
   $('run-btn').disabled = !terminal;
   if (terminal) loadRecent();
 }
@@ -101,7 +113,8 @@ async function follow(id) {
   state.abort = ctrl;
   state.jobId = id;
   try {
-    const res = await fetch('/v1/commands/' + id + '/events', { headers: headers(false), signal: ctrl.signal });
+    const path = '/v1/commands/' + encodeURIComponent(id) + '/events';
+    const res = await fetch(path, { headers: headers(path, false), signal: ctrl.signal });
     if (!res.ok || !res.body) throw new Error('no stream');
     const reader = res.body.getReader();
     const decoder = new TextDecoder();
@@ -125,9 +138,9 @@ async function follow(id) {
   } catch (e) {
     if (ctrl.signal.aborted) return;
     for (let i = 0; i < 1200 && state.jobId === id; i++) {
-      const job = await api('GET', '/v1/commands/' + id);
+      const job = await api('GET', '/v1/commands/' + encodeURIComponent(id));
       renderJob(job);
-      if (['succeeded', 'failed', 'cancelled'].includes(job.status)) return;
+      if (TERMINAL.includes(job.status)) return;
       await new Promise((r) => setTimeout(r, 500));
     }
   }
@@ -161,7 +174,8 @@ async function planOnly(text) {
 
 async function refreshCamera() {
   try {
-    const res = await fetch('/v1/camera/latest.png', { headers: headers(false), cache: 'no-store' });
+    const path = '/v1/camera/latest.png';
+    const res = await fetch(path, { headers: headers(path, false), cache: 'no-store' });
     if (res.ok) {
       const blob = await res.blob();
       const img = $('camera');
@@ -221,12 +235,13 @@ function init() {
   setupSpeech();
   refreshCamera();
   loadRecent();
-  // ?command=...&run=1[&source=expert] starts a command at once (demos, the headless browser test).
+  // ?command=...[&source=expert] only fills the form: a link (from any site) never moves the
+  // arm; the user reads the command and presses Run.
   const params = new URLSearchParams(location.search);
-  if (params.get('source')) $('source').value = params.get('source');
+  if (['actor', 'expert'].includes(params.get('source'))) $('source').value = params.get('source');
   if (params.get('command')) {
     $('command').value = params.get('command');
-    if (params.get('run') === '1') run(params.get('command'));
+    setBanner('idle', 'Press Run to run this command.');
   }
 }
 

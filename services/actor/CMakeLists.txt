@@ -37,7 +37,7 @@ add_library(behact_actor_service actor_service.cc batcher.cc metrics.cc)
 target_link_libraries(behact_actor_service PUBLIC behact_actor PRIVATE behact_wire behact_actor_proto gRPC::grpc++)
 
 add_executable(behact-actor main.cc)
-target_link_libraries(behact-actor PRIVATE behact_actor_service behact_httplib gRPC::grpc++)
+target_link_libraries(behact-actor PRIVATE behact_actor_service behact_httplib gRPC::grpc++ behact_grpc_security)
 
 add_executable(actor_synthetic_data synthetic_data_main.cc)
 target_link_libraries(actor_synthetic_data PRIVATE behact_actor_training)

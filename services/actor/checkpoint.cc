@@ -87,16 +87,17 @@ StatusOr<CheckpointContents> ReadCheckpointFile(const std::string& path) {
     return DataLossError("corrupt checkpoint " + path + ": checksum mismatch (truncated or modified file)");
   }
   CheckpointContents c;
+  // Section lengths are compared with what is left (`pos + n` would wrap for a huge n).
   pos = magic;
   uint64_t n;
   std::string meta;
-  if (!GetU64(blob, &pos, &n) || pos + n > blob.size()) return DataLossError("corrupt checkpoint " + path);
+  if (!GetU64(blob, &pos, &n) || n > blob.size() - pos) return DataLossError("corrupt checkpoint " + path);
   meta = blob.substr(pos, n);
   pos += n;
-  if (!GetU64(blob, &pos, &n) || pos + n > blob.size()) return DataLossError("corrupt checkpoint " + path);
+  if (!GetU64(blob, &pos, &n) || n > blob.size() - pos) return DataLossError("corrupt checkpoint " + path);
   c.model_bytes = blob.substr(pos, n);
   pos += n;
-  if (!GetU64(blob, &pos, &n) || pos + n > blob.size()) return DataLossError("corrupt checkpoint " + path);
+  if (!GetU64(blob, &pos, &n) || n > blob.size() - pos) return DataLossError("corrupt checkpoint " + path);
   c.optimizer_bytes = blob.substr(pos, n);
   try {
     c.meta = nlohmann::json::parse(meta);

@@ -16,6 +16,7 @@
 #include "services/actor/policy.h"
 #include "services/common/cli.h"
 #include "services/common/config.h"
+#include "services/common/grpc_security.h"
 #include "services/common/log.h"
 #include "services/common/path_list.h"
 #include "services/common/process.h"
@@ -48,6 +49,8 @@ int main(int argc, char** argv) {
   app.add_flag("--random-weights", random_weights, "serve an untrained model of --preset (benchmarks, smoke tests)");
   app.add_option("--preset", preset, "preset for --random-weights")->type_name("FILE")->capture_default_str();
   cli::AddListen(app, &listen, "gRPC");
+  behact::grpc_security::Options grpc_options;
+  behact::grpc_security::AddServerFlags(app, &grpc_options);
   cli::AddCell(app, &cell_path);
   app.add_option("--threads", threads,
                  "cores the actor computes on (default: the CPUs it may run on): a batch's rows run in chunks on N "
@@ -69,6 +72,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 65535));
   cli::AddLogLevel(app, &log_level);
   if (auto code = cli::Parse(app, argc, argv)) return *code;
+  auto grpc_credentials = behact::grpc_security::ServerCredentialsFor(grpc_options, listen);
+  if (!grpc_credentials.ok()) return cli::BadFlag("behact-actor", grpc_credentials.status().message());
   const auto decode = behact::actor::ParseTranslationDecode(decode_name);
   if (!decode.ok()) return cli::BadFlag("behact-actor", decode.status().message());
   const std::string host = cli::SplitHostPort(listen).first;
@@ -107,7 +112,7 @@ int main(int argc, char** argv) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(listen, *grpc_credentials, &port);
   builder.RegisterService(service.grpc_service());
   builder.SetMaxReceiveMessageSize(64 << 20);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();

@@ -33,7 +33,7 @@ add_library(behact_brain_service brain_service.cc)
 target_link_libraries(behact_brain_service PUBLIC behact_brain behact_brain_proto behact_wire gRPC::grpc++)
 
 add_executable(behact-brain main.cc)
-target_link_libraries(behact-brain PRIVATE behact_brain_service)
+target_link_libraries(behact-brain PRIVATE behact_brain_service behact_grpc_security)
 
 behact_test(brain_service_test
   SOURCES brain_test.cc llm_planner_test.cc brain_service_test.cc

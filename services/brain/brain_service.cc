@@ -142,8 +142,9 @@ grpc::Status BrainService::RemoveDocument(grpc::ServerContext*, const v1::Remove
   return wire::ToGrpc(brain_->RemoveDocument(req->id()));
 }
 
-StatusOr<std::unique_ptr<grpc::Server>> StartBrainServer(BrainService* service, const std::string& listen, int* port) {
-  return wire::StartGrpcServer(service, listen, port, v1::Brain::service_full_name());
+StatusOr<std::unique_ptr<grpc::Server>> StartBrainServer(BrainService* service, const std::string& listen, int* port,
+                                                         std::shared_ptr<grpc::ServerCredentials> credentials) {
+  return wire::StartGrpcServer(service, listen, port, v1::Brain::service_full_name(), std::move(credentials));
 }
 
 }  // namespace behact::brain

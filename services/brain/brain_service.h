@@ -13,7 +13,8 @@
 
 namespace grpc {
 class Server;
-}
+class ServerCredentials;
+}  // namespace grpc
 
 namespace behact::brain {
 
@@ -38,7 +39,9 @@ class BrainService final : public v1::Brain::Service {
 
 /// Starts a server on `listen` ("HOST:PORT", port 0 = ephemeral) with health checking on;
 /// `*port` receives the bound port. UNAVAILABLE when it cannot bind.
-StatusOr<std::unique_ptr<grpc::Server>> StartBrainServer(BrainService* service, const std::string& listen, int* port);
+StatusOr<std::unique_ptr<grpc::Server>> StartBrainServer(
+    BrainService* service, const std::string& listen, int* port,
+    std::shared_ptr<grpc::ServerCredentials> credentials = nullptr);
 
 /// Proto <-> Document: for "behavior" the command field carries the name and the text the
 /// effect ("Restrictions: ..." after it, when present); for "object" command is the name and

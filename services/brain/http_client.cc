@@ -1,7 +1,10 @@
 #include "services/brain/http_client.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <cstdlib>
+#include <limits>
 #include <thread>
 
 #include <httplib.h>
@@ -12,6 +15,32 @@ namespace behact::brain {
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
+namespace {
+
+// `j` as an int: an integer, or a float with an integral value, within int's range. nlohmann's
+// get<int>() converts any number unchecked, and a float outside int's range is undefined behaviour.
+bool JsonToInt(const json& j, int* out) {
+  constexpr int kMin = std::numeric_limits<int>::min(), kMax = std::numeric_limits<int>::max();
+  if (j.is_number_unsigned()) {
+    const uint64_t v = j.get<uint64_t>();
+    if (v > uint64_t{kMax}) return false;
+    *out = static_cast<int>(v);
+  } else if (j.is_number_integer()) {
+    const int64_t v = j.get<int64_t>();
+    if (v < kMin || v > kMax) return false;
+    *out = static_cast<int>(v);
+  } else if (j.is_number_float()) {
+    const double v = j.get<double>();
+    if (!(v >= kMin && v <= kMax) || v != std::trunc(v)) return false;
+    *out = static_cast<int>(v);
+  } else {
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
 StatusOr<EndpointConfig> EndpointFromJson(const json& j, const std::string& source) {
   EndpointConfig c;
   if (!j.is_object()) return InvalidArgumentError(source + ": expected an object");
@@ -19,9 +48,15 @@ StatusOr<EndpointConfig> EndpointFromJson(const json& j, const std::string& sour
     if (j.contains("base_url")) c.base_url = j.at("base_url").get<std::string>();
     if (j.contains("model")) c.model = j.at("model").get<std::string>();
     if (j.contains("api_key_env")) c.api_key_env = j.at("api_key_env").get<std::string>();
-    if (j.contains("timeout_ms")) c.timeout_ms = j.at("timeout_ms").get<int>();
-    if (j.contains("max_retries")) c.max_retries = j.at("max_retries").get<int>();
-    if (j.contains("backoff_ms")) c.backoff_ms = j.at("backoff_ms").get<int>();
+    if (j.contains("timeout_ms") && !JsonToInt(j.at("timeout_ms"), &c.timeout_ms)) {
+      return InvalidArgumentError(source + ": key 'timeout_ms': expected an integer in int's range");
+    }
+    if (j.contains("max_retries") && !JsonToInt(j.at("max_retries"), &c.max_retries)) {
+      return InvalidArgumentError(source + ": key 'max_retries': expected an integer in int's range");
+    }
+    if (j.contains("backoff_ms") && !JsonToInt(j.at("backoff_ms"), &c.backoff_ms)) {
+      return InvalidArgumentError(source + ": key 'backoff_ms': expected an integer in int's range");
+    }
   } catch (const json::exception& e) {
     return InvalidArgumentError(source + ": " + e.what());
   }

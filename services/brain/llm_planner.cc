@@ -29,10 +29,7 @@ LlmPlanner::LlmPlanner(const KnowledgeBase& kb, LlmPlannerOptions options) : kb_
   system_prompt_ = std::move(p);
 }
 
-namespace {
-
-// Parses the model's text into a list of strings, or explains what is wrong.
-bool ParseAnswer(const std::string& content, std::vector<std::string>* out, std::string* error) {
+bool ParsePlanAnswer(const std::string& content, std::vector<std::string>* out, std::string* error) {
   json j = json::parse(content, nullptr, false);
   if (j.is_discarded()) {
     // Some servers wrap the JSON in prose or code fences: take the outermost object.
@@ -57,8 +54,6 @@ bool ParseAnswer(const std::string& content, std::vector<std::string>* out, std:
   }
   return true;
 }
-
-}  // namespace
 
 StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
   std::string user = "Context retrieved from the knowledge base:\n";
@@ -116,7 +111,7 @@ StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
     if (content.empty() && !answer.contains("choices")) return DataLossError("chat answer without choices");
     std::vector<std::string> behaviors;
     std::string error;
-    if (ParseAnswer(content, &behaviors, &error)) {
+    if (ParsePlanAnswer(content, &behaviors, &error)) {
       if (behaviors.empty()) return Infeasible("the model found no plan within the library");
       const Status valid = ValidatePlan(kb_, behaviors);
       if (valid.ok()) {

@@ -12,6 +12,7 @@
 /// Model text is only parsed as JSON, never executed. Thread-safe.
 
 #include <string>
+#include <vector>
 
 #include "services/brain/http_client.h"
 #include "services/brain/knowledge_base.h"
@@ -25,6 +26,12 @@ struct LlmPlannerOptions {
   double temperature = 0.0;
   int max_tokens = 256;
 };
+
+/// Parses a model's answer text into the behavior names it lists (not yet checked against the
+/// library: see ValidatePlan). The text is JSON {"behaviors": ["...", ...]}, possibly wrapped in
+/// prose or code fences (the outermost {...} is taken). False with `*error` set to the sentence
+/// sent back to the model when the text is not such an object.
+bool ParsePlanAnswer(const std::string& content, std::vector<std::string>* out, std::string* error);
 
 class LlmPlanner : public Planner {
  public:

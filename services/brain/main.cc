@@ -10,6 +10,7 @@
 #include "services/brain/brain_service.h"
 #include "services/common/cli.h"
 #include "services/common/config.h"
+#include "services/common/grpc_security.h"
 #include "services/common/log.h"
 #include "services/common/process.h"
 
@@ -20,6 +21,8 @@ int main(int argc, char** argv) {
 
   CLI::App app("Serves the Brain over gRPC: plans commands into library behaviors.", "behact-brain");
   cli::AddListen(app, &listen, "gRPC");
+  grpc_security::Options grpc_options;
+  grpc_security::AddServerFlags(app, &grpc_options);
   app.add_option("--kb", options.kb_path, "knowledge base")->type_name("PATH")->capture_default_str();
   app.add_option("--db", options.db_path, "SQLite database, persists admin changes (default: in-memory)")
       ->type_name("PATH");
@@ -31,6 +34,8 @@ int main(int argc, char** argv) {
       "Environment: BEHACT_LLM_BASE_URL (+ BEHACT_LLM_MODEL, key in BEHACT_LLM_API_KEY) selects the LLM planner on "
       "that OpenAI-compatible endpoint, overriding --config.");
   if (auto code = cli::Parse(app, argc, argv)) return *code;
+  auto grpc_credentials = grpc_security::ServerCredentialsFor(grpc_options, listen);
+  if (!grpc_credentials.ok()) return cli::BadFlag("behact-brain", grpc_credentials.status().message());
   const auto bad_flag = [](const std::string& message) { return cli::BadFlag("behact-brain", message); };
   if (Status s = log::Init("behact-brain", log_level); !s.ok()) return bad_flag(s.message());
   if (!config_path.empty()) {
@@ -59,7 +64,7 @@ int main(int argc, char** argv) {
   }
   brain::BrainService service(b->get());
   int port = 0;
-  auto server = brain::StartBrainServer(&service, listen, &port);
+  auto server = brain::StartBrainServer(&service, listen, &port, *grpc_credentials);
   if (!server.ok()) {
     std::fprintf(stderr, "behact-brain: %s\n", server.status().ToString().c_str());
     return 1;

@@ -7,6 +7,7 @@ add_library(behact_common
   prometheus.cc
   cell_config.cc
   rotation.cc
+  secrets.cc
   status.cc
   voxel_grid.cc
 )
@@ -19,3 +20,11 @@ target_link_libraries(behact_common
 behact_test(common_test
   SOURCES status_test.cc voxel_grid_test.cc rotation_test.cc config_test.cc log_test.cc process_test.cc prometheus_test.cc child_process_test.cc
   LIBS behact_common nlohmann_json::nlohmann_json)
+
+# gRPC credentials (TLS, mutual TLS, the shared bearer token) for every service and client.
+add_library(behact_grpc_security grpc_security.cc)
+target_link_libraries(behact_grpc_security PUBLIC behact_common PRIVATE gRPC::grpc++ CLI11::CLI11)
+
+behact_test(grpc_security_test
+  SOURCES grpc_security_test.cc
+  LIBS behact_grpc_security behact_health_proto gRPC::grpc++)

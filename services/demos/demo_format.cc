@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
+#include <stdexcept>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
@@ -18,6 +20,42 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// `j` as an int: an integer, or a float with an integral value, within int's range. nlohmann's
+// get<int>() converts any number unchecked, and a float outside int's range is undefined behaviour.
+bool JsonToInt(const json& j, int* out) {
+  constexpr int kMin = std::numeric_limits<int>::min(), kMax = std::numeric_limits<int>::max();
+  if (j.is_number_unsigned()) {
+    const uint64_t v = j.get<uint64_t>();
+    if (v > uint64_t{kMax}) return false;
+    *out = static_cast<int>(v);
+  } else if (j.is_number_integer()) {
+    const int64_t v = j.get<int64_t>();
+    if (v < kMin || v > kMax) return false;
+    *out = static_cast<int>(v);
+  } else if (j.is_number_float()) {
+    const double v = j.get<double>();
+    if (!(v >= kMin && v <= kMax) || v != std::trunc(v)) return false;
+    *out = static_cast<int>(v);
+  } else {
+    return false;
+  }
+  return true;
+}
+
+// An int field inside the readers' try blocks: throws (caught there) with the field's name.
+int IntField(const json& j, const char* name) {
+  int v = 0;
+  if (!JsonToInt(j, &v)) throw std::out_of_range(std::string(name) + ": expected an integer in int's range");
+  return v;
+}
+
+std::vector<int> IntArray(const json& j, const char* name) {
+  if (!j.is_array()) throw std::invalid_argument(std::string(name) + ": expected an array of integers");
+  std::vector<int> out;
+  for (const json& v : j) out.push_back(IntField(v, name));
+  return out;
+}
 
 StatusOr<Eigen::Isometry3d> PoseFromJson(const json& j, const std::string& where) {
   try {
@@ -45,8 +83,8 @@ StatusOr<RgbdFrame> LoadFrame(const fs::path& ep, const json& f, const std::stri
   try {
     frame.camera_name = f.value("camera", "");
     const auto& in = f.at("intrinsics");
-    frame.intrinsics.width = in.at("width").get<int>();
-    frame.intrinsics.height = in.at("height").get<int>();
+    frame.intrinsics.width = IntField(in.at("width"), "width");
+    frame.intrinsics.height = IntField(in.at("height"), "height");
     frame.intrinsics.fx = in.at("fx").get<double>();
     frame.intrinsics.fy = in.at("fy").get<double>();
     frame.intrinsics.cx = in.at("cx").get<double>();
@@ -159,11 +197,11 @@ StatusOr<Episode> LoadEpisode(const std::string& episode_dir) {
       }
       const json& a = k.at("action");
       if (a.contains("voxel")) {
-        const auto v = a["voxel"].get<std::vector<int>>();
+        const auto v = IntArray(a["voxel"], "voxel");
         if (v.size() == 3) kf.action.voxel = Eigen::Vector3i(v[0], v[1], v[2]);
       }
       if (a.contains("rotation_bins")) {
-        const auto r = a["rotation_bins"].get<std::vector<int>>();
+        const auto r = IntArray(a["rotation_bins"], "rotation_bins");
         if (r.size() == 3) kf.action.rotation_bins = Eigen::Vector3i(r[0], r[1], r[2]);
       }
       kf.action.suction_on = a.value("suction_on", false);

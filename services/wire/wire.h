@@ -16,6 +16,7 @@
 
 namespace grpc {
 class Server;
+class ServerCredentials;
 class Service;
 }  // namespace grpc
 
@@ -44,11 +45,12 @@ Status FromGrpc(const grpc::Status& s);
 
 v1::Error ToProtoError(const Status& s);
 
-/// Starts an insecure gRPC server for `service` on `listen` ("HOST:PORT", port 0 = ephemeral)
+/// Starts a gRPC server for `service` on `listen` ("HOST:PORT", port 0 = ephemeral)
 /// with grpc.health.v1 health checking, reporting SERVING overall and for `service_name` when
 /// given. Writes the bound port to `*port`; UNAVAILABLE when it cannot listen. `service` must
-/// outlive the server.
+/// outlive the server. `credentials` (services/common/grpc_security.h) default to insecure.
 StatusOr<std::unique_ptr<grpc::Server>> StartGrpcServer(grpc::Service* service, const std::string& listen, int* port,
-                                                        std::string_view service_name = {});
+                                                        std::string_view service_name = {},
+                                                        std::shared_ptr<grpc::ServerCredentials> credentials = nullptr);
 
 }  // namespace behact::wire
