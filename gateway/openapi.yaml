@@ -29,6 +29,15 @@ info:
     `succeeded` means executed (the bridge reached the pose); steps that never ran in a terminal job
     are `skipped`.
     Request bodies are limited to 64 KB. Errors are always `{"error": {"code", "message"}}`.
+
+    Transport limits, on every route (gateway/README.md, "HTTP server"): more than 100 headers or
+    16 KiB of request line and headers -> 431 `request_header_fields_too_large`; a body over the
+    limit -> 413 `payload_too_large`; a target over 8 KiB -> 414 `uri_too_long`; a request not
+    complete 10 s after its first byte -> 408 `request_timeout` and the connection closes; more
+    than 50 requests/s (bursts of 100) from one address -> 429 `rate_limited` with Retry-After
+    (/healthz and /readyz exempt); the worker queue full -> 503 `unavailable` with Retry-After; a
+    method a path does not serve -> 405 `method_not_allowed` with Allow. Requests pipelined on one
+    connection are answered in order.
 servers:
   - url: http://127.0.0.1:8080
 security:
