@@ -26,6 +26,16 @@ endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
+# The libFuzzer build (scripts/fuzz, clang, into build-fuzz/): every object is instrumented for
+# coverage and compiled with AddressSanitizer and UndefinedBehaviorSanitizer; only the targets in
+# fuzz/ and the libraries they link are built there.
+option(BEHACT_FUZZ "Build the libFuzzer targets of fuzz/ (clang only; see scripts/fuzz)" OFF)
+if(BEHACT_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
 include(BehactDeps)
 include(BehactHelpers)
@@ -39,5 +49,6 @@ add_subdirectory(robot_bridge)
 add_subdirectory(interop)
 add_subdirectory(gateway)
 add_subdirectory(tests)
+add_subdirectory(fuzz)
 add_subdirectory(tools)
 add_subdirectory(docker)

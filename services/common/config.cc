@@ -42,6 +42,9 @@ StatusOr<json> LoadJsonFile(const std::string& path) {
       (void)reparsed;
     } catch (const json::parse_error& e) {
       return InvalidArgumentError(path + ": malformed JSON at byte " + std::to_string(e.byte) + ": " + e.what());
+    } catch (const json::exception& e) {
+      // Not every parse failure is a parse_error: a number too large for a double is out_of_range.
+      return InvalidArgumentError(path + ": malformed JSON: " + e.what());
     }
     return InvalidArgumentError(path + ": malformed JSON");
   }
