@@ -199,11 +199,15 @@ class StackE2E : public ::testing::Test {
           if (s["status"] == "running") return true;
         return false;
       });
-      if (!running) continue;
+      if (!running) {
+        std::printf("attempt %d: the job ended before a step ran: %s\n", attempt, job.dump().c_str());
+        continue;
+      }
       double took_ms = 0;
       job = KillAndAwaitEnd(pid, id, std::chrono::seconds(30), &took_ms);
       ASSERT_TRUE(WaitRestarted(service, pid)) << stack_->Log();
       if (job["status"] != "succeeded") detect_ms = took_ms;
+      if (detect_ms < 0) std::printf("attempt %d: the job outran the kill of %s\n", attempt, service.c_str());
     }
     ASSERT_GE(detect_ms, 0) << "never caught a job mid-step";
     EXPECT_EQ(job["status"], "failed") << job.dump(2);

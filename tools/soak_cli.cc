@@ -47,9 +47,10 @@ struct SoakFlags {
   int startup_timeout_s = 180;
 };
 
-// Commands the clients cycle through: each names a behavior chain of the shipped library.
-const char* const kCommands[] = {"put the poker in the box", "press the button", "put the nuts in the box",
-                                 "I want to play blackjack"};
+// Commands the clients cycle through: phrasings of the task of the scene every job starts from
+// (put_in/poker_box), so that a job that executes and verifies can succeed.
+const char* const kCommands[] = {"put the poker in the box", "put the poker into the box",
+                                 "place the poker in the box"};
 
 bool Terminal(const std::string& status) {
   return status != "queued" && status != "planning" && status != "executing" && status != "awaiting_operator";
@@ -152,12 +153,14 @@ json GetJob(httplib::Client& http, const std::string& id) {
   return j.is_discarded() ? json(nullptr) : j;
 }
 
-// Submits one command and waits (bounded) for its end; returns its final JSON (null on failure).
+// Submits one command with the simulator's scripted expert acting (so that its outcome measures
+// the stack, not the policy) and waits (bounded) for its end; returns its final JSON (null on
+// failure).
 json RunOneJob(httplib::Client& http, const std::string& text, double timeout_s) {
   const auto until = Clock::now() + std::chrono::duration<double>(timeout_s);
   std::string id;
   while (id.empty() && Clock::now() < until) {
-    auto r = http.Post("/v1/commands", json{{"text", text}}.dump(), "application/json");
+    auto r = http.Post("/v1/commands", json{{"text", text}, {"action_source", "expert"}}.dump(), "application/json");
     if (r && r->status == 202) {
       id = json::parse(r->body, nullptr, false).value("id", "");
     } else {
@@ -248,7 +251,7 @@ int SoakMain(int argc, char** argv) {
   struct Fault {
     std::string service;
     double t_s;
-    std::string recovery_status, recovery_id;
+    std::string recovery_status, recovery_id, recovery_error;
   };
   std::vector<Fault> faults;
   std::vector<std::string> recovery_ids;
@@ -279,12 +282,22 @@ int SoakMain(int argc, char** argv) {
         interrupted = true;
         break;
       }
-      Fault fault{victim, t_s, "", ""};
+      Fault fault{victim, t_s, "", "", ""};
+      // As a client would after an outage: wait (bounded) until the gateway says it is ready
+      // again (every service a job needs, the arm included), then run one job.
+      const auto ready_until = Clock::now() + std::chrono::seconds(60);
+      while (Clock::now() < ready_until) {
+        auto r = http.Get("/readyz");
+        if (r && r->status == 200) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      }
       const json r = RunOneJob(http, "put the poker in the box", 180);
       fault.recovery_status = r.is_object() ? r.value("status", "") : "no answer";
       fault.recovery_id = r.is_object() ? r.value("id", "") : "";
+      if (r.is_object() && r["error"].is_object()) fault.recovery_error = r["error"].value("message", "");
       if (!fault.recovery_id.empty()) recovery_ids.push_back(fault.recovery_id);
-      std::fprintf(stderr, "soak: recovery job after killing %s: %s\n", victim.c_str(), fault.recovery_status.c_str());
+      std::fprintf(stderr, "soak: recovery job after killing %s: %s %s\n", victim.c_str(),
+                   fault.recovery_status.c_str(), fault.recovery_error.c_str());
       faults.push_back(fault);
       next_fault = Clock::now() + std::chrono::duration<double>(f.fault_every_s);
     }
@@ -304,7 +317,8 @@ int SoakMain(int argc, char** argv) {
   }
   std::map<std::string, json> final_jobs;
   const auto drain_until = Clock::now() + std::chrono::minutes(10);
-  while (!interrupted && Clock::now() < drain_until) {
+  // One pass even when interrupted, so that the summary says what became of each job.
+  for (bool first = true; first || (!interrupted && Clock::now() < drain_until); first = false) {
     bool all_terminal = true;
     for (const std::string& id : ids) {
       if (final_jobs.count(id) && Terminal(final_jobs[id].value("status", ""))) continue;
@@ -406,7 +420,10 @@ int SoakMain(int argc, char** argv) {
                   {"interrupted", interrupted}};
   json fault_list = json::array();
   for (const Fault& fault : faults) {
-    fault_list.push_back({{"service", fault.service}, {"t_s", fault.t_s}, {"recovery", fault.recovery_status}});
+    fault_list.push_back({{"service", fault.service},
+                          {"t_s", fault.t_s},
+                          {"recovery", fault.recovery_status},
+                          {"recovery_error", fault.recovery_error}});
   }
   summary["fault_list"] = fault_list;
   if (!f.out.empty()) std::ofstream(f.out) << summary.dump(2) << "\n";
