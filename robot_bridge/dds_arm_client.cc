@@ -571,7 +571,11 @@ Status DdsArmClient::CameraFault(const std::string& camera, int64_t newer_than_n
   return Status::Ok();
 }
 
-std::vector<dds::SampleDropCount> DdsArmClient::SampleDrops() const { return impl_->drops.Counts(); }
+std::vector<dds::SampleDropCount> DdsArmClient::SampleDrops() const {
+  std::vector<dds::SampleDropCount> drops = impl_->drops.Counts();
+  for (dds::SampleDropCount& d : dds::MalformedSamples().Counts()) drops.push_back(std::move(d));
+  return drops;
+}
 
 std::vector<std::string> DdsArmClient::camera_names() const {
   std::vector<std::string> names;

@@ -1,11 +1,41 @@
 #include "services/dds/participant.h"
 
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <mutex>
 #include <set>
+#include <string_view>
 
 namespace behact::dds {
+
+namespace {
+
+SampleDrops& Malformed() {
+  static SampleDrops* drops = new SampleDrops("dds");
+  return *drops;
+}
+
+// Cyclone's log lines, printed as its default sink does; "deserialization <type> failed ..." lines
+// (a sample whose CDR does not fit the reader's type, dropped by Cyclone) are also counted.
+void LogSink(void*, const dds_log_data_t* data) {
+  // As Cyclone's default sink: the header, the message and its newline (message[size]).
+  std::fwrite(data->message - data->hdrsize, 1, data->hdrsize + data->size + 1, stderr);
+  std::fflush(stderr);
+  const std::string_view message(data->message, data->size);
+  constexpr std::string_view kPrefix = "deserialization ";
+  const size_t at = message.find(kPrefix);
+  if (at == std::string_view::npos || message.find(" failed", at) == std::string_view::npos) return;
+  const size_t type_begin = at + kPrefix.size();
+  const size_t type_end = message.find(' ', type_begin);
+  std::string detail(message);
+  while (!detail.empty() && (detail.back() == '\n' || detail.back() == ' ')) detail.pop_back();
+  Malformed().Count("type:" + std::string(message.substr(type_begin, type_end - type_begin)), "malformed_cdr", detail);
+}
+
+}  // namespace
+
+const SampleDrops& MalformedSamples() { return Malformed(); }
 
 std::string LoopbackConfigXml() {
   return "<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces>"
@@ -26,6 +56,8 @@ Status FromDdsReturn(dds_return_t rc, const std::string& what) {
 
 StatusOr<Entity> CreateParticipant(uint32_t domain_id) {
   if (domain_id > 232) return InvalidArgumentError("DDS domain id must be in 0..232, got " + std::to_string(domain_id));
+  static std::once_flag sink_once;
+  std::call_once(sink_once, [] { dds_set_log_sink(LogSink, nullptr); });
   const char* uri = std::getenv("CYCLONEDDS_URI");
   if (!uri || !*uri) {
     // A domain can be configured once per process; later participants reuse it.

@@ -9,6 +9,7 @@
 
 #include "builtin_interfaces.h"
 #include "services/common/status.h"
+#include "services/dds/sample_drops.h"
 
 namespace behact::dds {
 
@@ -45,6 +46,13 @@ class Entity {
 /// A participant on `domain_id` (0..232). Unless CYCLONEDDS_URI is set, the domain is
 /// configured with LoopbackConfigXml(). UNAVAILABLE when Cyclone refuses.
 StatusOr<Entity> CreateParticipant(uint32_t domain_id);
+
+/// Samples Cyclone dropped because their CDR did not deserialise into the reader's type (truncated
+/// or malformed payloads), counted per type as topic "type:<DDS type name>", reason "malformed_cdr".
+/// Cyclone drops these before any of our code runs and says so only in its log, so the process's
+/// first participant installs a Cyclone log sink that keeps printing every message to stderr, as
+/// Cyclone's own sink does, and counts these. Process-wide.
+const SampleDrops& MalformedSamples();
 
 /// Converts a negative Cyclone return code into a Status naming `what`.
 Status FromDdsReturn(dds_return_t rc, const std::string& what);

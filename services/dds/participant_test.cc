@@ -150,6 +150,8 @@ TEST(DdsParticipantTest, TruncatedCdrIsDroppedBeforeTheReaderSeesIt) {
   for (int k = 0; k < n; ++k) late += info[k].valid_data ? 1 : 0;
   if (n > 0) dds_return_loan(reader.get(), samples, n);
   EXPECT_EQ(late, 0);
+  // Cyclone said so in its log, and the drops are counted per type.
+  EXPECT_GT(MalformedSamples().Get("type:sensor_msgs::msg::dds_::JointState_", "malformed_cdr"), 0u);
 }
 
 TEST(DdsParticipantTest, BadDomainIsRejected) {
