@@ -1,5 +1,8 @@
 #include "services/brain/http_client.h"
 
+// Before httplib.h: glibc's <resolv.h> (pulled in by httplib) defines `_res`, which Eigen uses.
+#include "services/common/config.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -14,32 +17,6 @@ namespace behact::brain {
 
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
-
-namespace {
-
-// `j` as an int: an integer, or a float with an integral value, within int's range. nlohmann's
-// get<int>() converts any number unchecked, and a float outside int's range is undefined behaviour.
-bool JsonToInt(const json& j, int* out) {
-  constexpr int kMin = std::numeric_limits<int>::min(), kMax = std::numeric_limits<int>::max();
-  if (j.is_number_unsigned()) {
-    const uint64_t v = j.get<uint64_t>();
-    if (v > uint64_t{kMax}) return false;
-    *out = static_cast<int>(v);
-  } else if (j.is_number_integer()) {
-    const int64_t v = j.get<int64_t>();
-    if (v < kMin || v > kMax) return false;
-    *out = static_cast<int>(v);
-  } else if (j.is_number_float()) {
-    const double v = j.get<double>();
-    if (!(v >= kMin && v <= kMax) || v != std::trunc(v)) return false;
-    *out = static_cast<int>(v);
-  } else {
-    return false;
-  }
-  return true;
-}
-
-}  // namespace
 
 StatusOr<EndpointConfig> EndpointFromJson(const json& j, const std::string& source) {
   EndpointConfig c;

@@ -1,12 +1,15 @@
 #include "services/common/config.h"
-#include "services/common/path_list.h"
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
+
+#include "services/common/path_list.h"
 
 #ifndef BEHACT_SOURCE_DIR
 #define BEHACT_SOURCE_DIR "."
@@ -80,11 +83,33 @@ StatusOr<double> ConfigReader::GetDouble(std::string_view key) const {
   return n->get<double>();
 }
 
+bool JsonToInt(const json& j, int* out) {
+  constexpr int kMin = std::numeric_limits<int>::min(), kMax = std::numeric_limits<int>::max();
+  if (j.is_number_unsigned()) {
+    const uint64_t v = j.get<uint64_t>();
+    if (v > uint64_t{kMax}) return false;
+    *out = static_cast<int>(v);
+  } else if (j.is_number_integer()) {
+    const int64_t v = j.get<int64_t>();
+    if (v < kMin || v > kMax) return false;
+    *out = static_cast<int>(v);
+  } else if (j.is_number_float()) {
+    const double v = j.get<double>();
+    if (!(v >= kMin && v <= kMax) || v != std::trunc(v)) return false;
+    *out = static_cast<int>(v);
+  } else {
+    return false;
+  }
+  return true;
+}
+
 StatusOr<int> ConfigReader::GetInt(std::string_view key) const {
   const json* n = Find(key);
   if (!n) return Error(key, "missing (expected an integer)");
   if (!n->is_number_integer()) return Error(key, "expected an integer, got " + TypeName(*n));
-  return n->get<int>();
+  int v = 0;
+  if (!JsonToInt(*n, &v)) return Error(key, "integer out of range");
+  return v;
 }
 
 StatusOr<bool> ConfigReader::GetBool(std::string_view key) const {

@@ -52,6 +52,11 @@ class ConfigReader {
   std::string prefix_;
 };
 
+/// `j` as an int: an integer, or a float with an integral value, within int's range; false
+/// otherwise. nlohmann's get<int>() converts any number unchecked (a float outside int's range is
+/// undefined behaviour, a large integer wraps), so every reader of outside JSON uses this.
+bool JsonToInt(const nlohmann::json& j, int* out);
+
 /// Resolves `path` against the project root: absolute paths are kept; relative paths are
 /// tried as given, then under $BEHACT_ROOT, then under the compiled-in source directory.
 std::string ResolveProjectPath(const std::string& path);

@@ -21,28 +21,6 @@ using nlohmann::json;
 
 namespace {
 
-// `j` as an int: an integer, or a float with an integral value, within int's range. nlohmann's
-// get<int>() converts any number unchecked, and a float outside int's range is undefined behaviour.
-bool JsonToInt(const json& j, int* out) {
-  constexpr int kMin = std::numeric_limits<int>::min(), kMax = std::numeric_limits<int>::max();
-  if (j.is_number_unsigned()) {
-    const uint64_t v = j.get<uint64_t>();
-    if (v > uint64_t{kMax}) return false;
-    *out = static_cast<int>(v);
-  } else if (j.is_number_integer()) {
-    const int64_t v = j.get<int64_t>();
-    if (v < kMin || v > kMax) return false;
-    *out = static_cast<int>(v);
-  } else if (j.is_number_float()) {
-    const double v = j.get<double>();
-    if (!(v >= kMin && v <= kMax) || v != std::trunc(v)) return false;
-    *out = static_cast<int>(v);
-  } else {
-    return false;
-  }
-  return true;
-}
-
 // An int field inside the readers' try blocks: throws (caught there) with the field's name.
 int IntField(const json& j, const char* name) {
   int v = 0;
