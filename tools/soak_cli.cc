@@ -205,13 +205,7 @@ int SoakMain(int argc, char** argv) {
 
   const std::string db =
       (std::filesystem::temp_directory_path() / ("behact-soak-" + std::to_string(getpid()) + ".db")).string();
-  StackOptions o;
-  o.bin_dir = f.bin_dir;
-  o.http_port = 0;
-  o.dds_domain = f.dds_domain >= 0 ? f.dds_domain : 200 + getpid() % 30;
-  o.startup_timeout_s = f.startup_timeout_s;
-  if (!f.cell.empty()) o.common_args.insert(o.common_args.end(), {"--cell", f.cell});
-  o.common_args.insert(o.common_args.end(), {"--log-level", f.log_level});
+  StackOptions o = ToolStackOptions(f.bin_dir, f.dds_domain, f.startup_timeout_s, f.cell, f.log_level);
   const std::string model = ResolveProjectPath("models/behact_cpu.pt");
   o.actor_args = std::filesystem::exists(model) ? std::vector<std::string>{"--model", model}
                                                 : std::vector<std::string>{"--random-weights"};

@@ -4,6 +4,8 @@
 // a name Eigen's headers use.
 #include "services/common/config.h"
 
+#include <unistd.h>
+
 #include <grpcpp/grpcpp.h>
 #include <httplib.h>
 
@@ -109,6 +111,18 @@ struct Stack::Impl {
   std::vector<Child*> stop_order() { return {&gateway, &brain, &actor, &bridge, &sim}; }
   std::vector<Child*> all() { return {&sim, &bridge, &actor, &brain, &gateway}; }
 };
+
+StackOptions ToolStackOptions(const std::string& bin_dir, int dds_domain, int startup_timeout_s,
+                              const std::string& cell, const std::string& log_level) {
+  StackOptions o;
+  o.bin_dir = bin_dir;
+  o.http_port = 0;
+  o.dds_domain = dds_domain >= 0 ? dds_domain : 200 + getpid() % 30;
+  o.startup_timeout_s = startup_timeout_s;
+  if (!cell.empty()) o.common_args.insert(o.common_args.end(), {"--cell", cell});
+  o.common_args.insert(o.common_args.end(), {"--log-level", log_level});
+  return o;
+}
 
 Stack::Stack(StackOptions options) : impl_(std::make_unique<Impl>()) {
   Impl& m = *impl_;

@@ -41,6 +41,12 @@ struct StackOptions {
   std::vector<std::string> sim_args, bridge_args, actor_args, brain_args, gateway_args;
 };
 
+/// The options of a stack a tool starts for one run (`behact eval`, `behact soak`): ephemeral ports,
+/// DDS domain `dds_domain` (negative: 200 + pid % 30), `--cell` when given and `--log-level` for
+/// sim, bridge, actor and brain.
+StackOptions ToolStackOptions(const std::string& bin_dir, int dds_domain, int startup_timeout_s,
+                              const std::string& cell, const std::string& log_level);
+
 /// "127.0.0.1:<port>" of each running service.
 struct StackAddresses {
   std::string sim, bridge, actor, brain, gateway;
