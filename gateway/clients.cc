@@ -79,41 +79,61 @@ bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std:
   return true;
 }
 
-// The actor dying during a motion then fails the job now, not at the next step's Predict
-// after the motion. The call runs asynchronously; every kWatchTickMs the peer's channel is
-// looked at, and when it has left READY a health probe decides.
-grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ExecuteRequest& req,
-                                 v1::ExecuteResponse* resp, const std::shared_ptr<grpc::Channel>& peer,
-                                 std::string* peer_lost, const std::shared_ptr<grpc::Channel>& arm, bool* arm_dropped) {
+namespace {
+
+// Waits for the unary call started on `cq` (tag 1) while watching the channels in `watch`;
+// cancels the call when one of them is lost. The call's status is in `*status` afterwards.
+void FinishWatching(grpc::ClientContext* ctx, grpc::CompletionQueue* cq, const PeerWatch& watch) {
   constexpr int kWatchTickMs = 50, kProbeMs = 300;
-  grpc::CompletionQueue cq;
-  grpc::Status status;
-  auto rpc = bridge->AsyncExecute(ctx, req, &cq);
-  rpc->Finish(resp, &status, reinterpret_cast<void*>(1));
-  bool watching = peer != nullptr && peer->GetState(false) == GRPC_CHANNEL_READY;
-  const bool watching_arm = arm != nullptr && arm_dropped != nullptr && arm->GetState(false) == GRPC_CHANNEL_READY;
+  bool watching = watch.peer != nullptr && watch.peer->GetState(false) == GRPC_CHANNEL_READY;
+  const bool watching_arm =
+      watch.arm != nullptr && watch.arm_dropped != nullptr && watch.arm->GetState(false) == GRPC_CHANNEL_READY;
   for (;;) {
     void* tag = nullptr;
     bool ok = false;
     const auto next =
-        cq.AsyncNext(&tag, &ok, std::chrono::system_clock::now() + std::chrono::milliseconds(kWatchTickMs));
-    if (watching_arm && !*arm_dropped && arm->GetState(false) != GRPC_CHANNEL_READY) {
-      *arm_dropped = true;
+        cq->AsyncNext(&tag, &ok, std::chrono::system_clock::now() + std::chrono::milliseconds(kWatchTickMs));
+    if (watching_arm && !*watch.arm_dropped && watch.arm->GetState(false) != GRPC_CHANNEL_READY) {
+      *watch.arm_dropped = true;
       ctx->TryCancel();  // the arm's scene is gone with it; Finish completes with CANCELLED
     }
     if (next != grpc::CompletionQueue::TIMEOUT) break;  // the call finished (or the queue is gone)
-    if (!watching || peer->GetState(false) == GRPC_CHANNEL_READY) continue;
+    if (!watching || watch.peer->GetState(false) == GRPC_CHANNEL_READY) continue;
     std::string why;
-    if (CheckHealth(peer, kProbeMs, &why)) continue;
-    *peer_lost = why;
+    if (CheckHealth(watch.peer, kProbeMs, &why)) continue;
+    if (watch.peer_lost != nullptr) *watch.peer_lost = why;
     watching = false;
     ctx->TryCancel();  // Finish still completes, with CANCELLED
   }
-  cq.Shutdown();
+  cq->Shutdown();
   void* tag = nullptr;
   bool ok = false;
-  while (cq.Next(&tag, &ok)) {
+  while (cq->Next(&tag, &ok)) {
   }
+}
+
+}  // namespace
+
+// The actor dying during a motion then fails the job now, not at the next step's Predict
+// after the motion. The call runs asynchronously; every 50 ms the peer's channel is looked
+// at, and when it has left READY a health probe decides.
+grpc::Status ExecuteWatching(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ExecuteRequest& req,
+                             v1::ExecuteResponse* resp, const PeerWatch& watch) {
+  grpc::CompletionQueue cq;
+  grpc::Status status;
+  auto rpc = bridge->AsyncExecute(ctx, req, &cq);
+  rpc->Finish(resp, &status, reinterpret_cast<void*>(1));
+  FinishWatching(ctx, &cq, watch);
+  return status;
+}
+
+grpc::Status ObserveWatching(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ObserveRequest& req,
+                             v1::ObserveResponse* resp, const PeerWatch& watch) {
+  grpc::CompletionQueue cq;
+  grpc::Status status;
+  auto rpc = bridge->AsyncObserve(ctx, req, &cq);
+  rpc->Finish(resp, &status, reinterpret_cast<void*>(1));
+  FinishWatching(ctx, &cq, watch);
   return status;
 }
 

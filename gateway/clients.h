@@ -44,15 +44,26 @@ Status ServiceError(const std::string& service, const char* rpc, const grpc::Sta
 /// grpc.health.v1 Check of the channel's server; false with `*why` (when given) otherwise.
 bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std::string* why);
 
-/// Execute on the bridge while watching `peer` (the actor, when later steps need it; null for
-/// none): a peer that stops answering health checks during the motion cancels the call (the
-/// bridge stops the motion) and is reported in `*peer_lost`. `arm` (the simulator's control
-/// channel; null for a real arm) is watched the same way: a connection that leaves READY during
-/// the motion means the simulator died (it may be restarted before the bridge misses a joint
-/// state), so the call is cancelled and `*arm_dropped` set. Returns the call's status.
-grpc::Status ExecuteWatchingPeer(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ExecuteRequest& req,
-                                 v1::ExecuteResponse* resp, const std::shared_ptr<grpc::Channel>& peer,
-                                 std::string* peer_lost, const std::shared_ptr<grpc::Channel>& arm, bool* arm_dropped);
+/// What a bridge call watches while it runs. `peer` (the actor, when later steps need it; null
+/// for none): a peer that stops answering health checks cancels the call (the bridge stops the
+/// motion) and is reported in `*peer_lost`. `arm` (the simulator's control channel; null for a
+/// real arm): a connection that leaves READY means the simulator died (it may be restarted
+/// before the bridge misses a joint state or a frame), so the call is cancelled and
+/// `*arm_dropped` set. A channel is watched only when it is READY as the call starts.
+struct PeerWatch {
+  std::shared_ptr<grpc::Channel> peer;
+  std::string* peer_lost = nullptr;
+  std::shared_ptr<grpc::Channel> arm;
+  bool* arm_dropped = nullptr;
+};
+
+/// Execute on the bridge under `watch`. Returns the call's status.
+grpc::Status ExecuteWatching(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ExecuteRequest& req,
+                             v1::ExecuteResponse* resp, const PeerWatch& watch);
+/// Observe on the bridge under `watch` (the arm only: a frame waited for must come from the
+/// simulator the job reset, not from one restarted meanwhile). Returns the call's status.
+grpc::Status ObserveWatching(v1::RobotBridge::Stub* bridge, grpc::ClientContext* ctx, const v1::ObserveRequest& req,
+                             v1::ObserveResponse* resp, const PeerWatch& watch);
 
 /// {"voxel": [x, y, z], "rotation": [roll, pitch, yaw], "suction_on": b}.
 nlohmann::json ActionToJson(const v1::Action& a);

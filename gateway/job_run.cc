@@ -37,7 +37,7 @@ class Orchestrator::JobRun {
     v1::Pose expert_pose;
     bool has_expert_pose = false;
     nlohmann::json result;     // the bridge's outcome of Execute
-    bool sim_dropped = false;  // the sim's connection broke during Execute
+    bool sim_dropped = false;  // the sim's connection broke during Observe or Execute
   };
 
   bool Reset();
@@ -72,6 +72,7 @@ class Orchestrator::JobRun {
   const bool expert_;
   const int command_steps_;             // > 0: command conditioning, no brain
   std::vector<std::string> behaviors_;  // one actor instruction (or expert behavior) per step
+  int64_t reset_stamp_ns_ = 0;          // the sim's clock after the reset: the first frame is newer
   const bool record_;                   // expert steps become a corrections episode
   demos::Episode corrections_;
 };
@@ -167,7 +168,10 @@ bool Orchestrator::JobRun::Reset() {
   v1::ResetSceneResponse resp;
   const Status st = Call("sim", "ResetScene", options_.reset_deadline_ms,
                          [&](grpc::ClientContext* c) { return clients_.sim->ResetScene(c, req, &resp); });
-  if (st.ok()) return true;
+  if (st.ok()) {
+    reset_stamp_ns_ = resp.stamp_ns();
+    return true;
+  }
   FailUnlessCancelled(ErrorInfo::FromStatus(st));
   return false;
 }
@@ -272,10 +276,19 @@ bool Orchestrator::JobRun::RunStep(int index) {
 
 Status Orchestrator::JobRun::Observe(Step& step) {
   v1::ObserveRequest req;
+  // After a reset, a frame from before it shows the previous job's scene.
+  if (step.index == 0) req.set_min_stamp_ns(reset_stamp_ns_);
   const auto t0 = Clock::now();
-  const Status st = Call("bridge", "Observe", options_.observe_deadline_ms,
-                         [&](grpc::ClientContext* c) { return clients_.bridge->Observe(c, req, &step.observed); });
+  Status st = Call("bridge", "Observe", options_.observe_deadline_ms, [&](grpc::ClientContext* c) {
+    return ObserveWatching(clients_.bridge.get(), c, req, &step.observed,
+                           {.arm = clients_.sim_ch, .arm_dropped = &step.sim_dropped});
+  });
   step.timings["observe"] = MsSince(t0);
+  if (step.sim_dropped) {
+    orch_.metrics_->CountServiceFailure("sim");
+    return UnavailableError("sim: its connection broke while the bridge waited for step " +
+                            std::to_string(step.index + 1) + "'s observation; the job cannot go on");
+  }
   if (st.ok()) orch_.RememberFrame(&step.observed);
   return st;
 }
@@ -351,8 +364,11 @@ Status Orchestrator::JobRun::Execute(Step& step) {
   std::string actor_lost;
   const auto t0 = Clock::now();
   Status st = Call("bridge", "Execute", options_.execute_deadline_ms, [&](grpc::ClientContext* c) {
-    return ExecuteWatchingPeer(clients_.bridge.get(), c, req, &resp, watch_actor ? clients_.actor_ch : nullptr,
-                               &actor_lost, clients_.sim_ch, &step.sim_dropped);
+    return ExecuteWatching(clients_.bridge.get(), c, req, &resp,
+                           {.peer = watch_actor ? clients_.actor_ch : nullptr,
+                            .peer_lost = &actor_lost,
+                            .arm = clients_.sim_ch,
+                            .arm_dropped = &step.sim_dropped});
   });
   step.timings["execute"] = MsSince(t0);
   if (!actor_lost.empty()) {

@@ -1,5 +1,6 @@
 #include "sim/sim_service.h"
 
+#include "services/dds/participant.h"
 #include "services/wire/wire.h"
 
 namespace behact::sim {
@@ -37,6 +38,7 @@ grpc::Status SimControlService::ResetScene(grpc::ServerContext*, const v1::Reset
   }
   auto v = core_->ResetScene(req->variation_id(), req->seed(), req->distractors());
   if (!v.ok()) return wire::ToGrpc(v.status());
+  resp->set_stamp_ns(dds::NowNs());
   ToProto(*v, resp->mutable_variation());
   FillSceneState(*core_, resp->mutable_state());
   return grpc::Status::OK;
