@@ -36,6 +36,15 @@ if(BEHACT_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# The sanitizer build (scripts/test --sanitize, into build-asan/): the whole project, services and
+# tests, with AddressSanitizer (leaks included) and UndefinedBehaviorSanitizer; any report ends
+# the process that made it.
+option(BEHACT_SANITIZE "Build everything with ASan + UBSan (see scripts/test --sanitize)" OFF)
+if(BEHACT_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
 include(BehactDeps)
 include(BehactHelpers)

@@ -48,8 +48,10 @@ if(NOT BEHACT_FUZZ)
   behact_sanitized_copy(behact_demos)
 endif()
 
+# behact_fuzz_target(NAME [SOURCES src...] [LIBS project_lib...] [SYSTEM_LIBS lib...]): LIBS are
+# project libraries (their sanitized copies in the replay build), SYSTEM_LIBS anything else.
 function(behact_fuzz_target name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;SYSTEM_LIBS" ${ARGN})
   if(BEHACT_FUZZ)
     set(exe ${name}_fuzz)
     add_executable(${exe} ${name}_fuzz.cc ${ARG_SOURCES})
@@ -69,7 +71,7 @@ function(behact_fuzz_target name)
       ENVIRONMENT "BEHACT_ROOT=${CMAKE_SOURCE_DIR};OPENBLAS_NUM_THREADS=1")
   endif()
   target_include_directories(${exe} PRIVATE ${CMAKE_SOURCE_DIR})
-  target_link_libraries(${exe} PRIVATE nlohmann_json::nlohmann_json)
+  target_link_libraries(${exe} PRIVATE nlohmann_json::nlohmann_json ${ARG_SYSTEM_LIBS})
 endfunction()
 
 # DDS images (sensor_msgs/Image fields as they come off the wire) -> rgb8 / metres.
@@ -92,3 +94,7 @@ behact_fuzz_target(command_request
   SOURCES ${CMAKE_SOURCE_DIR}/gateway/command_request.cc ${CMAKE_SOURCE_DIR}/gateway/job.cc)
 # behact-demos/1 episodes (episode.json next to its PNG frames).
 behact_fuzz_target(demo_episode LIBS behact_demos)
+# The gateway's HTTP server: request line, headers, bodies, limits, pipelining, routing, static files.
+behact_fuzz_target(http_request
+  SOURCES ${CMAKE_SOURCE_DIR}/gateway/http_server.cc
+  SYSTEM_LIBS Boost::headers OpenSSL::SSL OpenSSL::Crypto Threads::Threads)
