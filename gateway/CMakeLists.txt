@@ -19,6 +19,7 @@ add_library(behact_gateway
   job.cc
   job_run.cc
   job_store.cc
+  job_store_pg.cc
   metrics.cc
   orchestrator.cc
   request_policy.cc
@@ -26,7 +27,7 @@ add_library(behact_gateway
 target_link_libraries(behact_gateway
   PUBLIC behact_common behact_grpc_security behact_http_server nlohmann_json::nlohmann_json
   PRIVATE behact_demos behact_wire behact_brain_proto behact_actor_proto behact_bridge_proto behact_sim_proto behact_health_proto
-          gRPC::grpc++ SQLite::SQLite3 ${OpenCV_LIBS})
+          gRPC::grpc++ SQLite::SQLite3 PostgreSQL::PostgreSQL ${OpenCV_LIBS})
 
 add_executable(behact-gateway gateway_main.cc)
 target_link_libraries(behact-gateway PRIVATE behact_gateway behact_common)
@@ -39,6 +40,12 @@ target_link_libraries(behact_gateway_fakes INTERFACE
 behact_test(gateway_test
   SOURCES gateway_test.cc job_store_test.cc
   LIBS behact_gateway behact_gateway_fakes behact_httplib)
+
+# The job store's contract over SQLite and a private PostgreSQL server, and PostgreSQL's own cases.
+behact_test(job_store_pg_test
+  SOURCES job_store_pg_test.cc
+  LIBS behact_gateway PostgreSQL::PostgreSQL
+  TIMEOUT 120)
 
 behact_test(gateway_request_policy_test
   SOURCES request_policy_test.cc

@@ -76,7 +76,7 @@ int main(int argc, char** argv) {
   const std::string dir =
       std::filesystem::temp_directory_path().string() + "/behact_bench_http_" + std::to_string(getpid());
   std::filesystem::create_directories(dir);
-  auto store = JobStore::Open(dir + "/jobs.db");
+  auto store = OpenJobStore(dir + "/jobs.db");
   if (!store.ok()) {
     std::fprintf(stderr, "%s\n", store.status().message().c_str());
     return 1;

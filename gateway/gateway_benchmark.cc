@@ -49,7 +49,7 @@ int main(int argc, char** argv) {
   std::string dir =
       std::filesystem::temp_directory_path().string() + "/behact_bench_gateway_" + std::to_string(getpid());
   std::filesystem::create_directories(dir);
-  auto store = JobStore::Open(dir + "/jobs.db");
+  auto store = OpenJobStore(dir + "/jobs.db");
   if (!store.ok()) {
     std::fprintf(stderr, "%s\n", store.status().message().c_str());
     return 1;

@@ -47,7 +47,12 @@ int main(int argc, char** argv) {
   app.add_option("--record-dir", opts.record_dir,
                  "the bridge records every executed job as DIR/<job id>.mcap (the bridge needs the same --record-dir)")
       ->type_name("DIR");
-  app.add_option("--db", db, "SQLite job database")->type_name("PATH")->capture_default_str();
+  auto* db_option = app.add_option("--db", db, "SQLite job database")->type_name("PATH")->capture_default_str();
+  std::string db_url;
+  auto* db_url_option =
+      app.add_option("--db-url", db_url, "PostgreSQL job database instead of --db (postgresql://USER@HOST:PORT/DB)")
+          ->type_name("URL")
+          ->envname("BEHACT_DB_URL");
   app.add_option("--token", http.token, "require 'Authorization: Bearer TOKEN' on /v1")
       ->type_name("TOKEN")
       ->envname("BEHACT_API_TOKEN");
@@ -87,6 +92,12 @@ int main(int argc, char** argv) {
   if (opts.action_source == ActionSource::kExpert && opts.endpoints.sim.empty()) {
     return bad_flag("--action-source expert needs --sim");
   }
+  if (db_option->count() > 0 && db_url_option->count() > 0) {
+    return bad_flag("--db and --db-url (or BEHACT_DB_URL) exclude each other");
+  }
+  if (db_url_option->count() > 0 && !IsPostgresUrl(db_url)) {
+    return bad_flag("--db-url: expected a URL starting with postgresql:// or postgres://");
+  }
   if (!token_file.empty() && !http.token.empty()) {
     return bad_flag("--token-file and --token (or BEHACT_API_TOKEN) exclude each other");
   }
@@ -113,7 +124,8 @@ int main(int argc, char** argv) {
   // Signals are taken by one thread with sigwait; block them everywhere else first.
   behact::process::BlockShutdownSignals();
 
-  auto store = JobStore::Open(db);
+  const std::string db_location = db_url_option->count() > 0 ? db_url : db;
+  auto store = OpenJobStore(db_location);
   if (!store.ok()) {
     std::fprintf(stderr, "behact-gateway: %s\n", store.status().message().c_str());
     return 1;
@@ -147,7 +159,7 @@ int main(int argc, char** argv) {
                         "INSECURE: serving a non-loopback address without a token; anyone who can reach "
                         "it can move the arm (--insecure-no-token)"}});
   }
-  behact::log::Info("serving", {{"address", host + ":" + std::to_string(*bound)}, {"db", db}});
+  behact::log::Info("serving", {{"address", host + ":" + std::to_string(*bound)}, {"db", JobStoreName(db_location)}});
   behact::process::AnnounceListening(host, *bound);
   api.Serve();
   // Serve returned: either a signal stopped us, or the listener failed.

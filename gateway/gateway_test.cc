@@ -41,7 +41,7 @@ struct HarnessOptions {
 class Harness {
  public:
   Harness(FakeStack* fakes, const std::string& db, HarnessOptions o = {}) {
-    auto s = JobStore::Open(db);
+    auto s = OpenJobStore(db);
     EXPECT_TRUE(s.ok()) << s.status().ToString();
     store = std::move(*s);
     auto marked = store->MarkInFlightFailed("gateway restarted");
@@ -476,7 +476,7 @@ TEST(Gateway, RecordsSurviveARestartAndInFlightJobsAreMarkedFailed) {
   }
   {
     // A job the previous process left executing when it crashed.
-    auto store = JobStore::Open(db);
+    auto store = OpenJobStore(db);
     ASSERT_TRUE(store.ok());
     JobRecord j;
     j.id = inflight = "cmd_crashed";

@@ -9,6 +9,7 @@
 
 #include "gateway/command_request.h"
 #include "gateway/http_server.h"
+#include "services/common/config.h"
 #include "services/common/log.h"
 
 namespace behact::gateway {
@@ -20,7 +21,7 @@ using http::Response;
 
 void SendJson(Response& res, int http_status, const nlohmann::json& body) {
   res.status = http_status;
-  res.SetContent(body.dump(), "application/json");
+  res.SetContent(DumpJson(body), "application/json");
 }
 
 void SendError(Response& res, int http_status, const std::string& code, const std::string& message) {
@@ -126,7 +127,7 @@ using Clock = std::chrono::steady_clock;
 constexpr auto kKeepaliveEvery = std::chrono::milliseconds(1000);
 
 std::string JobEvent(const JobRecord& job) {
-  return "id: " + std::to_string(job.version) + "\nevent: job\ndata: " + JobToJson(job).dump() + "\n\n";
+  return "id: " + std::to_string(job.version) + "\nevent: job\ndata: " + DumpJson(JobToJson(job)) + "\n\n";
 }
 
 std::string EndEvent(JobStatus status) {

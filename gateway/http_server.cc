@@ -20,6 +20,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "services/common/config.h"
 #include "services/common/log.h"
 
 namespace behact::gateway::http {
@@ -121,7 +122,7 @@ bool IsRegexPattern(const std::string& p) { return p.find_first_of("()[]*+?\\") 
 }  // namespace
 
 std::string ErrorJson(const std::string& code, const std::string& message) {
-  return nlohmann::json{{"error", {{"code", code}, {"message", message}}}}.dump();
+  return DumpJson(nlohmann::json{{"error", {{"code", code}, {"message", message}}}});
 }
 
 std::string Headers::Get(const std::string& name) const {

@@ -202,6 +202,18 @@ TEST(HttpServer, WrongMethodOnKnownRouteIs405WithAllow) {
   EXPECT_EQ(r.status, 405);
 }
 
+// A path or method that is not valid UTF-8 reaches the error's JSON text: the answer carries
+// U+FFFD in their place and the server goes on (writing it once threw and ended the process).
+TEST(HttpServer, BytesThatAreNotUtf8InAnErrorAnswerAreReplaced) {
+  TestServer s;
+  Reply r = Exchange(s.port, "DELETE /items/%9A%C1 HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(r.status, 405);
+  EXPECT_NE(r.body.find("/items/\xEF\xBF\xBD"), std::string::npos) << r.body;
+  r = Exchange(s.port, "GET /none\x9a HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(r.status, 404);
+  EXPECT_EQ(Exchange(s.port, Get("/healthz")).status, 200);
+}
+
 TEST(HttpServer, PipelinedRequestsAreAnsweredInOrder) {
   TestServer s;
   const int fd = Connect(s.port);

@@ -2,9 +2,12 @@
 
 #include <sqlite3.h>
 
+#include <cstdlib>
 #include <set>
 #include <utility>
 
+#include "gateway/job_store_pg.h"
+#include "services/common/config.h"
 #include "services/common/sqlite_statement.h"
 
 namespace behact::gateway {
@@ -48,9 +51,100 @@ nlohmann::json ParseOrNull(const std::string& s) {
   return nlohmann::json::parse(s, nullptr, /*allow_exceptions=*/false);
 }
 
+std::string DumpOrEmpty(const nlohmann::json& j) { return j.is_null() ? std::string() : DumpJson(j); }
+
+int64_t ParseInt(const std::string& s) { return std::strtoll(s.c_str(), nullptr, 10); }
+
 }  // namespace
 
-StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::string& path) {
+namespace job_rows {
+
+std::vector<std::string> JobColumns(const JobRecord& job) {
+  return {job.id,
+          job.text,
+          job.dry_run ? "1" : "0",
+          std::string(ActionSourceName(job.action_source)),
+          std::string(JobStatusName(job.status)),
+          job.planner,
+          DumpJson(nlohmann::json(job.behaviors)),
+          job.error.code,
+          job.error.message,
+          DumpOrEmpty(job.check),
+          std::to_string(job.created_ms),
+          std::to_string(job.updated_ms),
+          std::string(ConditioningName(job.conditioning)),
+          std::to_string(job.requested_steps),
+          DumpOrEmpty(job.plan),
+          job.recording,
+          job.recording_error};
+}
+
+JobRecord JobFromColumns(std::vector<std::string> c) {
+  c.resize(kJobColumnCount);
+  JobRecord job;
+  job.id = c[0];
+  job.text = c[1];
+  job.dry_run = c[2] == "t" || ParseInt(c[2]) != 0;
+  job.action_source = ParseActionSource(c[3]).value_or(ActionSource::kActor);
+  job.status = ParseJobStatus(c[4]).value_or(JobStatus::kFailed);
+  job.planner = c[5];
+  nlohmann::json behaviors = ParseOrNull(c[6]);
+  if (behaviors.is_array()) {
+    for (const auto& b : behaviors) {
+      if (b.is_string()) job.behaviors.push_back(b.get<std::string>());
+    }
+  }
+  job.error = {c[7], c[8]};
+  job.check = ParseOrNull(c[9]);
+  job.created_ms = ParseInt(c[10]);
+  job.updated_ms = ParseInt(c[11]);
+  job.conditioning = ParseConditioning(c[12]).value_or(Conditioning::kBehavior);
+  job.requested_steps = static_cast<int>(ParseInt(c[13]));
+  job.plan = ParseOrNull(c[14]);
+  job.recording = c[15];
+  job.recording_error = c[16];
+  return job;
+}
+
+std::vector<std::string> StepColumns(const StepRecord& step) {
+  return {step.behavior,
+          std::string(StepStatusName(step.status)),
+          DumpOrEmpty(step.action),
+          DumpJson(step.timings_ms),
+          DumpOrEmpty(step.result),
+          step.error.code,
+          step.error.message};
+}
+
+StepRecord StepFromColumns(std::vector<std::string> c) {
+  c.resize(kStepColumnCount);
+  StepRecord step;
+  step.behavior = c[0];
+  step.status = ParseStepStatus(c[1]).value_or(StepStatus::kFailed);
+  step.action = ParseOrNull(c[2]);
+  step.timings_ms = ParseOrNull(c[3]);
+  if (!step.timings_ms.is_object()) step.timings_ms = nlohmann::json::object();
+  step.result = ParseOrNull(c[4]);
+  step.error = {c[5], c[6]};
+  return step;
+}
+
+}  // namespace job_rows
+
+bool IsPostgresUrl(const std::string& location) {
+  return location.rfind("postgresql://", 0) == 0 || location.rfind("postgres://", 0) == 0;
+}
+
+StatusOr<std::unique_ptr<JobStore>> OpenJobStore(const std::string& location) {
+  if (IsPostgresUrl(location)) return PgJobStore::Open(location);
+  return SqliteJobStore::Open(location);
+}
+
+std::string JobStoreName(const std::string& location) {
+  return IsPostgresUrl(location) ? PostgresUrlName(location) : location;
+}
+
+StatusOr<std::unique_ptr<JobStore>> SqliteJobStore::Open(const std::string& path) {
   sqlite3* db = nullptr;
   int rc =
       sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
@@ -59,19 +153,19 @@ StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::string& path) {
     sqlite3_close(db);
     return InternalError("job store " + path + ": cannot open: " + msg);
   }
-  std::unique_ptr<JobStore> store(new JobStore(db, path));
+  std::unique_ptr<SqliteJobStore> store(new SqliteJobStore(db, path));
   sqlite3_busy_timeout(db, 2000);
   BEHACT_RETURN_IF_ERROR(store->Exec("PRAGMA journal_mode=WAL;"));
   BEHACT_RETURN_IF_ERROR(store->Exec("PRAGMA synchronous=NORMAL;"));
   BEHACT_RETURN_IF_ERROR(store->Exec("PRAGMA foreign_keys=ON;"));
   BEHACT_RETURN_IF_ERROR(store->Exec(kSchema));
   BEHACT_RETURN_IF_ERROR(store->AddMissingColumns());
-  return store;
+  return std::unique_ptr<JobStore>(std::move(store));
 }
 
-JobStore::~JobStore() { sqlite3_close(db_); }
+SqliteJobStore::~SqliteJobStore() { sqlite3_close(db_); }
 
-Status JobStore::Exec(const char* sql) {
+Status SqliteJobStore::Exec(const char* sql) {
   char* err = nullptr;
   if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
     std::string msg = err ? err : "unknown error";
@@ -81,7 +175,7 @@ Status JobStore::Exec(const char* sql) {
   return Status::Ok();
 }
 
-Status JobStore::AddMissingColumns() {
+Status SqliteJobStore::AddMissingColumns() {
   // Columns added after the first schema; databases written before them still open.
   std::set<std::string> columns;
   {
@@ -102,7 +196,7 @@ Status JobStore::AddMissingColumns() {
   return Status::Ok();
 }
 
-Status JobStore::Save(const JobRecord& job) {
+Status SqliteJobStore::Save(const JobRecord& job) {
   std::lock_guard<std::mutex> lock(mu_);
   BEHACT_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE;"));
   auto fail = [&](const char* what) {
@@ -111,29 +205,13 @@ Status JobStore::Save(const JobRecord& job) {
     return InternalError("job store " + path_ + ": " + what + ": " + msg);
   };
   {
-    Stmt s(db_,
-           "INSERT OR REPLACE INTO jobs (id, text, dry_run, action_source, status, planner, behaviors, error_code, "
-           "error_message, check_json, created_ms, updated_ms, conditioning, requested_steps, plan_json, recording, "
-           "recording_error) "
-           "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
+    // Integers go in as decimal text; the INTEGER columns' affinity stores them as integers.
+    Stmt s(db_, (std::string("INSERT OR REPLACE INTO jobs (") + job_rows::kJobColumns +
+                 ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")
+                    .c_str());
     if (!s.ok()) return fail("prepare job");
-    s.Text(1, job.id);
-    s.Text(2, job.text);
-    s.Int(3, job.dry_run ? 1 : 0);
-    s.Text(4, std::string(ActionSourceName(job.action_source)));
-    s.Text(5, std::string(JobStatusName(job.status)));
-    s.Text(6, job.planner);
-    s.Text(7, nlohmann::json(job.behaviors).dump());
-    s.Text(8, job.error.code);
-    s.Text(9, job.error.message);
-    s.Text(10, job.check.is_null() ? std::string() : job.check.dump());
-    s.Int(11, job.created_ms);
-    s.Int(12, job.updated_ms);
-    s.Text(13, std::string(ConditioningName(job.conditioning)));
-    s.Int(14, job.requested_steps);
-    s.Text(15, job.plan.is_null() ? std::string() : job.plan.dump());
-    s.Text(16, job.recording);
-    s.Text(17, job.recording_error);
+    const std::vector<std::string> columns = job_rows::JobColumns(job);
+    for (size_t i = 0; i < columns.size(); ++i) s.Text(static_cast<int>(i) + 1, columns[i]);
     if (s.Step() != SQLITE_DONE) return fail("write job");
   }
   {
@@ -143,86 +221,50 @@ Status JobStore::Save(const JobRecord& job) {
     if (d.Step() != SQLITE_DONE) return fail("clear steps");
   }
   Stmt ins(db_,
-           "INSERT INTO steps (job_id, idx, behavior, status, action, timings, result, error_code, error_message) "
-           "VALUES (?,?,?,?,?,?,?,?,?)");
+           (std::string("INSERT INTO steps (job_id, idx, ") + job_rows::kStepColumns + ") VALUES (?,?,?,?,?,?,?,?,?)")
+               .c_str());
   if (!ins.ok()) return fail("prepare step");
   for (size_t i = 0; i < job.steps.size(); ++i) {
-    const StepRecord& st = job.steps[i];
     sqlite3_reset(ins.get());
     ins.Text(1, job.id);
     ins.Int(2, static_cast<int64_t>(i));
-    ins.Text(3, st.behavior);
-    ins.Text(4, std::string(StepStatusName(st.status)));
-    ins.Text(5, st.action.is_null() ? std::string() : st.action.dump());
-    ins.Text(6, st.timings_ms.dump());
-    ins.Text(7, st.result.is_null() ? std::string() : st.result.dump());
-    ins.Text(8, st.error.code);
-    ins.Text(9, st.error.message);
+    const std::vector<std::string> columns = job_rows::StepColumns(job.steps[i]);
+    for (size_t c = 0; c < columns.size(); ++c) ins.Text(static_cast<int>(c) + 3, columns[c]);
     if (ins.Step() != SQLITE_DONE) return fail("write step");
   }
   if (sqlite3_exec(db_, "COMMIT;", nullptr, nullptr, nullptr) != SQLITE_OK) return fail("commit");
   return Status::Ok();
 }
 
-StatusOr<JobRecord> JobStore::LoadLocked(const std::string& id) {
-  Stmt s(db_,
-         "SELECT id, text, dry_run, action_source, status, planner, behaviors, error_code, error_message, check_json, "
-         "created_ms, updated_ms, conditioning, requested_steps, plan_json, recording, recording_error FROM jobs "
-         "WHERE id = ?");
+StatusOr<JobRecord> SqliteJobStore::LoadLocked(const std::string& id) {
+  Stmt s(db_, (std::string("SELECT ") + job_rows::kJobColumns + " FROM jobs WHERE id = ?").c_str());
   if (!s.ok()) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
   s.Text(1, id);
   int rc = s.Step();
   if (rc == SQLITE_DONE) return NotFoundError("no command with id '" + id + "'");
   if (rc != SQLITE_ROW) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
-  JobRecord job;
-  job.id = s.ColText(0);
-  job.text = s.ColText(1);
-  job.dry_run = s.ColInt(2) != 0;
-  job.action_source = ParseActionSource(s.ColText(3)).value_or(ActionSource::kActor);
-  job.status = ParseJobStatus(s.ColText(4)).value_or(JobStatus::kFailed);
-  job.planner = s.ColText(5);
-  nlohmann::json behaviors = ParseOrNull(s.ColText(6));
-  if (behaviors.is_array()) {
-    for (const auto& b : behaviors) {
-      if (b.is_string()) job.behaviors.push_back(b.get<std::string>());
-    }
-  }
-  job.error = {s.ColText(7), s.ColText(8)};
-  job.check = ParseOrNull(s.ColText(9));
-  job.created_ms = s.ColInt(10);
-  job.updated_ms = s.ColInt(11);
-  job.conditioning = ParseConditioning(s.ColText(12)).value_or(Conditioning::kBehavior);
-  job.requested_steps = static_cast<int>(s.ColInt(13));
-  job.plan = ParseOrNull(s.ColText(14));
-  job.recording = s.ColText(15);
-  job.recording_error = s.ColText(16);
+  std::vector<std::string> columns(job_rows::kJobColumnCount);
+  for (size_t i = 0; i < columns.size(); ++i) columns[i] = s.ColText(static_cast<int>(i));
+  JobRecord job = job_rows::JobFromColumns(std::move(columns));
 
-  Stmt st(db_,
-          "SELECT behavior, status, action, timings, result, error_code, error_message FROM steps WHERE job_id = ? "
-          "ORDER BY idx");
+  Stmt st(db_, (std::string("SELECT ") + job_rows::kStepColumns + " FROM steps WHERE job_id = ? ORDER BY idx").c_str());
   if (!st.ok()) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
   st.Text(1, id);
   while ((rc = st.Step()) == SQLITE_ROW) {
-    StepRecord step;
-    step.behavior = st.ColText(0);
-    step.status = ParseStepStatus(st.ColText(1)).value_or(StepStatus::kFailed);
-    step.action = ParseOrNull(st.ColText(2));
-    step.timings_ms = ParseOrNull(st.ColText(3));
-    if (!step.timings_ms.is_object()) step.timings_ms = nlohmann::json::object();
-    step.result = ParseOrNull(st.ColText(4));
-    step.error = {st.ColText(5), st.ColText(6)};
-    job.steps.push_back(std::move(step));
+    std::vector<std::string> step(job_rows::kStepColumnCount);
+    for (size_t i = 0; i < step.size(); ++i) step[i] = st.ColText(static_cast<int>(i));
+    job.steps.push_back(job_rows::StepFromColumns(std::move(step)));
   }
   if (rc != SQLITE_DONE) return InternalError("job store " + path_ + ": " + sqlite3_errmsg(db_));
   return job;
 }
 
-StatusOr<JobRecord> JobStore::Load(const std::string& id) {
+StatusOr<JobRecord> SqliteJobStore::Load(const std::string& id) {
   std::lock_guard<std::mutex> lock(mu_);
   return LoadLocked(id);
 }
 
-StatusOr<std::vector<JobRecord>> JobStore::List(int limit) {
+StatusOr<std::vector<JobRecord>> SqliteJobStore::List(int limit) {
   std::lock_guard<std::mutex> lock(mu_);
   std::vector<std::string> ids;
   {
@@ -239,7 +281,7 @@ StatusOr<std::vector<JobRecord>> JobStore::List(int limit) {
   return jobs;
 }
 
-StatusOr<int> JobStore::MarkInFlightFailed(const std::string& reason) {
+StatusOr<int> SqliteJobStore::MarkInFlightFailed(const std::string& reason) {
   std::lock_guard<std::mutex> lock(mu_);
   BEHACT_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE;"));
   auto fail = [&](const char* what) -> Status {

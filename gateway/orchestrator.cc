@@ -4,6 +4,7 @@
 
 #include "gateway/camera_png.h"
 #include "gateway/clients.h"
+#include "services/common/config.h"
 #include "services/common/log.h"
 
 namespace behact::gateway {
@@ -319,12 +320,11 @@ Status Orchestrator::StopRecording(const JobRecord& job) {
   v1::StopRecordingRequest req;
   v1::RecordingAnnotation* a = req.add_annotations();
   a->set_topic("/behact/job");
-  a->set_json(JobToJson(job).dump());
+  a->set_json(DumpJson(JobToJson(job)));
   v1::RecordingAnnotation* p = req.add_annotations();
   p->set_topic("/behact/plan");
-  p->set_json(
-      nlohmann::json{{"text", job.text}, {"planner", job.planner}, {"behaviors", job.behaviors}, {"plan", job.plan}}
-          .dump());
+  p->set_json(DumpJson(
+      nlohmann::json{{"text", job.text}, {"planner", job.planner}, {"behaviors", job.behaviors}, {"plan", job.plan}}));
   grpc::ClientContext ctx;
   SetDeadline(&ctx, options_.recording_deadline_ms);
   v1::StopRecordingResponse resp;

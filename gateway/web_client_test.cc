@@ -47,7 +47,7 @@ TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
   testing::FakeStack fakes;
   std::string dir = ::testing::TempDir() + "/behact_web_test_" + std::to_string(getpid());
   std::filesystem::create_directories(dir);
-  auto store = JobStore::Open(dir + "/jobs.db");
+  auto store = OpenJobStore(dir + "/jobs.db");
   ASSERT_TRUE(store.ok());
   Metrics metrics;
   OrchestratorOptions opts;

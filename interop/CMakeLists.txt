@@ -65,6 +65,9 @@ target_compile_options(behact_interop_fastdds PRIVATE -w)
 # readers and writers, and the stand-in arm driver.
 add_library(behact_interop fastdds_participant.cc fastdds_driver.cc)
 target_link_libraries(behact_interop PUBLIC behact_interop_fastdds behact_common)
+if(BEHACT_SANITIZE)
+  target_sources(behact_interop INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/fastdds_asan_options.cc)
+endif()
 
 behact_test(interop_types_test SOURCES interop_types_test.cc LIBS behact_interop behact_dds_runtime TIMEOUT 60)
 behact_test(interop_sim_test SOURCES interop_sim_test.cc LIBS behact_interop behact_dds_runtime TIMEOUT 60)

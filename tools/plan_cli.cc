@@ -21,7 +21,7 @@ namespace {
 
 void PrintError(const std::string& code, const std::string& message) {
   nlohmann::json j = {{"error", {{"code", code}, {"message", message}}}};
-  std::cout << j.dump() << std::endl;
+  std::cout << DumpJson(j) << std::endl;
 }
 
 }  // namespace
@@ -83,7 +83,7 @@ int PlanMain(int argc, char** argv) {
                         {"latency_ms", result->latency_ms},
                         {"rationale", result->rationale}};
   if (!result->fallback_reason.empty()) out["fallback_reason"] = result->fallback_reason;
-  std::cout << out.dump() << std::endl;
+  std::cout << DumpJson(out) << std::endl;
   return 0;
 }
 

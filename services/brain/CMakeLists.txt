@@ -23,6 +23,12 @@ if(EXISTS /proc/cpuinfo)
     set_source_files_properties(indices.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
   endif()
 endif()
+# hnswlib 0.6.2's SSE prefetch reads one entry past a full neighbour list (nmslib/hnswlib#107,
+# open upstream). The sanitizer builds compile it without its hand-written SIMD, so that their
+# reports are about our code; the normal build keeps the SIMD kernels.
+if(BEHACT_SANITIZE OR BEHACT_FUZZ)
+  set_source_files_properties(indices.cc PROPERTIES COMPILE_DEFINITIONS NO_MANUAL_VECTORIZATION)
+endif()
 
 behact_test(brain_test
   SOURCES text_test.cc devset_test.cc

@@ -5,6 +5,7 @@
 #include <sqlite3.h>
 #include <nlohmann/json.hpp>
 
+#include "services/common/config.h"
 #include "services/common/sqlite_statement.h"
 
 namespace behact::brain {
@@ -69,7 +70,7 @@ Status DocumentStore::Seed(const std::vector<Document>& documents) {
     if (!up.ok()) return fail("prepare upsert");
     up.Text(1, d.id);
     up.Text(2, d.kind);
-    up.Text(3, DocumentToJson(d).dump());
+    up.Text(3, DumpJson(DocumentToJson(d)));
     if (up.Step() != SQLITE_DONE) return fail("upsert " + d.id);
   }
   std::vector<std::string> stale;
@@ -95,7 +96,7 @@ Status DocumentStore::Add(const Document& d) {
   if (!ins.ok()) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
   ins.Text(1, d.id);
   ins.Text(2, d.kind);
-  ins.Text(3, DocumentToJson(d).dump());
+  ins.Text(3, DumpJson(DocumentToJson(d)));
   const int rc = ins.Step();
   if (rc == SQLITE_CONSTRAINT) return Status(StatusCode::kAlreadyExists, "document '" + d.id + "' already exists");
   if (rc != SQLITE_DONE) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));

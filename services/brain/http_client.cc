@@ -81,7 +81,7 @@ StatusOr<json> PostJson(const EndpointConfig& endpoint, const std::string& path,
     const char* key = std::getenv(endpoint.api_key_env.c_str());
     if (key && *key) headers.emplace("Authorization", std::string("Bearer ") + key);
   }
-  const std::string payload = body.dump();
+  const std::string payload = DumpJson(body);
   int backoff_ms = endpoint.backoff_ms;
   Status last = UnavailableError("no attempt made");
   for (int attempt = 0; attempt <= endpoint.max_retries; ++attempt) {

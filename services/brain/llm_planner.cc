@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "services/common/config.h"
 #include "services/common/log.h"
 
 namespace behact::brain {
@@ -58,7 +59,7 @@ bool ParsePlanAnswer(const std::string& content, std::vector<std::string>* out, 
 StatusOr<PlanOutput> LlmPlanner::Plan(const PlanInput& input) const {
   std::string user = "Context retrieved from the knowledge base:\n";
   for (const ContextItem& c : input.context) user += "- [" + c.id + "] " + c.text + "\n";
-  user += "\nCommand (JSON string): " + json(input.command).dump() + "\n";
+  user += "\nCommand (JSON string): " + DumpJson(json(input.command)) + "\n";
 
   // Only keywords that strict structured output accepts everywhere (OpenAI strict mode
   // rejects minItems/maxItems; llama.cpp, vLLM and Ollama take this shape): the 1..10 bound

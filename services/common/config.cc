@@ -83,6 +83,8 @@ StatusOr<double> ConfigReader::GetDouble(std::string_view key) const {
   return n->get<double>();
 }
 
+std::string DumpJson(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
+
 bool JsonToInt(const json& j, int* out) {
   constexpr int kMin = std::numeric_limits<int>::min(), kMax = std::numeric_limits<int>::max();
   if (j.is_number_unsigned()) {

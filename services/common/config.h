@@ -57,6 +57,11 @@ class ConfigReader {
 /// undefined behaviour, a large integer wraps), so every reader of outside JSON uses this.
 bool JsonToInt(const nlohmann::json& j, int* out);
 
+/// `j` as compact JSON text, never throwing: bytes of a string that are not valid UTF-8 (a
+/// client's path or header, a file's text) become U+FFFD. nlohmann's dump() throws on them, so
+/// every answer, log line or record that may carry outside bytes is written with this.
+std::string DumpJson(const nlohmann::json& j);
+
 /// Resolves `path` against the project root: absolute paths are kept; relative paths are
 /// tried as given, then under $BEHACT_ROOT, then under the compiled-in source directory.
 std::string ResolveProjectPath(const std::string& path);

@@ -1,0 +1,63 @@
+#pragma once
+/// Job records in PostgreSQL over libpq, for gateways that share one database or keep it off
+/// the gateway's machine. Same contracts as SqliteJobStore (gateway/job_store.h); the tables
+/// `jobs` and `steps` have the SQLite schema's columns.
+///
+/// Schema: versioned migrations, applied at Open in order, each in one transaction holding a
+/// fixed advisory lock (so gateways starting together do not race) and recorded in
+/// `schema_migrations(version, applied_at)`; an up-to-date database gets none.
+///
+/// Thread safety: every method may be called from any thread (one connection behind a mutex).
+///
+/// Failure modes: a malformed URL is INVALID_ARGUMENT; a server that cannot be reached at Open
+/// is UNAVAILABLE within the URL's connect_timeout (5 s unless the URL sets one). A connection
+/// lost later fails that call with UNAVAILABLE ("connection lost: ..."); the next call resets the
+/// connection once before failing again, so no call waits longer than one connect. TCP
+/// keepalives and a TCP user timeout (unless the URL sets them) end a call on a silent network
+/// within about 30 s. Messages name the database as postgresql://HOST:PORT/DATABASE and never
+/// contain the password.
+
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "gateway/job_store.h"
+
+struct pg_conn;
+
+namespace behact::gateway {
+
+class PgJobStore final : public JobStore {
+ public:
+  /// The schema version the migrations bring a database to (the newest row of schema_migrations).
+  static constexpr int kSchemaVersion = 1;
+
+  /// Connects to `url` (postgresql://[USER[:PASSWORD]@]HOST[:PORT]/DATABASE[?OPTION=VALUE...],
+  /// libpq's URI form; postgres:// too) and applies the migrations it lacks.
+  static StatusOr<std::unique_ptr<JobStore>> Open(const std::string& url);
+  ~PgJobStore() override;
+  PgJobStore(const PgJobStore&) = delete;
+  PgJobStore& operator=(const PgJobStore&) = delete;
+
+  Status Save(const JobRecord& job) override;
+  StatusOr<JobRecord> Load(const std::string& id) override;
+  StatusOr<std::vector<JobRecord>> List(int limit) override;
+  StatusOr<int> MarkInFlightFailed(const std::string& reason) override;
+
+ private:
+  PgJobStore(pg_conn* conn, std::string name) : conn_(conn), name_(std::move(name)) {}
+  // Resets a lost connection once; UNAVAILABLE when that fails too. Call with mu_ held.
+  Status EnsureConnected();
+
+  std::mutex mu_;
+  pg_conn* conn_;     // guarded by mu_
+  std::string name_;  // postgresql://HOST:PORT/DATABASE, for messages
+};
+
+/// `url` as messages name it: postgresql://HOST:PORT/DATABASE, libpq's defaults filled in, user
+/// and password left out; "postgresql://(invalid URL)" when libpq cannot parse it.
+std::string PostgresUrlName(const std::string& url);
+
+}  // namespace behact::gateway

@@ -1,0 +1,455 @@
+// The job store's contract, checked over both backends (SQLite files and a private PostgreSQL
+// server), and what only PostgreSQL has: migrations, stores sharing a database, connection
+// errors. The PostgreSQL cases skip when the server binaries (Debian: postgresql) are missing.
+#include <arpa/inet.h>
+#include <libpq-fe.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "gateway/job_store.h"
+#include "gateway/job_store_pg.h"
+#include "services/common/testing/postgres_server.h"
+
+namespace behact::gateway {
+namespace {
+
+using behact::testing::PostgresServer;
+using Clock = std::chrono::steady_clock;
+
+JobRecord MakeJob(const std::string& id, JobStatus status) {
+  JobRecord j;
+  j.id = id;
+  j.text = "put the poker in the box";
+  j.action_source = ActionSource::kExpert;
+  j.status = status;
+  j.planner = "embedded";
+  j.behaviors = {"get poker", "pull up", "drop box"};
+  for (const auto& b : j.behaviors) {
+    StepRecord s;
+    s.behavior = b;
+    j.steps.push_back(s);
+  }
+  j.created_ms = j.updated_ms = 1000;
+  return j;
+}
+
+// A fresh SQLite path for this process.
+std::string TempDb(const std::string& name) {
+  std::string dir = ::testing::TempDir() + "/behact_job_store_pg_test_" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  std::string path = dir + "/" + name + ".db";
+  std::filesystem::remove(path);
+  std::filesystem::remove(path + "-wal");
+  std::filesystem::remove(path + "-shm");
+  return path;
+}
+
+// The server the cases that do not stop it share, started on first use and stopped at exit.
+struct SharedServer {
+  std::unique_ptr<PostgresServer> server;
+  Status status;
+};
+
+SharedServer& Shared() {
+  static SharedServer shared = [] {
+    SharedServer s;
+    auto started = PostgresServer::Start();
+    if (started.ok()) {
+      s.server = std::move(*started);
+    } else {
+      s.status = started.status();
+    }
+    return s;
+  }();
+  return shared;
+}
+
+// The rows `sql` returns on `url`, as text; for set-up and inspection, with SQL of our own.
+std::vector<std::vector<std::string>> Query(const std::string& url, const std::string& sql) {
+  std::vector<std::vector<std::string>> rows;
+  PGconn* conn = PQconnectdb(url.c_str());
+  if (PQstatus(conn) != CONNECTION_OK) {
+    ADD_FAILURE() << "connect " << url << ": " << PQerrorMessage(conn);
+    PQfinish(conn);
+    return rows;
+  }
+  PGresult* r = PQexec(conn, sql.c_str());
+  if (PQresultStatus(r) == PGRES_TUPLES_OK || PQresultStatus(r) == PGRES_COMMAND_OK) {
+    for (int i = 0; i < PQntuples(r); ++i) {
+      rows.emplace_back();
+      for (int c = 0; c < PQnfields(r); ++c) rows.back().push_back(PQgetvalue(r, i, c));
+    }
+  } else {
+    ADD_FAILURE() << sql << ": " << PQresultErrorMessage(r);
+  }
+  PQclear(r);
+  PQfinish(conn);
+  return rows;
+}
+
+// A new, empty database on `server`: its URL.
+std::string FreshDatabase(const PostgresServer& server) {
+  static int count = 0;
+  const std::string name = "jobs_" + std::to_string(++count);
+  Query(server.url(), "CREATE DATABASE " + name);  // a name of ours: identifiers cannot be parameters
+  return server.url(name);
+}
+
+// A loopback port with a socket bound to it but not listening: connecting is refused at once,
+// and no other process can take the port while this lives.
+class ClosedPort {
+ public:
+  ClosedPort() : fd_(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0)) {
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t length = sizeof(address);
+    EXPECT_EQ(::bind(fd_, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
+    EXPECT_EQ(::getsockname(fd_, reinterpret_cast<sockaddr*>(&address), &length), 0);
+    port_ = ntohs(address.sin_port);
+  }
+  ~ClosedPort() { ::close(fd_); }
+  int port() const { return port_; }
+
+ private:
+  int fd_;
+  int port_ = 0;
+};
+
+// ---------------------------------------------------------------------------------------------
+// The contract, over both backends.
+
+enum class Backend { kSqlite, kPostgres };
+
+class JobStoreContract : public ::testing::TestWithParam<Backend> {
+ protected:
+  void SetUp() override {
+    static int count = 0;
+    if (GetParam() == Backend::kSqlite) {
+      location_ = TempDb("contract_" + std::to_string(++count));
+      return;
+    }
+    SharedServer& shared = Shared();
+    if (shared.status.code() == StatusCode::kNotFound) GTEST_SKIP() << shared.status.message();
+    ASSERT_TRUE(shared.server) << shared.status.ToString();
+    location_ = FreshDatabase(*shared.server);
+  }
+
+  // The store at this case's location; a second call is a restart on the same data.
+  StatusOr<std::unique_ptr<JobStore>> Open() { return OpenJobStore(location_); }
+
+  std::string location_;
+};
+
+INSTANTIATE_TEST_SUITE_P(Backends, JobStoreContract, ::testing::Values(Backend::kSqlite, Backend::kPostgres),
+                         [](const ::testing::TestParamInfo<Backend>& info) {
+                           return info.param == Backend::kSqlite ? "sqlite" : "postgresql";
+                         });
+
+TEST_P(JobStoreContract, SavesAndLoadsJobsWithSteps) {
+  {
+    auto store = Open();
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    JobRecord j = MakeJob("cmd_1", JobStatus::kSucceeded);
+    j.steps[0].status = StepStatus::kSucceeded;
+    j.steps[0].action = {{"voxel", {1, 2, 3}}};
+    j.steps[0].timings_ms = {{"total", 1.5}};
+    j.steps[1].error = {"unavailable", "actor: down"};
+    j.check = {{"success", true}};
+    ASSERT_TRUE((*store)->Save(j).ok());
+  }
+  auto store = Open();  // a restart
+  ASSERT_TRUE(store.ok());
+  auto j = (*store)->Load("cmd_1");
+  ASSERT_TRUE(j.ok()) << j.status().ToString();
+  EXPECT_EQ(j->status, JobStatus::kSucceeded);
+  EXPECT_EQ(j->text, "put the poker in the box");
+  EXPECT_EQ(j->action_source, ActionSource::kExpert);
+  EXPECT_EQ(j->conditioning, Conditioning::kBehavior);
+  ASSERT_EQ(j->steps.size(), 3u);
+  EXPECT_EQ(j->steps[0].status, StepStatus::kSucceeded);
+  EXPECT_EQ(j->steps[1].status, StepStatus::kPending);
+  EXPECT_EQ(j->steps[0].action["voxel"][2], 3);
+  EXPECT_EQ(j->steps[0].timings_ms["total"], 1.5);
+  EXPECT_EQ(j->steps[1].error.message, "actor: down");
+  EXPECT_EQ(j->check["success"], true);
+  EXPECT_EQ((*store)->Load("cmd_unknown").status().code(), StatusCode::kNotFound);
+}
+
+TEST_P(JobStoreContract, KeepsEveryField) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  JobRecord j = MakeJob("cmd_fields", JobStatus::kFailed);
+  j.dry_run = true;
+  j.conditioning = Conditioning::kCommand;
+  j.requested_steps = 4;
+  j.plan = {{"confidence", 0.75}, {"rationale", "it's a box"}};
+  j.error = {"verification_failed", "sim: the poker is not in the box"};
+  j.recording = "/data/recordings/cmd_fields.mcap";
+  j.recording_error = "bridge: StopRecording failed";
+  j.created_ms = 1766340000123;  // past 2^32: the columns hold 64 bits
+  j.updated_ms = 1766340000456;
+  j.steps[2].result = {{"holding", true}};
+  ASSERT_TRUE((*store)->Save(j).ok());
+  auto loaded = (*store)->Load("cmd_fields");
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_TRUE(loaded->dry_run);
+  EXPECT_EQ(loaded->status, JobStatus::kFailed);
+  EXPECT_EQ(loaded->planner, "embedded");
+  EXPECT_EQ(loaded->behaviors, j.behaviors);
+  EXPECT_EQ(loaded->conditioning, Conditioning::kCommand);
+  EXPECT_EQ(loaded->requested_steps, 4);
+  EXPECT_EQ(loaded->plan, j.plan);
+  EXPECT_TRUE(loaded->check.is_null());
+  EXPECT_EQ(loaded->error.code, "verification_failed");
+  EXPECT_EQ(loaded->error.message, j.error.message);
+  EXPECT_EQ(loaded->recording, j.recording);
+  EXPECT_EQ(loaded->recording_error, j.recording_error);
+  EXPECT_EQ(loaded->created_ms, 1766340000123);
+  EXPECT_EQ(loaded->updated_ms, 1766340000456);
+  ASSERT_EQ(loaded->steps.size(), 3u);
+  EXPECT_EQ(loaded->steps[2].result["holding"], true);
+  EXPECT_TRUE(loaded->steps[0].action.is_null());
+  EXPECT_TRUE(loaded->steps[0].timings_ms.is_object());
+}
+
+TEST_P(JobStoreContract, SaveReplacesTheJobAndAllItsSteps) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  ASSERT_TRUE((*store)->Save(MakeJob("cmd_1", JobStatus::kExecuting)).ok());
+  JobRecord again = MakeJob("cmd_1", JobStatus::kCancelled);
+  again.steps.resize(1);
+  again.steps[0].status = StepStatus::kCancelled;
+  again.updated_ms = 2000;
+  ASSERT_TRUE((*store)->Save(again).ok());
+  auto loaded = (*store)->Load("cmd_1");
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_EQ(loaded->status, JobStatus::kCancelled);
+  EXPECT_EQ(loaded->updated_ms, 2000);
+  ASSERT_EQ(loaded->steps.size(), 1u);
+  EXPECT_EQ(loaded->steps[0].status, StepStatus::kCancelled);
+  auto list = (*store)->List(10);
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->size(), 1u);
+}
+
+TEST_P(JobStoreContract, ListsTheNewestFirstUpToTheLimit) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  const std::pair<std::string, int64_t> created[] = {{"cmd_old", 1000}, {"cmd_new", 3000}, {"cmd_mid", 2000}};
+  for (const auto& [id, created_ms] : created) {
+    JobRecord j = MakeJob(id, JobStatus::kSucceeded);
+    j.created_ms = created_ms;
+    ASSERT_TRUE((*store)->Save(j).ok());
+  }
+  auto two = (*store)->List(2);
+  ASSERT_TRUE(two.ok()) << two.status().ToString();
+  ASSERT_EQ(two->size(), 2u);
+  EXPECT_EQ((*two)[0].id, "cmd_new");
+  EXPECT_EQ((*two)[1].id, "cmd_mid");
+  EXPECT_EQ((*two)[1].steps.size(), 3u);
+  auto all = (*store)->List(10);
+  ASSERT_TRUE(all.ok());
+  ASSERT_EQ(all->size(), 3u);
+  EXPECT_EQ((*all)[2].id, "cmd_old");
+}
+
+TEST_P(JobStoreContract, MarksInFlightJobsFailedOnRestart) {
+  {
+    auto store = Open();
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    JobRecord running = MakeJob("cmd_running", JobStatus::kExecuting);
+    running.steps[0].status = StepStatus::kSucceeded;
+    running.steps[1].status = StepStatus::kRunning;
+    ASSERT_TRUE((*store)->Save(running).ok());
+    ASSERT_TRUE((*store)->Save(MakeJob("cmd_queued", JobStatus::kQueued)).ok());
+    ASSERT_TRUE((*store)->Save(MakeJob("cmd_done", JobStatus::kSucceeded)).ok());
+  }
+  auto store = Open();
+  ASSERT_TRUE(store.ok());
+  auto marked = (*store)->MarkInFlightFailed("gateway restarted");
+  ASSERT_TRUE(marked.ok());
+  EXPECT_EQ(*marked, 2);
+  auto r = (*store)->Load("cmd_running");
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->status, JobStatus::kFailed);
+  EXPECT_EQ(r->error.message, "gateway restarted");
+  EXPECT_EQ(r->steps[0].status, StepStatus::kSucceeded);
+  EXPECT_EQ(r->steps[1].status, StepStatus::kFailed);
+  auto queued = (*store)->Load("cmd_queued");
+  ASSERT_TRUE(queued.ok());
+  EXPECT_EQ(queued->status, JobStatus::kFailed);
+  ASSERT_FALSE(queued->steps.empty());
+  for (const StepRecord& step : queued->steps) EXPECT_EQ(step.status, StepStatus::kSkipped);  // never ran
+  EXPECT_EQ((*store)->Load("cmd_done")->status, JobStatus::kSucceeded);
+  auto list = (*store)->List(10);
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->size(), 3u);
+}
+
+// ---------------------------------------------------------------------------------------------
+// PostgreSQL only.
+
+class PgJobStoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    SharedServer& shared = Shared();
+    if (shared.status.code() == StatusCode::kNotFound) GTEST_SKIP() << shared.status.message();
+    ASSERT_TRUE(shared.server) << shared.status.ToString();
+    url_ = FreshDatabase(*shared.server);
+  }
+  std::string url_;
+};
+
+TEST_F(PgJobStoreTest, MigrationsRunOnceAndReopeningAppliesNothing) {
+  auto first = OpenJobStore(url_);
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  const std::string versions = "SELECT version, applied_at FROM schema_migrations ORDER BY version";
+  const auto applied = Query(url_, versions);
+  ASSERT_EQ(applied.size(), static_cast<size_t>(PgJobStore::kSchemaVersion));
+  for (size_t i = 0; i < applied.size(); ++i) EXPECT_EQ(applied[i][0], std::to_string(i + 1));
+  auto second = OpenJobStore(url_);
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
+  EXPECT_EQ(Query(url_, versions), applied);  // same rows, same applied_at
+  std::set<std::string> columns;
+  for (const auto& row : Query(url_, "SELECT column_name FROM information_schema.columns WHERE table_name = 'jobs'")) {
+    columns.insert(row[0]);
+  }
+  for (const char* later : {"conditioning", "requested_steps", "plan_json", "recording", "recording_error"}) {
+    EXPECT_TRUE(columns.count(later)) << later;
+  }
+}
+
+TEST_F(PgJobStoreTest, GatewaysStartingTogetherMigrateOnce) {
+  std::vector<Status> opened(4);
+  std::vector<std::unique_ptr<JobStore>> stores(opened.size());
+  std::vector<std::thread> threads;
+  for (size_t i = 0; i < opened.size(); ++i) {
+    threads.emplace_back([&, i] {
+      auto store = OpenJobStore(url_);
+      if (store.ok()) {
+        stores[i] = std::move(*store);
+      } else {
+        opened[i] = store.status();
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  for (const Status& s : opened) EXPECT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(Query(url_, "SELECT version FROM schema_migrations").size(),
+            static_cast<size_t>(PgJobStore::kSchemaVersion));
+}
+
+TEST_F(PgJobStoreTest, TwoStoresOnOneDatabaseSeeEachOthersWrites) {
+  auto a = OpenJobStore(url_);
+  auto b = OpenJobStore(url_);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status().ToString() << b.status().ToString();
+  ASSERT_TRUE((*a)->Save(MakeJob("cmd_from_a", JobStatus::kQueued)).ok());
+  auto seen = (*b)->Load("cmd_from_a");
+  ASSERT_TRUE(seen.ok()) << seen.status().ToString();
+  EXPECT_EQ(seen->steps.size(), 3u);
+  JobRecord from_b = MakeJob("cmd_from_b", JobStatus::kSucceeded);
+  from_b.created_ms = 2000;
+  ASSERT_TRUE((*b)->Save(from_b).ok());
+  auto list = (*a)->List(10);
+  ASSERT_TRUE(list.ok()) << list.status().ToString();
+  ASSERT_EQ(list->size(), 2u);
+  EXPECT_EQ((*list)[0].id, "cmd_from_b");
+}
+
+TEST_F(PgJobStoreTest, AValueWithANulCharacterIsRefused) {
+  auto store = OpenJobStore(url_);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  JobRecord j = MakeJob("cmd_nul", JobStatus::kQueued);
+  j.text = std::string("put the poker\0 in the box", 25);
+  EXPECT_EQ((*store)->Save(j).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ((*store)->Load("cmd_nul").status().code(), StatusCode::kNotFound);  // nothing half-written
+}
+
+TEST(PgJobStore, AnUnreachableServerFailsAtOnceWithUnavailableNamingIt) {
+  ClosedPort closed;
+  const std::string port = std::to_string(closed.port());
+  const auto t0 = Clock::now();
+  auto store = OpenJobStore("postgresql://behact@127.0.0.1:" + port + "/jobs");
+  const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  std::printf("unreachable_open_s=%.3f\n", seconds);
+  ASSERT_FALSE(store.ok());
+  std::printf("unreachable_error=%s\n", store.status().message().c_str());
+  EXPECT_EQ(store.status().code(), StatusCode::kUnavailable) << store.status().ToString();
+  EXPECT_NE(store.status().message().find("postgresql://127.0.0.1:" + port + "/jobs"), std::string::npos)
+      << store.status().message();
+  EXPECT_EQ(store.status().message().find('\n'), std::string::npos) << store.status().message();
+  EXPECT_LT(seconds, 5.0);  // refused, not left to the 5 s connect_timeout
+}
+
+TEST(PgJobStore, AMalformedUrlIsInvalidArgument) {
+  for (const char* url : {"postgresql://127.0.0.1:notaport/jobs", "postgresql://127.0.0.1:99999/jobs",
+                          "postgresql://127.0.0.1/jobs?no_such_option=1", "postgres://[::1/jobs",
+                          "postgresql://127.0.0.1/jobs?connect_timeout=soon"}) {
+    auto store = OpenJobStore(url);
+    ASSERT_FALSE(store.ok()) << url;
+    EXPECT_EQ(store.status().code(), StatusCode::kInvalidArgument) << url << ": " << store.status().ToString();
+  }
+}
+
+TEST(PgJobStore, ThePasswordNeverAppearsInAnError) {
+  ClosedPort closed;
+  const std::string port = std::to_string(closed.port());
+  for (const std::string& url : {"postgresql://behact:s3cret-pw-7431@127.0.0.1:" + port + "/jobs",
+                                 "postgresql://behact@127.0.0.1:" + port + "/jobs?password=s3cret-pw-7431",
+                                 std::string("postgresql://behact:s3cret-pw-7431%zz@127.0.0.1/jobs"),
+                                 std::string("postgres://behact:s3cret-pw-7431@[::1/jobs"),
+                                 "postgresql://behact:s3cret-pw-7431@127.0.0.1:" + port + "/jobs?bogus=1"}) {
+    auto store = OpenJobStore(url);
+    ASSERT_FALSE(store.ok()) << url;
+    EXPECT_EQ(store.status().message().find("s3cret"), std::string::npos) << store.status().message();
+    EXPECT_EQ(JobStoreName(url).find("s3cret"), std::string::npos) << JobStoreName(url);
+  }
+  auto refused = OpenJobStore("postgresql://behact:s3cret-pw-7431@127.0.0.1:" + port + "/jobs");
+  EXPECT_EQ(refused.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(refused.status().message().find("127.0.0.1"), std::string::npos) << refused.status().message();
+}
+
+TEST(PgJobStore, ALostConnectionIsUnavailableAndTheNextCallReconnects) {
+  auto server = PostgresServer::Start();
+  if (server.status().code() == StatusCode::kNotFound) GTEST_SKIP() << server.status().message();
+  ASSERT_TRUE(server.ok()) << server.status().ToString();
+  auto store = OpenJobStore((*server)->url());
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  ASSERT_TRUE((*store)->Save(MakeJob("cmd_1", JobStatus::kSucceeded)).ok());
+
+  (*server)->Stop();
+  auto t0 = Clock::now();
+  const Status lost = (*store)->Save(MakeJob("cmd_2", JobStatus::kQueued));
+  std::printf("lost_connection_save_s=%.3f\n", std::chrono::duration<double>(Clock::now() - t0).count());
+  std::printf("lost_connection_error=%s\n", lost.message().c_str());
+  EXPECT_EQ(lost.code(), StatusCode::kUnavailable) << lost.ToString();
+  EXPECT_NE(lost.message().find("job store postgresql://127.0.0.1:" + std::to_string((*server)->port()) +
+                                "/postgres: connection lost: "),
+            std::string::npos)
+      << lost.message();
+  t0 = Clock::now();
+  auto still_down = (*store)->Load("cmd_1");  // resets once, is refused again
+  std::printf("reset_refused_s=%.3f\n", std::chrono::duration<double>(Clock::now() - t0).count());
+  EXPECT_EQ(still_down.status().code(), StatusCode::kUnavailable) << still_down.status().ToString();
+
+  ASSERT_TRUE((*server)->Restart().ok()) << (*server)->Log();
+  auto back = (*store)->Load("cmd_1");
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(back->status, JobStatus::kSucceeded);
+  EXPECT_EQ((*store)->Load("cmd_2").status().code(), StatusCode::kNotFound);  // the failed save left nothing
+}
+
+}  // namespace
+}  // namespace behact::gateway
