@@ -11,7 +11,7 @@
 //  - the server answers with a status line or closes, and closes once the client has shut its
 //    side and every request it sent is answered (no hang until a timeout);
 //  - a static file is never served from outside the static folder (the file beside it, whose
-//    marker would show in the answer, stays unread);
+//    marker would show in the answer when the request did not carry it, stays unread);
 //  - the server stays up: every input connects.
 
 #include <poll.h>
@@ -24,6 +24,7 @@
 #include <fstream>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <thread>
 
 #include "fuzz/fuzz_util.h"
@@ -150,6 +151,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   ::close(fd);
   if (!closed) __builtin_trap();  // the client is done and every request answered, yet it holds on
   if (answer.size() >= 5 && answer.compare(0, 5, "HTTP/") != 0) __builtin_trap();
-  if (answer.find(behact::fuzz::kOutsideMarker) != std::string::npos) __builtin_trap();
+  // The marker file is outside the static folder: its text in an answer means it was served,
+  // unless the request carried the text itself (an error answer may quote the request).
+  const std::string_view input(reinterpret_cast<const char*>(data), size);
+  if (answer.find(behact::fuzz::kOutsideMarker) != std::string::npos &&
+      input.find(behact::fuzz::kOutsideMarker) == std::string_view::npos) {
+    __builtin_trap();
+  }
   return 0;
 }
