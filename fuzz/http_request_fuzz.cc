@@ -18,7 +18,10 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
+#include <cstdio>
+#include <cstring>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -120,6 +123,12 @@ class Server {
 
 }  // namespace
 
+/// Names the property that failed (and errno when there is one) and traps.
+[[noreturn]] void Violated(const char* what, int err) {
+  std::fprintf(stderr, "http_request_fuzz: %s%s%s\n", what, err ? ": " : "", err ? std::strerror(err) : "");
+  __builtin_trap();
+}
+
 /// Reads `fd` into `*out` until the peer closes (true) or 10 s pass (false).
 bool ReadToClose(int fd, std::string* out) {
   const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(10);
@@ -131,7 +140,8 @@ bool ReadToClose(int fd, std::string* out) {
     pollfd p{fd, POLLIN, 0};
     if (::poll(&p, 1, static_cast<int>(left)) <= 0) continue;
     const ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
-    if (n <= 0) return true;  // closed, or reset by a server that closed with input unread
+    if (n < 0 && errno == EINTR) continue;  // libFuzzer's timer signal
+    if (n <= 0) return true;                // closed, or reset by a server that closed with input unread
     out->append(buf, static_cast<size_t>(n));
   }
 }
@@ -141,22 +151,29 @@ bool ReadToClose(int fd, std::string* out) {
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using behact::fuzz::ReadToClose;
   static behact::fuzz::Server server;
-  const int fd = behact::gateway::testing::Connect(server.port());
-  if (fd < 0) __builtin_trap();  // the server went away
+  // Each input is a new connection, and the server's side of each closed one waits in TIME_WAIT
+  // for a minute: from one source address the ephemeral ports run out after about 28,000
+  // inputs. Spreading the clients over 127.0.0.2-127.0.0.254 keeps connects from failing on that.
+  static int source = 1;
+  source = source % 253 + 2;
+  const int fd = behact::gateway::testing::Connect(server.port(), source);
+  if (fd < 0) behact::fuzz::Violated("cannot connect to the server", errno);
   // The server may refuse and close before reading everything: a failed send is an answer too.
   behact::gateway::testing::SendAll(fd, std::string(reinterpret_cast<const char*>(data), size));
   ::shutdown(fd, SHUT_WR);
   std::string answer;
   const bool closed = ReadToClose(fd, &answer);
   ::close(fd);
-  if (!closed) __builtin_trap();  // the client is done and every request answered, yet it holds on
-  if (answer.size() >= 5 && answer.compare(0, 5, "HTTP/") != 0) __builtin_trap();
+  if (!closed) behact::fuzz::Violated("the client shut its side, yet the server kept the connection 10 s", 0);
+  if (answer.size() >= 5 && answer.compare(0, 5, "HTTP/") != 0) {
+    behact::fuzz::Violated("an answer without a status line", 0);
+  }
   // The marker file is outside the static folder: its text in an answer means it was served,
   // unless the request carried the text itself (an error answer may quote the request).
   const std::string_view input(reinterpret_cast<const char*>(data), size);
   if (answer.find(behact::fuzz::kOutsideMarker) != std::string::npos &&
       input.find(behact::fuzz::kOutsideMarker) == std::string_view::npos) {
-    __builtin_trap();
+    behact::fuzz::Violated("a file outside the static folder was served", 0);
   }
   return 0;
 }
