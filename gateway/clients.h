@@ -51,9 +51,9 @@ bool CheckHealth(const std::shared_ptr<grpc::Channel>& ch, int deadline_ms, std:
 /// before the bridge misses a joint state or a frame), so the call is cancelled and
 /// `*arm_dropped` set. A channel is watched only when it is READY as the call starts.
 struct PeerWatch {
-  std::shared_ptr<grpc::Channel> peer;
+  std::shared_ptr<grpc::Channel> peer = nullptr;
   std::string* peer_lost = nullptr;
-  std::shared_ptr<grpc::Channel> arm;
+  std::shared_ptr<grpc::Channel> arm = nullptr;
   bool* arm_dropped = nullptr;
 };
 
