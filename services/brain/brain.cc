@@ -6,9 +6,11 @@
 #include <nlohmann/json.hpp>
 
 #include "services/brain/analyzer.h"
+#include "services/brain/document_store_pg.h"
 #include "services/brain/text.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
+#include "services/common/postgres.h"
 
 namespace behact::brain {
 
@@ -83,7 +85,14 @@ struct Brain::State {
   std::unique_ptr<LlmPlanner> llm;
 };
 
-Brain::~Brain() = default;
+Brain::~Brain() {
+  {
+    std::lock_guard<std::mutex> lock(refresh_mu_);
+    stopping_ = true;
+  }
+  refresh_cv_.notify_all();
+  if (refresher_.joinable()) refresher_.join();
+}
 
 Status ValidateCommand(const std::string& command) {
   if (command.size() > kMaxCommandBytes) {
@@ -107,16 +116,92 @@ StatusOr<std::unique_ptr<Brain>> Brain::Create(const BrainOptions& options) {
   brain->config_ = options.config;
   BEHACT_ASSIGN_OR_RETURN(KnowledgeBase kb, KnowledgeBase::LoadFile(ResolveProjectPath(options.kb_path)));
   brain->lexicon_ = kb.lexicon();
-  BEHACT_ASSIGN_OR_RETURN(brain->store_, DocumentStore::Open(options.db_path.empty() ? ":memory:" : options.db_path));
+  if (!options.db_path.empty() && !options.db_url.empty()) {
+    return InvalidArgumentError("a SQLite database (db_path) and a PostgreSQL one (db_url) exclude each other");
+  }
+  if (options.kb_refresh_ms < 0) return InvalidArgumentError("kb_refresh_ms must be >= 0");
+  if (!options.db_url.empty()) {
+    if (!pg::IsPostgresUrl(options.db_url)) {
+      return InvalidArgumentError("db_url: expected a URL starting with postgresql:// or postgres://");
+    }
+    BEHACT_ASSIGN_OR_RETURN(brain->store_, PgDocumentStore::Open(options.db_url));
+  } else {
+    BEHACT_ASSIGN_OR_RETURN(brain->store_,
+                            SqliteDocumentStore::Open(options.db_path.empty() ? ":memory:" : options.db_path));
+  }
   BEHACT_RETURN_IF_ERROR(brain->store_->Seed(kb.documents()));
   BEHACT_RETURN_IF_ERROR(brain->Rebuild());
+  const bool shared = !options.db_path.empty() || !options.db_url.empty();
+  if (shared && options.kb_refresh_ms > 0) {
+    Brain* b = brain.get();
+    const std::chrono::milliseconds period(options.kb_refresh_ms);
+    brain->refresher_ = std::thread([b, period] { b->RefreshLoop(period); });
+  }
   return brain;
 }
 
+const std::string& Brain::database_name() const { return store_->name(); }
+
+bool Brain::database_reachable() const {
+  std::lock_guard<std::mutex> lock(health_mu_);
+  return reachable_;
+}
+
+void Brain::SetDatabaseListener(std::function<void(bool reachable)> listener) {
+  std::lock_guard<std::mutex> lock(health_mu_);
+  database_listener_ = std::move(listener);
+  if (database_listener_) database_listener_(reachable_);
+}
+
+const Status& Brain::Track(const Status& s) {
+  // Any answer from the database, an error included, shows that it is there.
+  const bool reachable = s.code() != StatusCode::kUnavailable;
+  std::lock_guard<std::mutex> lock(health_mu_);
+  if (reachable != reachable_) {
+    reachable_ = reachable;
+    if (database_listener_) database_listener_(reachable);
+  }
+  return s;
+}
+
+Status Brain::RefreshIfChanged() {
+  StatusOr<int64_t> revision = store_->Revision();
+  BEHACT_RETURN_IF_ERROR(Track(revision.status()));
+  if (*revision == loaded_revision_) return Status::Ok();
+  return Rebuild();
+}
+
+void Brain::RefreshLoop(std::chrono::milliseconds period) {
+  // A database that stays away is reported when it goes, then every 30 s, and when it is back.
+  constexpr auto kWarnEvery = std::chrono::seconds(30);
+  bool failing = false;
+  Clock::time_point last_warning;
+  std::unique_lock<std::mutex> lock(refresh_mu_);
+  while (!refresh_cv_.wait_for(lock, period, [this] { return stopping_; })) {
+    lock.unlock();
+    Status s;
+    {
+      std::lock_guard<std::mutex> admin(admin_mu_);
+      s = RefreshIfChanged();
+    }
+    const auto now = Clock::now();
+    if (!s.ok() && (!failing || now - last_warning >= kWarnEvery)) {
+      log::Warn("brain.kb_refresh_failed", {{"db", store_->name()}, {"error", s.ToString()}});
+      last_warning = now;
+    } else if (s.ok() && failing) {
+      log::Info("brain.kb_refresh_recovered", {{"db", store_->name()}});
+    }
+    failing = !s.ok();
+    lock.lock();
+  }
+}
+
 Status Brain::Rebuild() {
-  BEHACT_ASSIGN_OR_RETURN(std::vector<Document> docs, store_->LoadAll());
+  StatusOr<DocumentSet> loaded = store_->LoadAll();
+  BEHACT_RETURN_IF_ERROR(Track(loaded.status()));
+  const int64_t revision = loaded->revision;
   auto state = std::make_shared<State>();
-  state->kb = KnowledgeBase(std::move(docs), lexicon_);
+  state->kb = KnowledgeBase(std::move(loaded->documents), lexicon_);
   state->analyzer = std::make_unique<Analyzer>(state->kb);
   const Analyzer* analyzer = state->analyzer.get();
   Featurizer features = [analyzer](std::string_view t) { return analyzer->ExpandForRetrieval(t); };
@@ -134,8 +219,11 @@ Status Brain::Rebuild() {
   BEHACT_ASSIGN_OR_RETURN(state->retriever, Retriever::Build(texts, embedder, features, config_.retrieval));
   state->embedded = std::make_unique<EmbeddedPlanner>(state->kb, config_.embedded);
   if (config_.llm) state->llm = std::make_unique<LlmPlanner>(state->kb, *config_.llm);
-  std::lock_guard<std::mutex> lock(state_mu_);
-  state_ = std::move(state);
+  {
+    std::lock_guard<std::mutex> lock(state_mu_);
+    state_ = std::move(state);
+  }
+  loaded_revision_ = revision;
   return Status::Ok();
 }
 
@@ -202,6 +290,7 @@ std::vector<Document> Brain::ListBehaviors() const {
 
 StatusOr<std::string> Brain::AddDocument(Document d) {
   std::lock_guard<std::mutex> lock(admin_mu_);
+  BEHACT_RETURN_IF_ERROR(RefreshIfChanged());
   const auto s = Snapshot();
   if (d.kind == "behavior" && d.index < 0) d.index = static_cast<int>(s->kb.Library().size());
   if (d.id.empty()) {
@@ -218,7 +307,7 @@ StatusOr<std::string> Brain::AddDocument(Document d) {
     return Status(StatusCode::kAlreadyExists, "behavior '" + d.name + "' is already in the library");
   }
   BEHACT_RETURN_IF_ERROR(s->kb.Validate(d));
-  BEHACT_RETURN_IF_ERROR(store_->Add(d));
+  BEHACT_RETURN_IF_ERROR(Track(store_->Add(d)));
   BEHACT_RETURN_IF_ERROR(Rebuild());
   return d.id;
 }
@@ -232,7 +321,7 @@ std::vector<Document> Brain::ListDocuments(const std::string& kind) const {
 
 Status Brain::RemoveDocument(const std::string& id) {
   std::lock_guard<std::mutex> lock(admin_mu_);
-  BEHACT_RETURN_IF_ERROR(store_->Remove(id));
+  BEHACT_RETURN_IF_ERROR(Track(store_->Remove(id)));
   return Rebuild();
 }
 

@@ -1,5 +1,5 @@
 #pragma once
-/// The brain: knowledge base (SQLite) + hybrid retrieval + planners, behind one facade that
+/// The brain: knowledge base (SQLite or PostgreSQL) + hybrid retrieval + planners, behind one facade that
 /// the gRPC service and `behact plan` share.
 ///
 /// Configuration (configs/brain.json, every key optional):
@@ -10,12 +10,23 @@
 ///   llm {base_url, model, api_key_env, timeout_ms, max_retries, backoff_ms, repair_retries,
 ///        temperature, max_tokens}, embeddings {base_url, model, api_key_env, timeout_ms, dim}.
 /// Thread-safe: Plan runs on an immutable snapshot; admin calls rebuild and swap it.
+///
+/// Shared databases (a SQLite file, or PostgreSQL through db_url): a background thread checks
+/// the database's revision every kb_refresh_ms and, when another brain changed the documents,
+/// reloads them and swaps in a rebuilt snapshot. While the database is unreachable, Plan and
+/// the List calls answer from the last snapshot, AddDocument and RemoveDocument fail UNAVAILABLE
+/// naming the database, and the thread logs `brain.kb_refresh_failed` (at most every 30 s) and
+/// keeps trying.
 
 #include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json_fwd.hpp>
@@ -51,8 +62,14 @@ struct BrainConfig {
 
 struct BrainOptions {
   std::string kb_path = "configs/knowledge_base.json";
-  /// SQLite file; empty: a private in-memory database (nothing persists).
+  /// SQLite file; empty (and no db_url): a private in-memory database (nothing persists).
   std::string db_path;
+  /// PostgreSQL database (postgresql://... or postgres://...), shared by every brain given it;
+  /// excludes db_path.
+  std::string db_url;
+  /// How often a brain on a shared database (db_path or db_url) checks it for other brains'
+  /// changes, in ms; 0: never (they are seen after a restart).
+  int kb_refresh_ms = 1000;
   BrainConfig config;
 };
 
@@ -84,9 +101,15 @@ struct PlanResult {
 
 class Brain {
  public:
-  /// Loads the KB file, seeds the database, builds indices and planners.
+  /// Loads the KB file, seeds the database, builds indices and planners, and starts the
+  /// refresh thread for a shared database. INVALID_ARGUMENT for db_path with db_url, a db_url
+  /// that is not a PostgreSQL URL or is malformed, or a negative kb_refresh_ms; UNAVAILABLE,
+  /// within the connect timeout, when the database cannot be reached.
   static StatusOr<std::unique_ptr<Brain>> Create(const BrainOptions& options);
+  /// Stops the refresh thread (waiting for a refresh in progress).
   ~Brain();
+  Brain(const Brain&) = delete;
+  Brain& operator=(const Brain&) = delete;
 
   /// A result with outcome kInfeasible when the library cannot express the command.
   /// INVALID_ARGUMENT for bad input (empty, > 4 KB, not UTF-8, control characters, bad
@@ -95,7 +118,9 @@ class Brain {
 
   /// The library in order (40 entries for the paper's cell).
   std::vector<Document> ListBehaviors() const;
-  /// Validates, persists and indexes a document; returns its id (generated when empty).
+  /// Validates, persists and indexes a document; returns its id (generated when empty). On a
+  /// shared database, other brains' changes are loaded first, so that it is checked against
+  /// the database's library.
   StatusOr<std::string> AddDocument(Document d);
   /// Documents of `kind` ("" for all).
   std::vector<Document> ListDocuments(const std::string& kind) const;
@@ -103,18 +128,45 @@ class Brain {
 
   const BrainConfig& config() const { return config_; }
 
+  /// The database as messages name it: the SQLite path, ":memory:" or
+  /// postgresql://HOST:PORT/DATABASE (never a password).
+  const std::string& database_name() const;
+  /// False while the database does not answer: the last refresh or admin call that reached for
+  /// it failed UNAVAILABLE.
+  bool database_reachable() const;
+  /// `listener` is called at once with database_reachable() and then on every change of it,
+  /// from the thread that noticed (the refresh thread or an admin caller), one call at a time.
+  /// It must not call back into the Brain. nullptr removes the listener; it returns once any
+  /// call in progress has ended.
+  void SetDatabaseListener(std::function<void(bool reachable)> listener);
+
  private:
   struct State;
   Brain() = default;
+  // These three need admin_mu_ held (or no other thread yet, in Create).
   Status Rebuild();
+  Status RefreshIfChanged();
+  // Records whether the database answered the call that returned `s`.
+  const Status& Track(const Status& s);
+  void RefreshLoop(std::chrono::milliseconds period);
   std::shared_ptr<const State> Snapshot() const;
 
   BrainConfig config_;
   Lexicon lexicon_;
   std::unique_ptr<DocumentStore> store_;
-  std::mutex admin_mu_;  // serialises admin calls (store + rebuild)
+  std::mutex admin_mu_;          // serialises admin calls and refreshes (store + rebuild)
+  int64_t loaded_revision_ = 0;  // guarded by admin_mu_: the store's revision of state_
   mutable std::mutex state_mu_;
   std::shared_ptr<const State> state_;  // guarded by state_mu_
+
+  mutable std::mutex health_mu_;
+  bool reachable_ = true;                        // guarded by health_mu_
+  std::function<void(bool)> database_listener_;  // guarded by health_mu_
+
+  std::mutex refresh_mu_;
+  std::condition_variable refresh_cv_;
+  bool stopping_ = false;  // guarded by refresh_mu_
+  std::thread refresher_;
 };
 
 /// Checks a command: non-empty, <= 4 KB, valid UTF-8, no control characters.

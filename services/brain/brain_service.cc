@@ -147,4 +147,13 @@ StatusOr<std::unique_ptr<grpc::Server>> StartBrainServer(BrainService* service, 
   return wire::StartGrpcServer(service, listen, port, v1::Brain::service_full_name(), std::move(credentials));
 }
 
+void ReportDatabaseHealth(Brain* brain, grpc::Server* server) {
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  if (health == nullptr) return;
+  brain->SetDatabaseListener([health](bool reachable) {
+    health->SetServingStatus(reachable);
+    health->SetServingStatus(v1::Brain::service_full_name(), reachable);
+  });
+}
+
 }  // namespace behact::brain

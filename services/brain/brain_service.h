@@ -43,6 +43,11 @@ StatusOr<std::unique_ptr<grpc::Server>> StartBrainServer(
     BrainService* service, const std::string& listen, int* port,
     std::shared_ptr<grpc::ServerCredentials> credentials = nullptr);
 
+/// Makes `server`'s grpc.health.v1 status, overall and for behact.v1.Brain, follow `brain`'s
+/// database: NOT_SERVING while it does not answer (Brain::database_reachable), SERVING again
+/// when it does. Before the server shuts down, call brain->SetDatabaseListener(nullptr).
+void ReportDatabaseHealth(Brain* brain, grpc::Server* server);
+
 /// Proto <-> Document: for "behavior" the command field carries the name and the text the
 /// effect ("Restrictions: ..." after it, when present); for "object" command is the name and
 /// behaviors the aliases; for "example" command and behaviors as they are.

@@ -15,7 +15,13 @@ using Stmt = sqlite::Statement;
 
 }  // namespace
 
-StatusOr<std::unique_ptr<DocumentStore>> DocumentStore::Open(const std::string& path) {
+StatusOr<Document> DocumentFromRow(const std::string& id, const std::string& body, const std::string& store) {
+  nlohmann::json j = nlohmann::json::parse(body, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded()) return DataLossError(store + ": row '" + id + "' is not valid JSON");
+  return DocumentFromJson(j, store + " row '" + id + "'");
+}
+
+StatusOr<std::unique_ptr<DocumentStore>> SqliteDocumentStore::Open(const std::string& path) {
   sqlite3* db = nullptr;
   const int rc =
       sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX, nullptr);
@@ -24,19 +30,19 @@ StatusOr<std::unique_ptr<DocumentStore>> DocumentStore::Open(const std::string& 
     sqlite3_close(db);
     return UnavailableError("cannot open brain database '" + path + "': " + msg);
   }
-  std::unique_ptr<DocumentStore> store(new DocumentStore(db));
+  std::unique_ptr<SqliteDocumentStore> store(new SqliteDocumentStore(db, path));
   sqlite3_busy_timeout(db, 2000);
   if (path != ":memory:") BEHACT_RETURN_IF_ERROR(store->Exec("PRAGMA journal_mode=WAL"));
   BEHACT_RETURN_IF_ERROR(
       store->Exec("CREATE TABLE IF NOT EXISTS documents (id TEXT PRIMARY KEY, kind TEXT NOT NULL, "
                   "source TEXT NOT NULL, body TEXT NOT NULL);"
                   "CREATE TABLE IF NOT EXISTS tombstones (id TEXT PRIMARY KEY);"));
-  return store;
+  return std::unique_ptr<DocumentStore>(std::move(store));
 }
 
-DocumentStore::~DocumentStore() { sqlite3_close(db_); }
+SqliteDocumentStore::~SqliteDocumentStore() { sqlite3_close(db_); }
 
-Status DocumentStore::Exec(const std::string& sql) {
+Status SqliteDocumentStore::Exec(const std::string& sql) {
   char* err = nullptr;
   if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err) != SQLITE_OK) {
     std::string msg = err ? err : "unknown error";
@@ -46,7 +52,7 @@ Status DocumentStore::Exec(const std::string& sql) {
   return Status::Ok();
 }
 
-Status DocumentStore::Seed(const std::vector<Document>& documents) {
+Status SqliteDocumentStore::Seed(const std::vector<Document>& documents) {
   std::lock_guard<std::mutex> lock(mu_);
   BEHACT_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE"));
   auto fail = [&](const std::string& what) {
@@ -90,7 +96,7 @@ Status DocumentStore::Seed(const std::vector<Document>& documents) {
   return Exec("COMMIT");
 }
 
-Status DocumentStore::Add(const Document& d) {
+Status SqliteDocumentStore::Add(const Document& d) {
   std::lock_guard<std::mutex> lock(mu_);
   Stmt ins(db_, "INSERT INTO documents(id, kind, source, body) VALUES(?1, ?2, 'admin', ?3)");
   if (!ins.ok()) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
@@ -106,7 +112,7 @@ Status DocumentStore::Add(const Document& d) {
   return Status::Ok();
 }
 
-Status DocumentStore::Remove(const std::string& id) {
+Status SqliteDocumentStore::Remove(const std::string& id) {
   std::lock_guard<std::mutex> lock(mu_);
   std::string source;
   {
@@ -126,18 +132,29 @@ Status DocumentStore::Remove(const std::string& id) {
   return Status::Ok();
 }
 
-StatusOr<std::vector<Document>> DocumentStore::LoadAll() {
+StatusOr<int64_t> SqliteDocumentStore::DataVersion() {
+  Stmt q(db_, "PRAGMA data_version");
+  if (!q.ok() || q.Step() != SQLITE_ROW) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
+  return q.ColInt(0);
+}
+
+StatusOr<int64_t> SqliteDocumentStore::Revision() {
   std::lock_guard<std::mutex> lock(mu_);
+  return DataVersion();
+}
+
+StatusOr<DocumentSet> SqliteDocumentStore::LoadAll() {
+  std::lock_guard<std::mutex> lock(mu_);
+  DocumentSet out;
+  // Read before the rows: a commit landing in between makes the revision older than the rows,
+  // which costs one extra reload, never a missed change.
+  BEHACT_ASSIGN_OR_RETURN(out.revision, DataVersion());
   Stmt q(db_, "SELECT id, body FROM documents ORDER BY rowid");
   if (!q.ok()) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
-  std::vector<Document> out;
   int rc;
   while ((rc = q.Step()) == SQLITE_ROW) {
-    const std::string id = q.ColText(0);
-    nlohmann::json j = nlohmann::json::parse(q.ColText(1), nullptr, /*allow_exceptions=*/false);
-    if (j.is_discarded()) return DataLossError("brain database: row '" + id + "' is not valid JSON");
-    BEHACT_ASSIGN_OR_RETURN(Document d, DocumentFromJson(j, "brain database row '" + id + "'"));
-    out.push_back(std::move(d));
+    BEHACT_ASSIGN_OR_RETURN(Document d, DocumentFromRow(q.ColText(0), q.ColText(1), "brain database"));
+    out.documents.push_back(std::move(d));
   }
   if (rc != SQLITE_DONE) return UnavailableError(std::string("sqlite: ") + sqlite3_errmsg(db_));
   return out;

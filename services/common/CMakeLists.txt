@@ -28,3 +28,8 @@ target_link_libraries(behact_grpc_security PUBLIC behact_common PRIVATE gRPC::gr
 behact_test(grpc_security_test
   SOURCES grpc_security_test.cc
   LIBS behact_grpc_security behact_health_proto gRPC::grpc++)
+
+# The PostgreSQL client (libpq connections, error mapping, versioned migrations) of every store
+# that keeps its state in PostgreSQL.
+add_library(behact_postgres postgres.cc)
+target_link_libraries(behact_postgres PUBLIC behact_common PRIVATE PostgreSQL::PostgreSQL)
