@@ -88,7 +88,10 @@ int main(int argc, char** argv) {
   opts.queue_capacity = cancels + 4;
   opts.predict_deadline_ms = 600000;  // the held jobs wait in Predict until cancelled
   Orchestrator orch(opts, store->get(), &metrics);
-  orch.Start();
+  if (Status started = orch.Start(); !started.ok()) {
+    std::fprintf(stderr, "%s\n", started.message().c_str());
+    return 1;
+  }
   HttpOptions http;
   HttpApi api(&orch, &metrics, http);
   auto port_or = api.Bind("127.0.0.1", 0);

@@ -1,12 +1,89 @@
 #include "gateway/clients.h"
 
+#include <arpa/inet.h>
+#include <netdb.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <vector>
+
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "services/common/log.h"
 
 namespace behact::gateway {
 namespace {
 
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const grpc_security::Credentials& credentials) {
+// HOST:PORT's addresses as gRPC's ipv4:/ipv6: URI entries ("10.0.0.7:50052", "[::1]:50052").
+std::vector<std::string> Resolve(const std::string& host_port, bool* v6) {
+  std::vector<std::string> out;
+  const size_t colon = host_port.rfind(':');
+  if (colon == std::string::npos) return out;
+  std::string host = host_port.substr(0, colon);
+  const std::string port = host_port.substr(colon + 1);
+  if (host.size() > 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  addrinfo* found = nullptr;
+  if (getaddrinfo(host.c_str(), port.c_str(), &hints, &found) != 0) return out;
+  for (addrinfo* a = found; a != nullptr; a = a->ai_next) {
+    char text[INET6_ADDRSTRLEN] = {};
+    if (a->ai_family == AF_INET) {
+      inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in*>(a->ai_addr)->sin_addr, text, sizeof(text));
+      out.push_back(std::string(text) + ":" + port);
+    } else if (a->ai_family == AF_INET6) {
+      inet_ntop(AF_INET6, &reinterpret_cast<sockaddr_in6*>(a->ai_addr)->sin6_addr, text, sizeof(text));
+      out.push_back("[" + std::string(text) + "]:" + port);
+      *v6 = true;
+    }
+  }
+  freeaddrinfo(found);
+  return out;
+}
+
+}  // namespace
+
+std::string BalancedTarget(const std::string& target) {
+  const bool named = target.rfind("dns:", 0) == 0 || target.rfind("ipv4:", 0) == 0 ||
+                     target.rfind("ipv6:", 0) == 0 || target.rfind("unix:", 0) == 0;
+  if (named || target.find(',') == std::string::npos) {
+    return target;  // one address, or a gRPC name its resolver expands (dns:///, ipv4:, unix:)
+  }
+  std::vector<std::string> v4, v6;
+  size_t begin = 0;
+  while (begin <= target.size()) {
+    size_t end = target.find(',', begin);
+    if (end == std::string::npos) end = target.size();
+    const std::string entry = target.substr(begin, end - begin);
+    begin = end + 1;
+    if (entry.empty()) continue;
+    bool is_v6 = false;
+    std::vector<std::string> addresses = Resolve(entry, &is_v6);
+    if (addresses.empty()) log::Warn("actor_address_unresolved", {{"address", entry}});
+    for (std::string& a : addresses) (a.front() == '[' ? v6 : v4).push_back(std::move(a));
+  }
+  // One URI holds one family; IPv4 when there is any.
+  const std::vector<std::string>& chosen = v4.empty() ? v6 : v4;
+  if (chosen.empty()) return target.substr(0, target.find(','));
+  std::string uri = v4.empty() ? "ipv6:" : "ipv4:";
+  for (size_t i = 0; i < chosen.size(); ++i) uri += (i ? "," : "") + chosen[i];
+  return uri;
+}
+
+namespace {
+
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const grpc_security::Credentials& credentials,
+                                           bool balanced = false) {
   grpc::ChannelArguments args;
+  if (balanced) {
+    // Every resolved address gets a connection and calls go round them; with no token, a replica
+    // whose health service says NOT_SERVING is skipped too (the health-check stream gRPC opens by
+    // itself carries no call metadata, so a token-checking server would refuse it).
+    args.SetServiceConfigJSON(credentials.token().empty()
+                                  ? R"({"loadBalancingConfig": [{"round_robin": {}}], )"
+                                    R"("healthCheckConfig": {"serviceName": ""}})"
+                                  : R"({"loadBalancingConfig": [{"round_robin": {}}]})");
+  }
   // Reconnect quickly once a restarted service is back; calls never wait for a connection
   // (no wait_for_ready), so a dead service fails them at once.
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
@@ -15,7 +92,7 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, const grp
   args.SetInt(GRPC_ARG_MAX_RECEIVE_MESSAGE_LENGTH, 64 * 1024 * 1024);
   // Each channel gets its own connection so one service's failure never touches another.
   args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-  return credentials.Channel(address, args);
+  return credentials.Channel(balanced ? BalancedTarget(address) : address, args);
 }
 
 std::string GrpcCodeName(grpc::StatusCode code) {
@@ -25,9 +102,9 @@ std::string GrpcCodeName(grpc::StatusCode code) {
 }  // namespace
 
 Clients::Clients(const Endpoints& e, const grpc_security::Credentials& credentials) {
-  brain_ch = MakeChannel(e.brain, credentials);
+  brain_ch = MakeChannel(e.brain, credentials, /*balanced=*/true);
   brain = v1::Brain::NewStub(brain_ch);
-  actor_ch = MakeChannel(e.actor, credentials);
+  actor_ch = MakeChannel(e.actor, credentials, /*balanced=*/true);
   actor = v1::Actor::NewStub(actor_ch);
   bridge_ch = MakeChannel(e.bridge, credentials);
   bridge = v1::RobotBridge::NewStub(bridge_ch);

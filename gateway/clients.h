@@ -31,6 +31,12 @@ struct Clients {
   std::unique_ptr<v1::SimControl::Stub> sim;
 };
 
+/// The gRPC target of a service that may run as several replicas: "HOST:PORT,HOST:PORT" becomes
+/// an ipv4: (or ipv6:) URI of every address the hosts resolve to now (unresolvable ones are
+/// logged and left out); one address or a gRPC name ("dns:///actor:50052", re-resolved by gRPC)
+/// is kept as it is. Its channel balances calls round-robin over every address.
+std::string BalancedTarget(const std::string& target);
+
 /// Milliseconds from `t0` to now.
 double MsSince(std::chrono::steady_clock::time_point t0);
 

@@ -43,6 +43,12 @@ StatusOr<CommandRequest> ParseCommandRequest(std::string_view text_body) {
     if (!conditioning) return InvalidArgumentError("'conditioning' must be \"behavior\" or \"command\"");
     request.conditioning = *conditioning;
   }
+  if (auto it = body.find("cell"); it != body.end()) {
+    if (!it->is_string() || it->get<std::string>().empty() || it->get<std::string>().size() > 64) {
+      return InvalidArgumentError("'cell' must be a cell's name (a string of 1 to 64 characters)");
+    }
+    request.cell = it->get<std::string>();
+  }
   const bool command = request.conditioning == Conditioning::kCommand;
   const std::string steps_range = "an integer in [1, " + std::to_string(kMaxCommandSteps) + "]";
   if (auto it = body.find("steps"); it != body.end()) {

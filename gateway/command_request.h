@@ -22,6 +22,7 @@ struct CommandRequest {
   std::optional<ActionSource> action_source;  ///< absent: the gateway's default
   Conditioning conditioning = Conditioning::kBehavior;
   int steps = 0;  ///< in [1, kMaxCommandSteps] with Conditioning::kCommand, else 0
+  std::string cell;  ///< the cell to run on; "" for any free one
 };
 
 /// `body` as a JSON object (malformed JSON or another JSON type is refused).
@@ -32,7 +33,8 @@ StatusOr<std::string> GetTextField(const nlohmann::json& body);
 
 /// Parses and validates a POST /v1/commands body: "text" (string, required), "dry_run"
 /// (boolean), "action_source" ("actor" | "expert"), "conditioning" ("behavior" | "command"),
-/// "steps" (integer in [1, kMaxCommandSteps], required with and only allowed with "command").
+/// "steps" (integer in [1, kMaxCommandSteps], required with and only allowed with "command"),
+/// "cell" (a cell's name, 1 to 64 characters).
 StatusOr<CommandRequest> ParseCommandRequest(std::string_view body);
 
 }  // namespace behact::gateway

@@ -60,7 +60,10 @@ int main(int argc, char** argv) {
   opts.action_source = ActionSource::kActor;
   opts.queue_capacity = 4;
   Orchestrator orch(opts, store->get(), &metrics);
-  orch.Start();
+  if (Status started = orch.Start(); !started.ok()) {
+    std::fprintf(stderr, "%s\n", started.message().c_str());
+    return 1;
+  }
 
   // Baseline: the three calls of a step made directly.
   auto actor =

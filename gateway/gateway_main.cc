@@ -1,8 +1,12 @@
 // behact-gateway: the HTTP API, the job orchestrator and the web client.
+#include <unistd.h>
+
+#include <algorithm>
 #include <csignal>
 #include <cstdio>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "gateway/http_api.h"
 #include "gateway/job_store.h"
@@ -14,6 +18,47 @@
 #include "services/common/log.h"
 #include "services/common/process.h"
 #include "services/common/secrets.h"
+
+namespace {
+
+using behact::Status;
+using behact::StatusOr;
+
+// NAME=BRIDGE_HOST:PORT[,SIM_HOST:PORT]
+StatusOr<behact::gateway::CellEndpoint> ParseCellEndpoint(const std::string& spec) {
+  const size_t eq = spec.find('=');
+  const std::string expected = "expected NAME=BRIDGE_HOST:PORT[,SIM_HOST:PORT], got '" + spec + "'";
+  if (eq == std::string::npos || eq == 0) return behact::InvalidArgumentError(expected);
+  behact::gateway::CellEndpoint cell;
+  cell.name = spec.substr(0, eq);
+  if (cell.name.size() > 64 || cell.name.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+                                                           "0123456789-_.") != std::string::npos) {
+    return behact::InvalidArgumentError("a cell's name is 1 to 64 letters, digits, '-', '_' or '.'; got '" +
+                                        cell.name + "'");
+  }
+  const std::string rest = spec.substr(eq + 1);
+  const size_t comma = rest.find(',');
+  cell.bridge = rest.substr(0, comma);
+  if (comma != std::string::npos) cell.sim = rest.substr(comma + 1);
+  const auto valid = [](const std::string& address) {
+    const size_t colon = address.rfind(':');
+    return colon != std::string::npos && colon > 0 && colon + 1 < address.size() &&
+           address.find_first_not_of("0123456789", colon + 1) == std::string::npos;
+  };
+  if (!valid(cell.bridge) || (comma != std::string::npos && !valid(cell.sim))) {
+    return behact::InvalidArgumentError(expected);
+  }
+  return cell;
+}
+
+// HOSTNAME-PID: unique among the gateways of a fleet unless two share a host name and a pid.
+std::string DefaultGatewayId() {
+  char host[256] = {};
+  if (gethostname(host, sizeof(host) - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof(host), "gateway");
+  return std::string(host) + "-" + std::to_string(getpid());
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   using namespace behact::gateway;
@@ -27,11 +72,27 @@ int main(int argc, char** argv) {
   CLI::App app("The HTTP API, the job orchestrator and the web client.", "behact-gateway");
   cli::AddListen(app, &listen, "HTTP");
   app.add_option("--brain", opts.endpoints.brain, "brain service")->type_name("HOST:PORT")->capture_default_str();
-  app.add_option("--actor", opts.endpoints.actor, "actor service")->type_name("HOST:PORT")->capture_default_str();
+  app.add_option("--actor", opts.endpoints.actor,
+                 "actor service: one address, a comma list of replicas, or a gRPC name such as dns:///HOST:PORT "
+                 "(calls are balanced over every address)")
+      ->type_name("TARGET")
+      ->capture_default_str();
   app.add_option("--bridge", opts.endpoints.bridge, "robot bridge service")
       ->type_name("HOST:PORT")
       ->capture_default_str();
   app.add_option("--sim", opts.endpoints.sim, "simulator's SimControl (default: none)")->type_name("HOST:PORT");
+  std::vector<std::string> cell_endpoints;
+  auto* cells_option =
+      app.add_option("--cell-endpoint", cell_endpoints,
+                     "a cell this gateway drives, repeatable (instead of --bridge and --sim: one cell named default)")
+          ->type_name("NAME=BRIDGE_HOST:PORT[,SIM_HOST:PORT]");
+  opts.gateway_id = DefaultGatewayId();
+  app.add_option("--gateway-id", opts.gateway_id, "this gateway's name in cell leases and job records")
+      ->type_name("ID")
+      ->envname("BEHACT_GATEWAY_ID")
+      ->capture_default_str();
+  cli::AddPositive(app, "--lease-timeout-ms", &opts.lease_timeout_ms,
+                   "a cell lease not renewed for this long expires: another gateway fails its job");
   cli::OneOf(app.add_option("--action-source", action_source, "where actions come from (expert needs --sim)"),
              {"actor", "expert"})
       ->capture_default_str();
@@ -89,8 +150,26 @@ int main(int argc, char** argv) {
   opts.action_source = ParseActionSource(action_source).value_or(ActionSource::kActor);
   const auto bad_flag = [](const std::string& message) { return cli::BadFlag("behact-gateway", message); };
   const auto [host, port] = cli::SplitHostPort(listen);
-  if (opts.action_source == ActionSource::kExpert && opts.endpoints.sim.empty()) {
+  if (opts.action_source == ActionSource::kExpert && opts.endpoints.sim.empty() && cell_endpoints.empty()) {
     return bad_flag("--action-source expert needs --sim");
+  }
+  for (const std::string& spec : cell_endpoints) {
+    auto cell = ParseCellEndpoint(spec);
+    if (!cell.ok()) return bad_flag("--cell-endpoint: " + cell.status().message());
+    for (const CellEndpoint& other : opts.cells) {
+      if (other.name == cell->name) return bad_flag("--cell-endpoint: cell '" + cell->name + "' is given twice");
+    }
+    opts.cells.push_back(*cell);
+  }
+  if (cells_option->count() > 0 && (app.count("--bridge") > 0 || app.count("--sim") > 0)) {
+    return bad_flag("--cell-endpoint and --bridge/--sim exclude each other");
+  }
+  if (opts.action_source == ActionSource::kExpert && !opts.cells.empty() &&
+      std::none_of(opts.cells.begin(), opts.cells.end(), [](const CellEndpoint& c) { return !c.sim.empty(); })) {
+    return bad_flag("--action-source expert needs a cell with a sim");
+  }
+  if (opts.lease_timeout_ms < 4 * opts.poll_interval_ms) {
+    return bad_flag("--lease-timeout-ms must be at least " + std::to_string(4 * opts.poll_interval_ms));
   }
   if (db_option->count() > 0 && db_url_option->count() > 0) {
     return bad_flag("--db and --db-url (or BEHACT_DB_URL) exclude each other");
@@ -130,12 +209,16 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "behact-gateway: %s\n", store.status().message().c_str());
     return 1;
   }
-  auto marked = (*store)->MarkInFlightFailed("gateway restarted");
-  if (!marked.ok()) {
-    std::fprintf(stderr, "behact-gateway: %s\n", marked.status().message().c_str());
-    return 1;
+  // The one gateway of an unshared database ends what its last run left; in a fleet, jobs of a
+  // gateway that stopped are failed by the others when its leases expire.
+  if (!(*store)->shared()) {
+    auto marked = (*store)->MarkInFlightFailed("gateway restarted");
+    if (!marked.ok()) {
+      std::fprintf(stderr, "behact-gateway: %s\n", marked.status().message().c_str());
+      return 1;
+    }
+    if (*marked > 0) behact::log::Warn("jobs_marked_failed", {{"count", *marked}, {"reason", "gateway restarted"}});
   }
-  if (*marked > 0) behact::log::Warn("jobs_marked_failed", {{"count", *marked}, {"reason", "gateway restarted"}});
 
   Metrics metrics;
   Orchestrator orch(opts, store->get(), &metrics);
@@ -145,7 +228,10 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "behact-gateway: %s\n", bound.status().message().c_str());
     return 1;
   }
-  orch.Start();
+  if (Status started = orch.Start(); !started.ok()) {
+    std::fprintf(stderr, "behact-gateway: %s\n", started.message().c_str());
+    return 1;
+  }
   std::thread signal_thread([&] {
     const int sig = behact::process::WaitForShutdownSignal();
     behact::log::Info("shutdown", {{"signal", sig}});

@@ -55,7 +55,7 @@ class Harness {
     opts.corrections_dir = o.corrections_dir;
     opts.record_dir = o.record_dir;
     orch = std::make_unique<Orchestrator>(opts, store.get(), &metrics);
-    orch->Start();
+    EXPECT_TRUE(orch->Start().ok());
     HttpOptions http;
     http.token = o.token;
     http.threads = 8;

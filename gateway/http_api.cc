@@ -157,6 +157,25 @@ void RenderServerStats(const http::HttpServerStats& s, std::string* out) {
 
 }  // namespace
 
+namespace {
+
+/// A cell of the registry as GET /v1/cells shows it: "busy" while a job holds its lease, else
+/// "offline" when the last probe of its arm failed, else "idle".
+nlohmann::json CellToJson(const CellRecord& c) {
+  const char* state = c.busy ? "busy" : (c.arm_ok ? "idle" : "offline");
+  nlohmann::json j = {{"name", c.name},
+                      {"state", state},
+                      {"bridge", c.bridge},
+                      {"sim", c.sim.empty() ? nlohmann::json() : nlohmann::json(c.sim)},
+                      {"job", c.busy ? nlohmann::json(c.job_id) : nlohmann::json()},
+                      {"gateway", c.busy ? nlohmann::json(c.gateway) : nlohmann::json()},
+                      {"probed_ms", c.probed_ms}};
+  if (!c.arm_ok) j["error"] = c.arm_error;
+  return j;
+}
+
+}  // namespace
+
 /// Every open /v1/commands/{id}/events stream, followed by one thread: it waits for any job
 /// change (Orchestrator::WaitForAnyUpdate) or the next keepalive, then writes each stream's
 /// new snapshot, keepalive or end. A stream costs a list entry, not a thread.
@@ -367,8 +386,8 @@ http::Router HttpApi::Routes() {
       SendError(res, 400, "invalid_argument", request.status().message());
       return;
     }
-    auto id =
-        orch_->Submit(request->text, request->dry_run, request->action_source, request->conditioning, request->steps);
+    auto id = orch_->Submit(request->text, request->dry_run, request->action_source, request->conditioning,
+                            request->steps, request->cell);
     if (!id.ok()) {
       SendStatus(res, id.status());
       return;
@@ -461,8 +480,18 @@ http::Router HttpApi::Routes() {
     }
     SendJson(res, 200, {{"behaviors", *list}});
   });
-  svr.Get("/v1/camera/latest.png", [this](const Request&, Response& res) {
-    auto img = orch_->LatestCamera();
+  svr.Get("/v1/cells", [this](const Request&, Response& res) {
+    auto cells = orch_->ListCells();
+    if (!cells.ok()) {
+      SendStatus(res, cells.status());
+      return;
+    }
+    nlohmann::json out = nlohmann::json::array();
+    for (const CellRecord& c : *cells) out.push_back(CellToJson(c));
+    SendJson(res, 200, {{"cells", out}, {"gateway", orch_->gateway_id()}});
+  });
+  svr.Get("/v1/camera/latest.png", [this](const Request& req, Response& res) {
+    auto img = orch_->LatestCamera(req.HasParam("cell") ? req.Param("cell") : std::string());
     if (!img.ok()) {
       SendStatus(res, img.status());
       return;

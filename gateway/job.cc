@@ -110,6 +110,8 @@ nlohmann::json JobToJson(const JobRecord& job) {
           {"check", job.check},
           {"recording", job.recording.empty() ? nlohmann::json() : nlohmann::json(job.recording)},
           {"recording_error", job.recording_error.empty() ? nlohmann::json() : nlohmann::json(job.recording_error)},
+          {"cell", job.cell.empty() ? nlohmann::json() : nlohmann::json(job.cell)},
+          {"gateway", job.gateway.empty() ? nlohmann::json() : nlohmann::json(job.gateway)},
           {"created_ms", job.created_ms},
           {"updated_ms", job.updated_ms}};
 }

@@ -105,9 +105,15 @@ struct JobRecord {
   /// Why the recording could not be started or completed; "" when it was (or none was asked for).
   /// A recording failure does not fail the job.
   std::string recording_error;
+  /// The cell the job asked for ("" for any free one), and once a gateway claimed it, the cell it
+  /// runs on.
+  std::string cell;
+  /// The gateway that claimed the job (its --gateway-id); "" while the job is queued. Only that
+  /// gateway writes the job, until another fails it for a lost lease and takes it.
+  std::string gateway;
   int64_t created_ms = 0;
   int64_t updated_ms = 0;
-  /// Increases with every change while the job lives in this process (SSE event ids); not persisted.
+  /// Increases with every change, whichever gateway makes it (SSE event ids); persisted.
   int64_t version = 0;
 };
 

@@ -22,7 +22,7 @@ using Clock = std::chrono::steady_clock;
 
 class Orchestrator::JobRun {
  public:
-  JobRun(Orchestrator* orch, const JobRecord& job);
+  JobRun(Orchestrator* orch, Cell* cell, const JobRecord& job);
   void Run();
 
  private:
@@ -64,6 +64,7 @@ class Orchestrator::JobRun {
   void WriteCorrections(bool success);
 
   Orchestrator& orch_;
+  Cell& cell_;
   const OrchestratorOptions& options_;
   Clients& clients_;
   const std::string id_;
@@ -77,10 +78,11 @@ class Orchestrator::JobRun {
   demos::Episode corrections_;
 };
 
-Orchestrator::JobRun::JobRun(Orchestrator* orch, const JobRecord& job)
+Orchestrator::JobRun::JobRun(Orchestrator* orch, Cell* cell, const JobRecord& job)
     : orch_(*orch),
+      cell_(*cell),
       options_(orch->options_),
-      clients_(*orch->clients_),
+      clients_(*cell->clients),
       id_(job.id),
       text_(job.text),
       dry_run_(job.dry_run),
@@ -94,27 +96,29 @@ Orchestrator::JobRun::JobRun(Orchestrator* orch, const JobRecord& job)
   corrections_.source = "gateway-corrections";
 }
 
-void Orchestrator::RunJob(const std::string& id) {
+void Orchestrator::RunJob(Cell* cell, const std::string& id) {
   JobRecord job;
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = live_.find(id);
     if (it == live_.end()) return;
-    if (it->second.cancel_requested || IsTerminal(it->second.job.status)) return;
+    if (IsTerminal(it->second.job.status)) return;
     job = it->second.job;
   }
-  JobRun(this, job).Run();
+  JobRun(this, cell, job).Run();
   // Every way a job ends closes its recording (Finalize); this catches a run that returned
   // without ending the job.
   bool recording = false;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    recording = recording_id_ == id;
+    recording = cell->recording_id == id;
   }
   if (recording) Finalize(id, [](JobRecord&) {});
 }
 
 void Orchestrator::JobRun::Run() {
+  // A cancel asked for (through the store) between the claim and now ends the job here.
+  if (StopIfCancelled()) return;
   orch_.Update(id_, [](JobRecord& j) { j.status = JobStatus::kPlanning; });
   if (!Reset() || !Plan() || dry_run_) return;
   StartRecording();
@@ -130,7 +134,7 @@ Status Orchestrator::JobRun::Call(const std::string& service, const char* rpc, i
   SetDeadline(&ctx, deadline_ms);
   {
     std::lock_guard<std::mutex> lock(orch_.mu_);
-    orch_.current_call_ = &ctx;
+    cell_.current_call = &ctx;
     // A cancel that came between two calls found none to abort: this one ends at once.
     auto it = orch_.live_.find(id_);
     if (it != orch_.live_.end() && it->second.cancel_requested) ctx.TryCancel();
@@ -138,7 +142,7 @@ Status Orchestrator::JobRun::Call(const std::string& service, const char* rpc, i
   grpc::Status s = fn(&ctx);
   {
     std::lock_guard<std::mutex> lock(orch_.mu_);
-    orch_.current_call_ = nullptr;
+    cell_.current_call = nullptr;
   }
   if (s.ok()) return Status::Ok();
   // A cancelled call was cancelled here (by a user's cancel or a watch), not failed by the service.
@@ -147,6 +151,13 @@ Status Orchestrator::JobRun::Call(const std::string& service, const char* rpc, i
 }
 
 bool Orchestrator::JobRun::StopIfCancelled() {
+  // The store could not take the job's last change (the database is away), or another gateway
+  // took the job after this one's lease expired: the job cannot go on.
+  if (const std::string store_error = orch_.StoreError(id_); !store_error.empty()) {
+    const bool unavailable = store_error.rfind("job store", 0) == 0;
+    orch_.Fail(id_, Status(unavailable ? StatusCode::kUnavailable : StatusCode::kAborted, store_error), -1);
+    return true;
+  }
   if (!orch_.CancelRequested(id_)) return false;
   orch_.FinishCancelled(id_, "cancelled by request");
   return true;
@@ -241,7 +252,7 @@ void Orchestrator::JobRun::StartRecording() {
   }
   {
     std::lock_guard<std::mutex> lock(orch_.mu_);
-    orch_.recording_id_ = id_;
+    cell_.recording_id = id_;
   }
   orch_.Update(id_, [&](JobRecord& j) { j.recording = resp.path(); });
 }
@@ -289,7 +300,7 @@ Status Orchestrator::JobRun::Observe(Step& step) {
     return UnavailableError("sim: its connection broke while the bridge waited for step " +
                             std::to_string(step.index + 1) + "'s observation; the job cannot go on");
   }
-  if (st.ok()) orch_.RememberFrame(&step.observed);
+  if (st.ok()) orch_.RememberFrame(&cell_, &step.observed);
   return st;
 }
 
@@ -402,7 +413,7 @@ void Orchestrator::JobRun::FailStep(const Step& step, Status st) {
   if (st.message().rfind("bridge:", 0) == 0 &&
       (st.code() == StatusCode::kUnavailable || st.code() == StatusCode::kDeadlineExceeded ||
        st.code() == StatusCode::kAborted)) {
-    const Status sim = orch_.ProbeSim();
+    const Status sim = orch_.ProbeSim(&cell_);
     if (!sim.ok()) st = Status(StatusCode::kUnavailable, sim.message() + "; " + st.message());
   }
   orch_.Update(id_, [&](JobRecord& j) { j.steps[step.index].timings_ms = step.timings; });

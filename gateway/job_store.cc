@@ -2,6 +2,7 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <set>
 #include <utility>
@@ -41,7 +42,20 @@ CREATE TABLE IF NOT EXISTS steps (
   error_message TEXT NOT NULL,
   PRIMARY KEY (job_id, idx)
 );
+CREATE TABLE IF NOT EXISTS cells (
+  name TEXT PRIMARY KEY,
+  bridge TEXT NOT NULL,
+  sim TEXT NOT NULL DEFAULT '',
+  job_id TEXT NOT NULL DEFAULT '',
+  gateway TEXT NOT NULL DEFAULT '',
+  lease_until_ms INTEGER NOT NULL DEFAULT 0,
+  arm_ok INTEGER NOT NULL DEFAULT 1,
+  arm_error TEXT NOT NULL DEFAULT '',
+  probed_ms INTEGER NOT NULL DEFAULT 0
+);
 )sql";
+
+constexpr const char* kInFlight = "('queued','planning','executing')";
 
 // RAII prepared statement.
 using Stmt = sqlite::Statement;
@@ -76,7 +90,10 @@ std::vector<std::string> JobColumns(const JobRecord& job) {
           std::to_string(job.requested_steps),
           DumpOrEmpty(job.plan),
           job.recording,
-          job.recording_error};
+          job.recording_error,
+          job.cell,
+          job.gateway,
+          std::to_string(job.version)};
 }
 
 JobRecord JobFromColumns(std::vector<std::string> c) {
@@ -103,6 +120,9 @@ JobRecord JobFromColumns(std::vector<std::string> c) {
   job.plan = ParseOrNull(c[14]);
   job.recording = c[15];
   job.recording_error = c[16];
+  job.cell = c[17];
+  job.gateway = c[18];
+  job.version = ParseInt(c[19]);
   return job;
 }
 
@@ -127,6 +147,21 @@ StepRecord StepFromColumns(std::vector<std::string> c) {
   step.result = ParseOrNull(c[4]);
   step.error = {c[5], c[6]};
   return step;
+}
+
+std::string UpsertAssignments() {
+  std::string out;
+  std::string columns = kJobColumns;
+  size_t begin = 0;
+  while (begin < columns.size()) {
+    size_t end = columns.find(',', begin);
+    if (end == std::string::npos) end = columns.size();
+    std::string name = columns.substr(begin, end - begin);
+    name.erase(0, name.find_first_not_of(' '));
+    if (name != "id") out += (out.empty() ? "" : ", ") + name + " = EXCLUDED." + name;
+    begin = end + 1;
+  }
+  return out;
 }
 
 }  // namespace job_rows
@@ -189,51 +224,70 @@ Status SqliteJobStore::AddMissingColumns() {
       {"plan_json", "ALTER TABLE jobs ADD COLUMN plan_json TEXT NOT NULL DEFAULT '';"},
       {"recording", "ALTER TABLE jobs ADD COLUMN recording TEXT NOT NULL DEFAULT '';"},
       {"recording_error", "ALTER TABLE jobs ADD COLUMN recording_error TEXT NOT NULL DEFAULT '';"},
+      {"cell", "ALTER TABLE jobs ADD COLUMN cell TEXT NOT NULL DEFAULT '';"},
+      {"gateway", "ALTER TABLE jobs ADD COLUMN gateway TEXT NOT NULL DEFAULT '';"},
+      {"version", "ALTER TABLE jobs ADD COLUMN version INTEGER NOT NULL DEFAULT 0;"},
+      {"cancel_requested", "ALTER TABLE jobs ADD COLUMN cancel_requested INTEGER NOT NULL DEFAULT 0;"},
   };
   for (const auto& [name, sql] : added) {
     if (!columns.count(name)) BEHACT_RETURN_IF_ERROR(Exec(sql));
   }
-  return Status::Ok();
+  return Exec("CREATE INDEX IF NOT EXISTS jobs_queue ON jobs(status, gateway, created_ms);");
 }
 
 Status SqliteJobStore::Save(const JobRecord& job) {
   std::lock_guard<std::mutex> lock(mu_);
+  static const std::string upsert = std::string("INSERT INTO jobs (") + job_rows::kJobColumns +
+                                    ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?) ON CONFLICT(id) DO UPDATE SET " +
+                                    job_rows::UpsertAssignments() +
+                                    " WHERE jobs.gateway = '' OR jobs.gateway = EXCLUDED.gateway";
+  return InTransaction([&]() -> Status {
+    {
+      // Integers go in as decimal text; the INTEGER columns' affinity stores them as integers.
+      Stmt s(db_, upsert.c_str());
+      if (!s.ok()) return Error("prepare job");
+      const std::vector<std::string> columns = job_rows::JobColumns(job);
+      for (size_t i = 0; i < columns.size(); ++i) s.Text(static_cast<int>(i) + 1, columns[i]);
+      if (s.Step() != SQLITE_DONE) return Error("write job");
+    }
+    if (sqlite3_changes(db_) == 0) {
+      Stmt q(db_, "SELECT gateway FROM jobs WHERE id = ?");
+      q.Text(1, job.id);
+      const std::string holder = q.ok() && q.Step() == SQLITE_ROW ? q.ColText(0) : std::string("?");
+      return FailedPreconditionError("command " + job.id + " belongs to gateway '" + holder + "' now");
+    }
+    {
+      Stmt d(db_, "DELETE FROM steps WHERE job_id = ?");
+      if (!d.ok()) return Error("prepare steps");
+      d.Text(1, job.id);
+      if (d.Step() != SQLITE_DONE) return Error("clear steps");
+    }
+    Stmt ins(db_, (std::string("INSERT INTO steps (job_id, idx, ") + job_rows::kStepColumns +
+                   ") VALUES (?,?,?,?,?,?,?,?,?)")
+                      .c_str());
+    if (!ins.ok()) return Error("prepare step");
+    for (size_t i = 0; i < job.steps.size(); ++i) {
+      sqlite3_reset(ins.get());
+      ins.Text(1, job.id);
+      ins.Int(2, static_cast<int64_t>(i));
+      const std::vector<std::string> columns = job_rows::StepColumns(job.steps[i]);
+      for (size_t c = 0; c < columns.size(); ++c) ins.Text(static_cast<int>(c) + 3, columns[c]);
+      if (ins.Step() != SQLITE_DONE) return Error("write step");
+    }
+    return Status::Ok();
+  });
+}
+
+Status SqliteJobStore::Error(const std::string& what) {
+  return InternalError("job store " + path_ + ": " + what + ": " + sqlite3_errmsg(db_));
+}
+
+Status SqliteJobStore::InTransaction(const std::function<Status()>& body) {
   BEHACT_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE;"));
-  auto fail = [&](const char* what) {
-    std::string msg = sqlite3_errmsg(db_);
-    (void)Exec("ROLLBACK;");
-    return InternalError("job store " + path_ + ": " + what + ": " + msg);
-  };
-  {
-    // Integers go in as decimal text; the INTEGER columns' affinity stores them as integers.
-    Stmt s(db_, (std::string("INSERT OR REPLACE INTO jobs (") + job_rows::kJobColumns +
-                 ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)")
-                    .c_str());
-    if (!s.ok()) return fail("prepare job");
-    const std::vector<std::string> columns = job_rows::JobColumns(job);
-    for (size_t i = 0; i < columns.size(); ++i) s.Text(static_cast<int>(i) + 1, columns[i]);
-    if (s.Step() != SQLITE_DONE) return fail("write job");
-  }
-  {
-    Stmt d(db_, "DELETE FROM steps WHERE job_id = ?");
-    if (!d.ok()) return fail("prepare steps");
-    d.Text(1, job.id);
-    if (d.Step() != SQLITE_DONE) return fail("clear steps");
-  }
-  Stmt ins(db_,
-           (std::string("INSERT INTO steps (job_id, idx, ") + job_rows::kStepColumns + ") VALUES (?,?,?,?,?,?,?,?,?)")
-               .c_str());
-  if (!ins.ok()) return fail("prepare step");
-  for (size_t i = 0; i < job.steps.size(); ++i) {
-    sqlite3_reset(ins.get());
-    ins.Text(1, job.id);
-    ins.Int(2, static_cast<int64_t>(i));
-    const std::vector<std::string> columns = job_rows::StepColumns(job.steps[i]);
-    for (size_t c = 0; c < columns.size(); ++c) ins.Text(static_cast<int>(c) + 3, columns[c]);
-    if (ins.Step() != SQLITE_DONE) return fail("write step");
-  }
-  if (sqlite3_exec(db_, "COMMIT;", nullptr, nullptr, nullptr) != SQLITE_OK) return fail("commit");
-  return Status::Ok();
+  Status s = body();
+  if (s.ok() && sqlite3_exec(db_, "COMMIT;", nullptr, nullptr, nullptr) != SQLITE_OK) s = Error("commit");
+  if (!s.ok()) (void)sqlite3_exec(db_, "ROLLBACK;", nullptr, nullptr, nullptr);
+  return s;
 }
 
 StatusOr<JobRecord> SqliteJobStore::LoadLocked(const std::string& id) {
@@ -289,7 +343,6 @@ StatusOr<int> SqliteJobStore::MarkInFlightFailed(const std::string& reason) {
     (void)Exec("ROLLBACK;");
     return InternalError("job store " + path_ + ": " + what + ": " + msg);
   };
-  const char* kInFlight = "('queued','planning','executing')";
   {
     Stmt s(db_, (std::string("UPDATE steps SET status = 'failed', error_code = 'aborted', error_message = ? "
                              "WHERE status = 'running' AND job_id IN (SELECT id FROM jobs WHERE status IN ") +
@@ -320,8 +373,263 @@ StatusOr<int> SqliteJobStore::MarkInFlightFailed(const std::string& reason) {
     if (s.Step() != SQLITE_DONE) return fail("mark jobs");
     marked = sqlite3_changes(db_);
   }
+  if (!Exec("UPDATE cells SET job_id = '', gateway = '', lease_until_ms = 0;").ok()) {
+    return fail("free cells");
+  }
   if (sqlite3_exec(db_, "COMMIT;", nullptr, nullptr, nullptr) != SQLITE_OK) return fail("commit");
   return marked;
+}
+
+StatusOr<int> SqliteJobStore::CountQueued(const std::string& cell) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt s(db_, cell.empty() ? "SELECT count(*) FROM jobs WHERE status = 'queued' AND gateway = ''"
+                           : "SELECT count(*) FROM jobs WHERE status = 'queued' AND gateway = '' AND cell = ?");
+  if (!s.ok()) return Error("count queued");
+  if (!cell.empty()) s.Text(1, cell);
+  if (s.Step() != SQLITE_ROW) return Error("count queued");
+  return static_cast<int>(s.ColInt(0));
+}
+
+StatusOr<std::vector<CellRecord>> SqliteJobStore::ListCellsLocked(const std::string& name) {
+  Stmt s(db_, name.empty() ? "SELECT name, bridge, sim, job_id, gateway, lease_until_ms, arm_ok, arm_error, probed_ms "
+                             "FROM cells ORDER BY name"
+                           : "SELECT name, bridge, sim, job_id, gateway, lease_until_ms, arm_ok, arm_error, probed_ms "
+                             "FROM cells WHERE name = ?");
+  if (!s.ok()) return Error("read cells");
+  if (!name.empty()) s.Text(1, name);
+  std::vector<CellRecord> out;
+  const int64_t now = NowMs();
+  int rc;
+  while ((rc = s.Step()) == SQLITE_ROW) {
+    CellRecord c;
+    c.name = s.ColText(0);
+    c.bridge = s.ColText(1);
+    c.sim = s.ColText(2);
+    c.job_id = s.ColText(3);
+    c.gateway = s.ColText(4);
+    c.lease_until_ms = s.ColInt(5);
+    c.arm_ok = s.ColInt(6) != 0;
+    c.arm_error = s.ColText(7);
+    c.probed_ms = s.ColInt(8);
+    c.busy = !c.job_id.empty() && c.lease_until_ms >= now;
+    out.push_back(std::move(c));
+  }
+  if (rc != SQLITE_DONE) return Error("read cells");
+  return out;
+}
+
+Status SqliteJobStore::FailExpiredLocked(const CellRecord& cell, const std::string& gateway,
+                                         std::vector<std::string>* failed) {
+  const int64_t now = NowMs();
+  const std::string reason = ExpiredLeaseMessage(cell, gateway, now);
+  {
+    Stmt s(db_, "UPDATE steps SET status = 'failed', error_code = 'aborted', error_message = ? "
+                "WHERE job_id = ? AND status = 'running'");
+    if (!s.ok()) return Error("prepare");
+    s.Text(1, reason);
+    s.Text(2, cell.job_id);
+    if (s.Step() != SQLITE_DONE) return Error("fail steps");
+  }
+  {
+    Stmt s(db_, "UPDATE steps SET status = 'skipped' WHERE job_id = ? AND status = 'pending'");
+    if (!s.ok()) return Error("prepare");
+    s.Text(1, cell.job_id);
+    if (s.Step() != SQLITE_DONE) return Error("skip steps");
+  }
+  {
+    Stmt s(db_, (std::string("UPDATE jobs SET status = 'failed', error_code = 'aborted', error_message = ?, "
+                             "gateway = ?, version = version + 1, updated_ms = ? WHERE id = ? AND status IN ") +
+                 kInFlight)
+                    .c_str());
+    if (!s.ok()) return Error("prepare");
+    s.Text(1, reason);
+    s.Text(2, gateway);
+    s.Int(3, now);
+    s.Text(4, cell.job_id);
+    if (s.Step() != SQLITE_DONE) return Error("fail job");
+    if (sqlite3_changes(db_) > 0) failed->push_back(cell.job_id);
+  }
+  Stmt s(db_, "UPDATE cells SET job_id = '', gateway = '', lease_until_ms = 0 WHERE name = ? AND job_id = ?");
+  if (!s.ok()) return Error("prepare");
+  s.Text(1, cell.name);
+  s.Text(2, cell.job_id);
+  if (s.Step() != SQLITE_DONE) return Error("free cell");
+  return Status::Ok();
+}
+
+StatusOr<std::optional<JobRecord>> SqliteJobStore::Claim(const std::string& cell, const std::string& gateway,
+                                                        int lease_ms) {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::optional<JobRecord> claimed;
+  BEHACT_RETURN_IF_ERROR(InTransaction([&]() -> Status {
+    BEHACT_ASSIGN_OR_RETURN(std::vector<CellRecord> rows, ListCellsLocked(cell));
+    if (rows.empty()) return NotFoundError("no cell named '" + cell + "' is registered");
+    const CellRecord& c = rows.front();
+    if (c.busy) return Status::Ok();
+    std::vector<std::string> failed;
+    if (!c.job_id.empty()) BEHACT_RETURN_IF_ERROR(FailExpiredLocked(c, gateway, &failed));
+    std::string id;
+    {
+      Stmt q(db_, "SELECT id FROM jobs WHERE status = 'queued' AND gateway = '' AND (cell = '' OR cell = ?) "
+                  "ORDER BY created_ms, rowid LIMIT 1");
+      if (!q.ok()) return Error("read queue");
+      q.Text(1, cell);
+      const int rc = q.Step();
+      if (rc == SQLITE_DONE) return Status::Ok();
+      if (rc != SQLITE_ROW) return Error("read queue");
+      id = q.ColText(0);
+    }
+    const int64_t now = NowMs();
+    {
+      Stmt u(db_, "UPDATE jobs SET cell = ?, gateway = ?, version = version + 1, updated_ms = ? WHERE id = ?");
+      if (!u.ok()) return Error("prepare");
+      u.Text(1, cell);
+      u.Text(2, gateway);
+      u.Int(3, now);
+      u.Text(4, id);
+      if (u.Step() != SQLITE_DONE) return Error("claim job");
+    }
+    {
+      Stmt u(db_, "UPDATE cells SET job_id = ?, gateway = ?, lease_until_ms = ? WHERE name = ?");
+      if (!u.ok()) return Error("prepare");
+      u.Text(1, id);
+      u.Text(2, gateway);
+      u.Int(3, now + lease_ms);
+      u.Text(4, cell);
+      if (u.Step() != SQLITE_DONE) return Error("lease cell");
+    }
+    BEHACT_ASSIGN_OR_RETURN(JobRecord job, LoadLocked(id));
+    claimed = std::move(job);
+    return Status::Ok();
+  }));
+  return claimed;
+}
+
+StatusOr<LeaseState> SqliteJobStore::Renew(const std::string& cell, const std::string& gateway,
+                                           const std::string& job_id, int lease_ms) {
+  std::lock_guard<std::mutex> lock(mu_);
+  LeaseState state;
+  Stmt u(db_, "UPDATE cells SET lease_until_ms = ? WHERE name = ? AND gateway = ? AND job_id = ?");
+  if (!u.ok()) return Error("prepare");
+  u.Int(1, NowMs() + lease_ms);
+  u.Text(2, cell);
+  u.Text(3, gateway);
+  u.Text(4, job_id);
+  if (u.Step() != SQLITE_DONE) return Error("renew lease");
+  state.held = sqlite3_changes(db_) == 1;
+  Stmt q(db_, "SELECT cancel_requested FROM jobs WHERE id = ?");
+  if (!q.ok()) return Error("prepare");
+  q.Text(1, job_id);
+  if (q.Step() == SQLITE_ROW) state.cancel_requested = q.ColInt(0) != 0;
+  return state;
+}
+
+Status SqliteJobStore::Release(const std::string& cell, const std::string& gateway, const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt u(db_, "UPDATE cells SET job_id = '', gateway = '', lease_until_ms = 0 WHERE name = ? AND gateway = ? AND "
+              "job_id = ?");
+  if (!u.ok()) return Error("prepare");
+  u.Text(1, cell);
+  u.Text(2, gateway);
+  u.Text(3, job_id);
+  if (u.Step() != SQLITE_DONE) return Error("release cell");
+  return Status::Ok();
+}
+
+StatusOr<std::vector<std::string>> SqliteJobStore::FailExpiredLeases(const std::string& gateway) {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<std::string> failed;
+  BEHACT_RETURN_IF_ERROR(InTransaction([&]() -> Status {
+    BEHACT_ASSIGN_OR_RETURN(std::vector<CellRecord> cells, ListCellsLocked(""));
+    for (const CellRecord& c : cells) {
+      if (!c.job_id.empty() && !c.busy) BEHACT_RETURN_IF_ERROR(FailExpiredLocked(c, gateway, &failed));
+    }
+    return Status::Ok();
+  }));
+  return failed;
+}
+
+StatusOr<bool> SqliteJobStore::CancelIfQueued(const std::string& id, const std::string& message) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt u(db_, "UPDATE jobs SET status = 'cancelled', error_code = 'cancelled', error_message = ?, "
+              "version = version + 1, updated_ms = ? WHERE id = ? AND status = 'queued' AND gateway = ''");
+  if (!u.ok()) return Error("prepare");
+  u.Text(1, message);
+  u.Int(2, NowMs());
+  u.Text(3, id);
+  if (u.Step() != SQLITE_DONE) return Error("cancel job");
+  return sqlite3_changes(db_) == 1;
+}
+
+StatusOr<std::vector<std::string>> SqliteJobStore::CancelQueued(const std::string& message) {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<std::string> ids;
+  BEHACT_RETURN_IF_ERROR(InTransaction([&]() -> Status {
+    {
+      Stmt q(db_, "SELECT id FROM jobs WHERE status = 'queued' AND gateway = ''");
+      if (!q.ok()) return Error("read queue");
+      while (q.Step() == SQLITE_ROW) ids.push_back(q.ColText(0));
+    }
+    Stmt u(db_, "UPDATE jobs SET status = 'cancelled', error_code = 'cancelled', error_message = ?, "
+                "version = version + 1, updated_ms = ? WHERE status = 'queued' AND gateway = ''");
+    if (!u.ok()) return Error("prepare");
+    u.Text(1, message);
+    u.Int(2, NowMs());
+    if (u.Step() != SQLITE_DONE) return Error("cancel queued");
+    return Status::Ok();
+  }));
+  return ids;
+}
+
+Status SqliteJobStore::RequestCancel(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt u(db_, "UPDATE jobs SET cancel_requested = 1 WHERE id = ?");
+  if (!u.ok()) return Error("prepare");
+  u.Text(1, id);
+  if (u.Step() != SQLITE_DONE) return Error("request cancel");
+  return Status::Ok();
+}
+
+StatusOr<int64_t> SqliteJobStore::ChangeMark() {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt q(db_, "SELECT coalesce(sum(version), 0) + count(*) FROM jobs");
+  if (!q.ok() || q.Step() != SQLITE_ROW) return Error("read change mark");
+  return q.ColInt(0);
+}
+
+Status SqliteJobStore::RegisterCell(const CellRecord& cell) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt u(db_, "INSERT INTO cells (name, bridge, sim) VALUES (?, ?, ?) ON CONFLICT(name) DO UPDATE SET "
+              "bridge = EXCLUDED.bridge, sim = EXCLUDED.sim");
+  if (!u.ok()) return Error("prepare");
+  u.Text(1, cell.name);
+  u.Text(2, cell.bridge);
+  u.Text(3, cell.sim);
+  if (u.Step() != SQLITE_DONE) return Error("register cell");
+  return Status::Ok();
+}
+
+Status SqliteJobStore::SetCellHealth(const std::string& name, bool ok, const std::string& error) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt u(db_, "UPDATE cells SET arm_ok = ?, arm_error = ?, probed_ms = ? WHERE name = ?");
+  if (!u.ok()) return Error("prepare");
+  u.Int(1, ok ? 1 : 0);
+  u.Text(2, error);
+  u.Int(3, NowMs());
+  u.Text(4, name);
+  if (u.Step() != SQLITE_DONE) return Error("cell health");
+  return Status::Ok();
+}
+
+StatusOr<std::vector<CellRecord>> SqliteJobStore::ListCells() {
+  std::lock_guard<std::mutex> lock(mu_);
+  return ListCellsLocked("");
+}
+
+std::string ExpiredLeaseMessage(const CellRecord& cell, const std::string& taker, int64_t now_ms) {
+  return "gateway '" + cell.gateway + "' stopped renewing its lease on cell '" + cell.name + "' (expired " +
+         std::to_string(std::max<int64_t>(0, now_ms - cell.lease_until_ms)) + " ms ago); gateway '" + taker +
+         "' failed the job";
 }
 
 }  // namespace behact::gateway

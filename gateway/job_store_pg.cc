@@ -57,6 +57,28 @@ CREATE TABLE steps (
   PRIMARY KEY (job_id, idx)
 );
 )sql"},
+    {2, R"sql(
+ALTER TABLE jobs ADD COLUMN cell text NOT NULL DEFAULT '';
+ALTER TABLE jobs ADD COLUMN gateway text NOT NULL DEFAULT '';
+ALTER TABLE jobs ADD COLUMN version bigint NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN cancel_requested boolean NOT NULL DEFAULT false;
+ALTER TABLE jobs ADD COLUMN seq bigint GENERATED ALWAYS AS IDENTITY;
+ALTER TABLE jobs ADD COLUMN change_seq bigint NOT NULL DEFAULT 0;
+CREATE SEQUENCE job_changes;
+CREATE INDEX jobs_queue ON jobs (status, gateway, seq);
+CREATE INDEX jobs_by_change ON jobs (change_seq);
+CREATE TABLE cells (
+  name text PRIMARY KEY,
+  bridge text NOT NULL,
+  sim text NOT NULL DEFAULT '',
+  job_id text NOT NULL DEFAULT '',
+  gateway text NOT NULL DEFAULT '',
+  lease_until_ms bigint NOT NULL DEFAULT 0,
+  arm_ok boolean NOT NULL DEFAULT true,
+  arm_error text NOT NULL DEFAULT '',
+  probed_ms bigint NOT NULL DEFAULT 0
+);
+)sql"},
 };
 static_assert(kMigrations[std::size(kMigrations) - 1].version == PgJobStore::kSchemaVersion);
 
@@ -71,6 +93,15 @@ constexpr std::pair<const char*, const char*> kConnectionDefaults[] = {
 };
 
 constexpr char kInFlight[] = "('queued','planning','executing')";
+
+// The database's clock in milliseconds since the epoch: every lease is timed by it, so that the
+// gateways' clocks need not agree.
+constexpr char kNowMs[] = "(extract(epoch from clock_timestamp()) * 1000)::bigint";
+
+constexpr char kCellColumns[] =
+    "name, bridge, sim, job_id, gateway, lease_until_ms, arm_ok, arm_error, probed_ms, "
+    "(job_id <> '' AND lease_until_ms >= (extract(epoch from clock_timestamp()) * 1000)::bigint), "
+    "(extract(epoch from clock_timestamp()) * 1000)::bigint";
 
 // Owns a PGresult.
 class Result {
@@ -317,10 +348,11 @@ Status Migrate(PGconn* conn, const std::string& name) {
 
 // The jobs `jobs_sql` selects (job_rows::kJobColumns), each with the steps `steps_sql` selects
 // (job_id, then job_rows::kStepColumns, ordered by job and idx), read in one snapshot.
-StatusOr<std::vector<JobRecord>> ReadJobs(PGconn* conn, const std::string& name, const std::string& jobs_sql,
-                                          const std::string& steps_sql, const std::vector<std::string>& params) {
+// ReadJobs' body, inside a transaction the caller holds.
+StatusOr<std::vector<JobRecord>> ReadJobsIn(PGconn* conn, const std::string& name, const std::string& jobs_sql,
+                                            const std::string& steps_sql, const std::vector<std::string>& params) {
   std::vector<JobRecord> jobs;
-  const Status s = InTransaction(conn, name, "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY", [&]() -> Status {
+  {
     BEHACT_ASSIGN_OR_RETURN(Result rows, Exec(conn, name, "read jobs", jobs_sql, params));
     std::map<std::string, size_t> index;
     for (int row = 0; row < rows.rows(); ++row) {
@@ -329,7 +361,7 @@ StatusOr<std::vector<JobRecord>> ReadJobs(PGconn* conn, const std::string& name,
       jobs.push_back(job_rows::JobFromColumns(std::move(columns)));
       index[jobs.back().id] = jobs.size() - 1;
     }
-    if (jobs.empty()) return Status::Ok();
+    if (jobs.empty()) return jobs;
     BEHACT_ASSIGN_OR_RETURN(Result steps, Exec(conn, name, "read steps", steps_sql, params));
     for (int row = 0; row < steps.rows(); ++row) {
       auto it = index.find(steps.Text(row, 0));
@@ -338,10 +370,76 @@ StatusOr<std::vector<JobRecord>> ReadJobs(PGconn* conn, const std::string& name,
       for (size_t c = 0; c < columns.size(); ++c) columns[c] = steps.Text(row, static_cast<int>(c) + 1);
       jobs[it->second].steps.push_back(job_rows::StepFromColumns(std::move(columns)));
     }
-    return Status::Ok();
-  });
-  if (!s.ok()) return s;
+  }
   return jobs;
+}
+
+StatusOr<std::vector<JobRecord>> ReadJobs(PGconn* conn, const std::string& name, const std::string& jobs_sql,
+                                          const std::string& steps_sql, const std::vector<std::string>& params) {
+  std::vector<JobRecord> jobs;
+  BEHACT_RETURN_IF_ERROR(InTransaction(conn, name, "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY", [&]() -> Status {
+    BEHACT_ASSIGN_OR_RETURN(jobs, ReadJobsIn(conn, name, jobs_sql, steps_sql, params));
+    return Status::Ok();
+  }));
+  return jobs;
+}
+
+StatusOr<JobRecord> LoadIn(PGconn* conn, const std::string& name, const std::string& id) {
+  BEHACT_ASSIGN_OR_RETURN(
+      std::vector<JobRecord> jobs,
+      ReadJobsIn(conn, name, std::string("SELECT ") + job_rows::kJobColumns + " FROM jobs WHERE id = $1",
+                 std::string("SELECT job_id, ") + job_rows::kStepColumns + " FROM steps WHERE job_id = $1 ORDER BY idx",
+                 {id}));
+  if (jobs.empty()) return NotFoundError("no command with id '" + id + "'");
+  return std::move(jobs.front());
+}
+
+std::vector<CellRecord> CellsFrom(const Result& r, int64_t* now_ms) {
+  std::vector<CellRecord> out;
+  for (int row = 0; row < r.rows(); ++row) {
+    CellRecord c;
+    c.name = r.Text(row, 0);
+    c.bridge = r.Text(row, 1);
+    c.sim = r.Text(row, 2);
+    c.job_id = r.Text(row, 3);
+    c.gateway = r.Text(row, 4);
+    c.lease_until_ms = r.Int(row, 5);
+    c.arm_ok = r.Text(row, 6) == "t";
+    c.arm_error = r.Text(row, 7);
+    c.probed_ms = r.Int(row, 8);
+    c.busy = r.Text(row, 9) == "t";
+    if (now_ms != nullptr) *now_ms = r.Int(row, 10);
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
+// Fails the job of `cell`, whose lease expired, and frees the cell; inside a transaction.
+Status FailExpiredIn(PGconn* conn, const std::string& name, const CellRecord& cell, int64_t now_ms,
+                     const std::string& gateway, std::vector<std::string>* failed) {
+  const std::string reason = ExpiredLeaseMessage(cell, gateway, now_ms);
+  BEHACT_RETURN_IF_ERROR(Exec(conn, name, "fail steps",
+                              "UPDATE steps SET status = 'failed', error_code = 'aborted', error_message = $2 "
+                              "WHERE job_id = $1 AND status = 'running'",
+                              {cell.job_id, reason})
+                             .status());
+  BEHACT_RETURN_IF_ERROR(Exec(conn, name, "skip steps",
+                              "UPDATE steps SET status = 'skipped' WHERE job_id = $1 AND status = 'pending'",
+                              {cell.job_id})
+                             .status());
+  BEHACT_ASSIGN_OR_RETURN(
+      Result jobs,
+      Exec(conn, name, "fail job",
+           std::string("UPDATE jobs SET status = 'failed', error_code = 'aborted', error_message = $2, gateway = $3, "
+                       "version = version + 1, updated_ms = $4, change_seq = nextval('job_changes') "
+                       "WHERE id = $1 AND status IN ") +
+               kInFlight,
+           {cell.job_id, reason, gateway, std::to_string(NowMs())}));
+  if (jobs.Affected() > 0) failed->push_back(cell.job_id);
+  return Exec(conn, name, "free cell",
+              "UPDATE cells SET job_id = '', gateway = '', lease_until_ms = 0 WHERE name = $1 AND job_id = $2",
+              {cell.name, cell.job_id})
+      .status();
 }
 
 }  // namespace
@@ -398,19 +496,23 @@ Status PgJobStore::EnsureConnected() {
 Status PgJobStore::Save(const JobRecord& job) {
   std::lock_guard<std::mutex> lock(mu_);
   BEHACT_RETURN_IF_ERROR(EnsureConnected());
-  const std::string upsert_job =
+  // The guard in the WHERE clause leaves a job another gateway took as it is (0 rows).
+  static const std::string upsert_job =
       std::string("INSERT INTO jobs (") + job_rows::kJobColumns +
-      ") VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17) "
-      "ON CONFLICT (id) DO UPDATE SET text = EXCLUDED.text, dry_run = EXCLUDED.dry_run, "
-      "action_source = EXCLUDED.action_source, status = EXCLUDED.status, planner = EXCLUDED.planner, "
-      "behaviors = EXCLUDED.behaviors, error_code = EXCLUDED.error_code, error_message = EXCLUDED.error_message, "
-      "check_json = EXCLUDED.check_json, created_ms = EXCLUDED.created_ms, updated_ms = EXCLUDED.updated_ms, "
-      "conditioning = EXCLUDED.conditioning, requested_steps = EXCLUDED.requested_steps, "
-      "plan_json = EXCLUDED.plan_json, recording = EXCLUDED.recording, recording_error = EXCLUDED.recording_error";
+      ", change_seq) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, "
+      "$20, nextval('job_changes')) ON CONFLICT (id) DO UPDATE SET " +
+      job_rows::UpsertAssignments() +
+      ", change_seq = EXCLUDED.change_seq WHERE jobs.gateway = '' OR jobs.gateway = EXCLUDED.gateway";
   const std::string insert_step = std::string("INSERT INTO steps (job_id, idx, ") + job_rows::kStepColumns +
                                   ") VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)";
   return InTransaction(conn_, name_, "BEGIN", [&]() -> Status {
-    BEHACT_RETURN_IF_ERROR(Exec(conn_, name_, "write job", upsert_job, job_rows::JobColumns(job)).status());
+    BEHACT_ASSIGN_OR_RETURN(Result written, Exec(conn_, name_, "write job", upsert_job, job_rows::JobColumns(job)));
+    if (written.Affected() == 0) {
+      BEHACT_ASSIGN_OR_RETURN(Result holder,
+                              Exec(conn_, name_, "read job", "SELECT gateway FROM jobs WHERE id = $1", {job.id}));
+      return FailedPreconditionError("command " + job.id + " belongs to gateway '" +
+                                     (holder.rows() > 0 ? holder.Text(0, 0) : std::string("?")) + "' now");
+    }
     BEHACT_RETURN_IF_ERROR(Exec(conn_, name_, "clear steps", "DELETE FROM steps WHERE job_id = $1", {job.id}).status());
     for (size_t i = 0; i < job.steps.size(); ++i) {
       std::vector<std::string> params = {job.id, std::to_string(i)};
@@ -424,13 +526,12 @@ Status PgJobStore::Save(const JobRecord& job) {
 StatusOr<JobRecord> PgJobStore::Load(const std::string& id) {
   std::lock_guard<std::mutex> lock(mu_);
   BEHACT_RETURN_IF_ERROR(EnsureConnected());
-  BEHACT_ASSIGN_OR_RETURN(
-      std::vector<JobRecord> jobs,
-      ReadJobs(conn_, name_, std::string("SELECT ") + job_rows::kJobColumns + " FROM jobs WHERE id = $1",
-               std::string("SELECT job_id, ") + job_rows::kStepColumns + " FROM steps WHERE job_id = $1 ORDER BY idx",
-               {id}));
-  if (jobs.empty()) return NotFoundError("no command with id '" + id + "'");
-  return std::move(jobs.front());
+  JobRecord job;
+  BEHACT_RETURN_IF_ERROR(InTransaction(conn_, name_, "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY", [&]() -> Status {
+    BEHACT_ASSIGN_OR_RETURN(job, LoadIn(conn_, name_, id));
+    return Status::Ok();
+  }));
+  return job;
 }
 
 StatusOr<std::vector<JobRecord>> PgJobStore::List(int limit) {
@@ -469,9 +570,188 @@ StatusOr<int> PgJobStore::MarkInFlightFailed(const std::string& reason) {
                               kInFlight,
                           {reason, std::to_string(NowMs())}));
     marked = jobs.Affected();
-    return Status::Ok();
+    return Exec(conn_, name_, "free cells", "UPDATE cells SET job_id = '', gateway = '', lease_until_ms = 0").status();
   }));
   return marked;
+}
+
+Status PgJobStore::Ping() {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  return Exec(conn_, name_, "ping", "SELECT 1").status();
+}
+
+StatusOr<int> PgJobStore::CountQueued(const std::string& cell) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(Result r, Exec(conn_, name_, "count queued",
+                                         "SELECT count(*) FROM jobs WHERE status = 'queued' AND gateway = '' AND "
+                                         "($1 = '' OR cell = $1)",
+                                         {cell}));
+  return static_cast<int>(r.Int(0, 0));
+}
+
+StatusOr<std::optional<JobRecord>> PgJobStore::Claim(const std::string& cell, const std::string& gateway,
+                                                    int lease_ms) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  std::optional<JobRecord> claimed;
+  BEHACT_RETURN_IF_ERROR(InTransaction(conn_, name_, "BEGIN", [&]() -> Status {
+    // A cell another gateway is claiming right now is skipped, not waited for.
+    BEHACT_ASSIGN_OR_RETURN(
+        Result row, Exec(conn_, name_, "lock cell",
+                         std::string("SELECT ") + kCellColumns + " FROM cells WHERE name = $1 FOR UPDATE SKIP LOCKED",
+                         {cell}));
+    if (row.rows() == 0) {
+      BEHACT_ASSIGN_OR_RETURN(Result exists,
+                              Exec(conn_, name_, "find cell", "SELECT 1 FROM cells WHERE name = $1", {cell}));
+      if (exists.rows() == 0) return NotFoundError("no cell named '" + cell + "' is registered");
+      return Status::Ok();
+    }
+    int64_t now = 0;
+    const CellRecord c = CellsFrom(row, &now).front();
+    if (c.busy) return Status::Ok();
+    std::vector<std::string> failed;
+    if (!c.job_id.empty()) BEHACT_RETURN_IF_ERROR(FailExpiredIn(conn_, name_, c, now, gateway, &failed));
+    BEHACT_ASSIGN_OR_RETURN(
+        Result next, Exec(conn_, name_, "read queue",
+                          "SELECT id FROM jobs WHERE status = 'queued' AND gateway = '' AND (cell = '' OR cell = $1) "
+                          "ORDER BY created_ms, seq LIMIT 1 FOR UPDATE SKIP LOCKED",
+                          {cell}));
+    if (next.rows() == 0) return Status::Ok();
+    const std::string id = next.Text(0, 0);
+    BEHACT_RETURN_IF_ERROR(Exec(conn_, name_, "claim job",
+                                "UPDATE jobs SET cell = $2, gateway = $3, version = version + 1, updated_ms = $4, "
+                                "change_seq = nextval('job_changes') WHERE id = $1",
+                                {id, cell, gateway, std::to_string(NowMs())})
+                               .status());
+    BEHACT_RETURN_IF_ERROR(Exec(conn_, name_, "lease cell",
+                                std::string("UPDATE cells SET job_id = $2, gateway = $3, lease_until_ms = ") + kNowMs +
+                                    " + $4::bigint WHERE name = $1",
+                                {cell, id, gateway, std::to_string(lease_ms)})
+                               .status());
+    BEHACT_ASSIGN_OR_RETURN(JobRecord job, LoadIn(conn_, name_, id));
+    claimed = std::move(job);
+    return Status::Ok();
+  }));
+  return claimed;
+}
+
+StatusOr<LeaseState> PgJobStore::Renew(const std::string& cell, const std::string& gateway, const std::string& job_id,
+                                       int lease_ms) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(
+      Result r, Exec(conn_, name_, "renew lease",
+                     std::string("UPDATE cells SET lease_until_ms = ") + kNowMs +
+                         " + $4::bigint WHERE name = $1 AND gateway = $2 AND job_id = $3 "
+                         "RETURNING (SELECT cancel_requested FROM jobs WHERE id = $3)",
+                     {cell, gateway, job_id, std::to_string(lease_ms)}));
+  LeaseState state;
+  state.held = r.rows() == 1;
+  if (state.held) {
+    state.cancel_requested = r.Text(0, 0) == "t";
+  } else {
+    BEHACT_ASSIGN_OR_RETURN(
+        Result c, Exec(conn_, name_, "read job", "SELECT cancel_requested FROM jobs WHERE id = $1", {job_id}));
+    state.cancel_requested = c.rows() == 1 && c.Text(0, 0) == "t";
+  }
+  return state;
+}
+
+Status PgJobStore::Release(const std::string& cell, const std::string& gateway, const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  return Exec(conn_, name_, "release cell",
+              "UPDATE cells SET job_id = '', gateway = '', lease_until_ms = 0 WHERE name = $1 AND gateway = $2 AND "
+              "job_id = $3",
+              {cell, gateway, job_id})
+      .status();
+}
+
+StatusOr<std::vector<std::string>> PgJobStore::FailExpiredLeases(const std::string& gateway) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  std::vector<std::string> failed;
+  BEHACT_RETURN_IF_ERROR(InTransaction(conn_, name_, "BEGIN", [&]() -> Status {
+    BEHACT_ASSIGN_OR_RETURN(
+        Result rows, Exec(conn_, name_, "find expired leases",
+                          std::string("SELECT ") + kCellColumns + " FROM cells WHERE job_id <> '' AND lease_until_ms < " +
+                              kNowMs + " FOR UPDATE SKIP LOCKED"));
+    int64_t now = 0;
+    for (const CellRecord& c : CellsFrom(rows, &now)) {
+      BEHACT_RETURN_IF_ERROR(FailExpiredIn(conn_, name_, c, now, gateway, &failed));
+    }
+    return Status::Ok();
+  }));
+  return failed;
+}
+
+StatusOr<bool> PgJobStore::CancelIfQueued(const std::string& id, const std::string& message) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(
+      Result r, Exec(conn_, name_, "cancel job",
+                     "UPDATE jobs SET status = 'cancelled', error_code = 'cancelled', error_message = $2, "
+                     "version = version + 1, updated_ms = $3, change_seq = nextval('job_changes') "
+                     "WHERE id = $1 AND status = 'queued' AND gateway = ''",
+                     {id, message, std::to_string(NowMs())}));
+  return r.Affected() == 1;
+}
+
+StatusOr<std::vector<std::string>> PgJobStore::CancelQueued(const std::string& message) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(
+      Result r, Exec(conn_, name_, "cancel queued",
+                     "UPDATE jobs SET status = 'cancelled', error_code = 'cancelled', error_message = $1, "
+                     "version = version + 1, updated_ms = $2, change_seq = nextval('job_changes') "
+                     "WHERE status = 'queued' AND gateway = '' RETURNING id",
+                     {message, std::to_string(NowMs())}));
+  std::vector<std::string> ids;
+  for (int i = 0; i < r.rows(); ++i) ids.push_back(r.Text(i, 0));
+  return ids;
+}
+
+Status PgJobStore::RequestCancel(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  return Exec(conn_, name_, "request cancel", "UPDATE jobs SET cancel_requested = true WHERE id = $1", {id}).status();
+}
+
+StatusOr<int64_t> PgJobStore::ChangeMark() {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(Result r, Exec(conn_, name_, "read change mark",
+                                         "SELECT coalesce(max(change_seq), 0) + count(*) FROM jobs"));
+  return r.Int(0, 0);
+}
+
+Status PgJobStore::RegisterCell(const CellRecord& cell) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  return Exec(conn_, name_, "register cell",
+              "INSERT INTO cells (name, bridge, sim) VALUES ($1, $2, $3) ON CONFLICT (name) DO UPDATE SET "
+              "bridge = EXCLUDED.bridge, sim = EXCLUDED.sim",
+              {cell.name, cell.bridge, cell.sim})
+      .status();
+}
+
+Status PgJobStore::SetCellHealth(const std::string& name, bool ok, const std::string& error) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  return Exec(conn_, name_, "cell health",
+              std::string("UPDATE cells SET arm_ok = $2, arm_error = $3, probed_ms = ") + kNowMs + " WHERE name = $1",
+              {name, ok ? "true" : "false", error})
+      .status();
+}
+
+StatusOr<std::vector<CellRecord>> PgJobStore::ListCells() {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(
+      Result r, Exec(conn_, name_, "read cells", std::string("SELECT ") + kCellColumns + " FROM cells ORDER BY name"));
+  return CellsFrom(r, nullptr);
 }
 
 }  // namespace behact::gateway

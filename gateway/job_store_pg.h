@@ -1,7 +1,9 @@
 #pragma once
 /// Job records in PostgreSQL over libpq, for gateways that share one database or keep it off
 /// the gateway's machine. Same contracts as SqliteJobStore (gateway/job_store.h); the tables
-/// `jobs` and `steps` have the SQLite schema's columns.
+/// `jobs`, `steps` and `cells` have the SQLite schema's columns. Claims lock the cell and the job
+/// with FOR UPDATE SKIP LOCKED, so gateways claiming together never wait for each other, and
+/// leases are timed by the database's clock.
 ///
 /// Schema: versioned migrations, applied at Open in order, each in one transaction holding a
 /// fixed advisory lock (so gateways starting together do not race) and recorded in
@@ -32,7 +34,7 @@ namespace behact::gateway {
 class PgJobStore final : public JobStore {
  public:
   /// The schema version the migrations bring a database to (the newest row of schema_migrations).
-  static constexpr int kSchemaVersion = 1;
+  static constexpr int kSchemaVersion = 2;
 
   /// Connects to `url` (postgresql://[USER[:PASSWORD]@]HOST[:PORT]/DATABASE[?OPTION=VALUE...],
   /// libpq's URI form; postgres:// too) and applies the migrations it lacks.
@@ -41,10 +43,25 @@ class PgJobStore final : public JobStore {
   PgJobStore(const PgJobStore&) = delete;
   PgJobStore& operator=(const PgJobStore&) = delete;
 
+  bool shared() const override { return true; }
+  Status Ping() override;
   Status Save(const JobRecord& job) override;
   StatusOr<JobRecord> Load(const std::string& id) override;
   StatusOr<std::vector<JobRecord>> List(int limit) override;
   StatusOr<int> MarkInFlightFailed(const std::string& reason) override;
+  StatusOr<int> CountQueued(const std::string& cell) override;
+  StatusOr<std::optional<JobRecord>> Claim(const std::string& cell, const std::string& gateway, int lease_ms) override;
+  StatusOr<LeaseState> Renew(const std::string& cell, const std::string& gateway, const std::string& job_id,
+                             int lease_ms) override;
+  Status Release(const std::string& cell, const std::string& gateway, const std::string& job_id) override;
+  StatusOr<std::vector<std::string>> FailExpiredLeases(const std::string& gateway) override;
+  StatusOr<bool> CancelIfQueued(const std::string& id, const std::string& message) override;
+  StatusOr<std::vector<std::string>> CancelQueued(const std::string& message) override;
+  Status RequestCancel(const std::string& id) override;
+  StatusOr<int64_t> ChangeMark() override;
+  Status RegisterCell(const CellRecord& cell) override;
+  Status SetCellHealth(const std::string& name, bool ok, const std::string& error) override;
+  StatusOr<std::vector<CellRecord>> ListCells() override;
 
  private:
   PgJobStore(pg_conn* conn, std::string name) : conn_(conn), name_(std::move(name)) {}

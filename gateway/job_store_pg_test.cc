@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <mutex>
 #include <set>
 #include <string>
 #include <thread>
@@ -296,6 +297,185 @@ TEST_P(JobStoreContract, MarksInFlightJobsFailedOnRestart) {
   auto list = (*store)->List(10);
   ASSERT_TRUE(list.ok());
   EXPECT_EQ(list->size(), 3u);
+}
+
+// The queue, the cell registry and leases.
+
+JobRecord Queued(const std::string& id, int64_t created_ms, const std::string& cell = "") {
+  JobRecord j = MakeJob(id, JobStatus::kQueued);
+  j.steps.clear();
+  j.behaviors.clear();
+  j.created_ms = j.updated_ms = created_ms;
+  j.cell = cell;
+  j.version = 1;
+  return j;
+}
+
+Status Register(JobStore& store, const std::string& name) {
+  CellRecord c;
+  c.name = name;
+  c.bridge = "127.0.0.1:1";
+  return store.RegisterCell(c);
+}
+
+TEST_P(JobStoreContract, ClaimTakesTheOldestJobAndHoldsTheCellUntilReleased) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  JobStore& s = **store;
+  ASSERT_TRUE(Register(s, "a").ok());
+  ASSERT_TRUE(s.Save(Queued("cmd_2", 2000)).ok());
+  ASSERT_TRUE(s.Save(Queued("cmd_1", 1000)).ok());
+  EXPECT_EQ(*s.CountQueued(""), 2);
+
+  auto first = s.Claim("a", "gw1", 60000);
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  ASSERT_TRUE(first->has_value());
+  EXPECT_EQ((*first)->id, "cmd_1");
+  EXPECT_EQ((*first)->cell, "a");
+  EXPECT_EQ((*first)->gateway, "gw1");
+  EXPECT_EQ((*first)->version, 2);
+  EXPECT_EQ(*s.CountQueued(""), 1);
+
+  // One job per cell: nobody claims it while the lease holds.
+  auto busy = s.Claim("a", "gw2", 60000);
+  ASSERT_TRUE(busy.ok());
+  EXPECT_FALSE(busy->has_value());
+  auto cells = s.ListCells();
+  ASSERT_TRUE(cells.ok());
+  ASSERT_EQ(cells->size(), 1u);
+  EXPECT_TRUE(cells->front().busy);
+  EXPECT_EQ(cells->front().job_id, "cmd_1");
+  EXPECT_EQ(cells->front().gateway, "gw1");
+
+  auto renewed = s.Renew("a", "gw1", "cmd_1", 60000);
+  ASSERT_TRUE(renewed.ok());
+  EXPECT_TRUE(renewed->held);
+  EXPECT_FALSE(s.Renew("a", "gw2", "cmd_1", 60000)->held) << "only the holder renews";
+
+  ASSERT_TRUE(s.Release("a", "gw1", "cmd_1").ok());
+  auto second = s.Claim("a", "gw2", 60000);
+  ASSERT_TRUE(second.ok());
+  ASSERT_TRUE(second->has_value());
+  EXPECT_EQ((*second)->id, "cmd_2");
+  EXPECT_EQ(s.Claim("b", "gw1", 60000).status().code(), StatusCode::kNotFound) << "b is not registered";
+}
+
+TEST_P(JobStoreContract, AJobForACellIsClaimedOnlyThere) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok());
+  JobStore& s = **store;
+  ASSERT_TRUE(Register(s, "a").ok());
+  ASSERT_TRUE(Register(s, "b").ok());
+  ASSERT_TRUE(s.Save(Queued("cmd_b", 1000, "b")).ok());
+  EXPECT_EQ(*s.CountQueued("b"), 1);
+  EXPECT_EQ(*s.CountQueued("a"), 0);
+  EXPECT_FALSE(s.Claim("a", "gw1", 60000)->has_value());
+  auto on_b = s.Claim("b", "gw1", 60000);
+  ASSERT_TRUE(on_b.ok() && on_b->has_value());
+  EXPECT_EQ((*on_b)->id, "cmd_b");
+}
+
+TEST_P(JobStoreContract, AnExpiredLeaseFailsTheJobNamingBothGatewaysAndLocksTheOldHolderOut) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok());
+  JobStore& s = **store;
+  ASSERT_TRUE(Register(s, "a").ok());
+  ASSERT_TRUE(s.Save(Queued("cmd_1", 1000)).ok());
+  auto claimed = s.Claim("a", "gw1", 1);
+  ASSERT_TRUE(claimed.ok() && claimed->has_value());
+  JobRecord running = **claimed;
+  running.status = JobStatus::kExecuting;
+  running.behaviors = {"get poker"};
+  running.steps.resize(2);
+  running.steps[0].status = StepStatus::kRunning;
+  ASSERT_TRUE(s.Save(running).ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+
+  auto failed = s.FailExpiredLeases("gw2");
+  ASSERT_TRUE(failed.ok()) << failed.status().ToString();
+  ASSERT_EQ(*failed, std::vector<std::string>{"cmd_1"});
+  auto job = s.Load("cmd_1");
+  ASSERT_TRUE(job.ok());
+  EXPECT_EQ(job->status, JobStatus::kFailed);
+  EXPECT_EQ(job->error.code, "aborted");
+  EXPECT_NE(job->error.message.find("gateway 'gw1' stopped renewing its lease on cell 'a'"), std::string::npos)
+      << job->error.message;
+  EXPECT_NE(job->error.message.find("'gw2'"), std::string::npos) << job->error.message;
+  EXPECT_EQ(job->gateway, "gw2");
+  EXPECT_EQ(job->steps[0].status, StepStatus::kFailed);
+  EXPECT_EQ(job->steps[1].status, StepStatus::kSkipped);
+  EXPECT_FALSE(s.ListCells()->front().busy);
+
+  // The old holder's lease is gone, and so is its right to write the job.
+  EXPECT_FALSE(s.Renew("a", "gw1", "cmd_1", 60000)->held);
+  running.status = JobStatus::kSucceeded;
+  const Status late = s.Save(running);
+  EXPECT_EQ(late.code(), StatusCode::kFailedPrecondition) << late.ToString();
+  EXPECT_NE(late.message().find("gw2"), std::string::npos) << late.message();
+  EXPECT_EQ(s.Load("cmd_1")->status, JobStatus::kFailed);
+  EXPECT_TRUE(s.FailExpiredLeases("gw2")->empty()) << "an expiry is handled once";
+}
+
+TEST_P(JobStoreContract, CancelTakesAQueuedJobOnceAndAsksTheHolderForAClaimedOne) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok());
+  JobStore& s = **store;
+  ASSERT_TRUE(Register(s, "a").ok());
+  ASSERT_TRUE(s.Save(Queued("cmd_1", 1000)).ok());
+  ASSERT_TRUE(s.Save(Queued("cmd_2", 2000)).ok());
+  EXPECT_TRUE(*s.CancelIfQueued("cmd_2", "cancelled before it started"));
+  EXPECT_FALSE(*s.CancelIfQueued("cmd_2", "again"));
+  EXPECT_EQ(s.Load("cmd_2")->status, JobStatus::kCancelled);
+  EXPECT_EQ(s.Load("cmd_2")->error.message, "cancelled before it started");
+
+  ASSERT_TRUE(s.Claim("a", "gw1", 60000)->has_value());
+  EXPECT_FALSE(*s.CancelIfQueued("cmd_1", "too late")) << "a claimed job is its gateway's to cancel";
+  EXPECT_FALSE(s.Renew("a", "gw1", "cmd_1", 60000)->cancel_requested);
+  ASSERT_TRUE(s.RequestCancel("cmd_1").ok());
+  EXPECT_TRUE(s.Renew("a", "gw1", "cmd_1", 60000)->cancel_requested);
+
+  ASSERT_TRUE(s.Save(Queued("cmd_3", 3000)).ok());
+  auto cancelled = s.CancelQueued("gateway shutting down");
+  ASSERT_TRUE(cancelled.ok());
+  EXPECT_EQ(*cancelled, std::vector<std::string>{"cmd_3"});
+}
+
+TEST_P(JobStoreContract, ConcurrentClaimsTakeEveryJobExactlyOnce) {
+  // Two gateways' stores on one database, each with a worker per cell, race for 24 jobs.
+  auto a = Open();
+  auto b = Open();
+  ASSERT_TRUE(a.ok() && b.ok());
+  for (const char* cell : {"c1", "c2", "c3"}) ASSERT_TRUE(Register(**a, cell).ok());
+  constexpr int kJobs = 24;
+  for (int i = 0; i < kJobs; ++i) ASSERT_TRUE((*a)->Save(Queued("cmd_" + std::to_string(i), 1000 + i)).ok());
+  std::mutex mu;
+  std::vector<std::string> taken;
+  std::vector<std::thread> workers;
+  for (JobStore* store : {a->get(), b->get()}) {
+    for (const char* cell : {"c1", "c2", "c3"}) {
+      workers.emplace_back([&, store, cell] {
+        const std::string gateway = store == a->get() ? "gwA" : "gwB";
+        const auto deadline = Clock::now() + std::chrono::seconds(20);
+        while (Clock::now() < deadline) {
+          auto claimed = store->Claim(cell, gateway, 60000);
+          if (!claimed.ok()) continue;  // SQLite: the other connection held the write lock
+          if (!claimed->has_value()) {
+            if (*store->CountQueued("") == 0) return;
+            continue;
+          }
+          {
+            std::lock_guard<std::mutex> lock(mu);
+            taken.push_back((*claimed)->id);
+          }
+          EXPECT_TRUE(store->Release(cell, gateway, (*claimed)->id).ok());
+        }
+      });
+    }
+  }
+  for (std::thread& t : workers) t.join();
+  std::set<std::string> unique(taken.begin(), taken.end());
+  EXPECT_EQ(taken.size(), static_cast<size_t>(kJobs)) << "a job was claimed twice or not at all";
+  EXPECT_EQ(unique.size(), static_cast<size_t>(kJobs));
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 #include "gateway/orchestrator.h"
 
+#include <algorithm>
 #include <random>
 
 #include "gateway/camera_png.h"
@@ -30,52 +31,86 @@ Status ValidateText(const std::string& text) {
 }  // namespace
 
 Orchestrator::Orchestrator(OrchestratorOptions options, JobStore* store, Metrics* metrics)
-    : options_(std::move(options)),
-      store_(store),
-      metrics_(metrics),
-      clients_(std::make_unique<Clients>(options_.endpoints, options_.grpc_credentials)) {}
+    : options_(std::move(options)), store_(store), metrics_(metrics) {
+  if (options_.cells.empty()) {
+    options_.cells.push_back({kDefaultCell, options_.endpoints.bridge, options_.endpoints.sim});
+  }
+  for (const CellEndpoint& e : options_.cells) {
+    auto cell = std::make_unique<Cell>();
+    cell->endpoint = e;
+    Endpoints endpoints = options_.endpoints;
+    endpoints.bridge = e.bridge;
+    endpoints.sim = e.sim;
+    cell->clients = std::make_unique<Clients>(endpoints, options_.grpc_credentials);
+    cells_.push_back(std::move(cell));
+  }
+}
 
 Orchestrator::~Orchestrator() { Stop(std::chrono::milliseconds(0)); }
 
-void Orchestrator::Start() {
+Status Orchestrator::Start() {
   std::lock_guard<std::mutex> lock(mu_);
-  if (started_) return;
+  if (started_) return Status::Ok();
+  for (const auto& cell : cells_) {
+    CellRecord record;
+    record.name = cell->endpoint.name;
+    record.bridge = cell->endpoint.bridge;
+    record.sim = cell->endpoint.sim;
+    BEHACT_RETURN_IF_ERROR(store_->RegisterCell(record));
+  }
   started_ = true;
-  worker_ = std::thread([this] { WorkerLoop(); });
+  for (const auto& cell : cells_) {
+    Cell* c = cell.get();
+    c->worker = std::thread([this, c] { WorkerLoop(c); });
+  }
+  lease_thread_ = std::thread([this] { LeaseLoop(); });
+  return Status::Ok();
 }
 
 void Orchestrator::Stop(std::chrono::milliseconds drain) {
-  std::vector<std::string> queued;
   {
     std::unique_lock<std::mutex> lock(mu_);
-    if (stopping_ && !worker_.joinable()) return;
+    if (stopping_ && !lease_thread_.joinable()) return;
     stopping_ = true;
-    queued.assign(queue_.begin(), queue_.end());
-    queue_.clear();
+    cv_.notify_all();
   }
-  for (const std::string& id : queued) FinishCancelled(id, "gateway shutting down");
-  std::string running;
+  // With an unshared store no other gateway will run the queue.
+  if (!store_->shared()) {
+    auto cancelled = store_->CancelQueued("gateway shutting down");
+    if (cancelled.ok()) {
+      for (size_t i = 0; i < cancelled->size(); ++i) metrics_->CountJob("cancelled");
+    }
+  }
+  std::vector<std::pair<Cell*, std::string>> running;
   {
     std::unique_lock<std::mutex> lock(mu_);
-    cv_.notify_all();
-    cv_.wait_for(lock, drain, [&] { return running_id_.empty(); });
-    running = running_id_;
+    NotifyChangeLocked();
+    const auto idle = [&] {
+      for (const auto& c : cells_) {
+        if (!c->running_id.empty()) return false;
+      }
+      return true;
+    };
+    cv_.wait_for(lock, drain, idle);
+    for (const auto& c : cells_) {
+      if (!c->running_id.empty()) running.emplace_back(c.get(), c->running_id);
+    }
   }
-  if (!running.empty()) (void)Cancel(running);
-  if (worker_.joinable()) worker_.join();
+  for (const auto& [cell, id] : running) CancelRunning(cell, id, /*stop_arm=*/true);
+  for (const auto& c : cells_) {
+    if (c->worker.joinable()) c->worker.join();
+  }
+  if (lease_thread_.joinable()) lease_thread_.join();
 }
 
 StatusOr<std::string> Orchestrator::Submit(const std::string& text, bool dry_run, std::optional<ActionSource> source,
-                                           Conditioning conditioning, int command_steps) {
+                                           Conditioning conditioning, int command_steps, const std::string& cell) {
   BEHACT_RETURN_IF_ERROR(ValidateText(text));
   JobRecord job;
   job.id = NewJobId();
   job.text = text;
   job.dry_run = dry_run;
   const ActionSource src = source.value_or(options_.action_source);
-  if (src == ActionSource::kExpert && !clients_->sim) {
-    return InvalidArgumentError("the expert action source needs a sim (start the gateway with --sim)");
-  }
   job.action_source = src;
   if (conditioning == Conditioning::kCommand) {
     if (command_steps < 1 || command_steps > kMaxCommandSteps) {
@@ -89,19 +124,45 @@ StatusOr<std::string> Orchestrator::Submit(const std::string& text, bool dry_run
     job.conditioning = Conditioning::kCommand;
     job.requested_steps = command_steps;
   }
+  if (!cell.empty()) {
+    BEHACT_ASSIGN_OR_RETURN(std::vector<CellRecord> cells, store_->ListCells());
+    const auto it = std::find_if(cells.begin(), cells.end(), [&](const CellRecord& c) { return c.name == cell; });
+    if (it == cells.end()) {
+      std::string known;
+      for (const CellRecord& c : cells) known += (known.empty() ? "" : ", ") + c.name;
+      return NotFoundError("no cell named '" + cell + "' (cells: " + known + ")");
+    }
+    if (it->busy) return FailedPreconditionError("cell '" + cell + "' is busy with command " + it->job_id);
+    BEHACT_ASSIGN_OR_RETURN(int waiting, store_->CountQueued(cell));
+    if (waiting > 0) {
+      return FailedPreconditionError("cell '" + cell + "' is busy: " + std::to_string(waiting) +
+                                     " command(s) wait for it");
+    }
+    if (src == ActionSource::kExpert && it->sim.empty()) {
+      return InvalidArgumentError("the expert action source needs a sim, and cell '" + cell + "' has none");
+    }
+    job.cell = cell;
+  } else if (src == ActionSource::kExpert) {
+    const bool any_sim =
+        std::any_of(cells_.begin(), cells_.end(), [](const auto& c) { return c->clients->sim != nullptr; });
+    if (!any_sim) return InvalidArgumentError("the expert action source needs a sim (start the gateway with --sim)");
+  }
   job.status = JobStatus::kQueued;
   job.created_ms = job.updated_ms = NowMs();
   job.version = 1;
-  std::unique_lock<std::mutex> lock(mu_);
-  if (stopping_) return UnavailableError("the gateway is shutting down");
-  if (static_cast<int>(queue_.size()) >= options_.queue_capacity) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (stopping_) return UnavailableError("the gateway is shutting down");
+  }
+  BEHACT_ASSIGN_OR_RETURN(int queued, store_->CountQueued(""));
+  if (queued >= options_.queue_capacity) {
     return ResourceExhaustedError("the job queue is full (" + std::to_string(options_.queue_capacity) +
-                                  " jobs waiting for the arm)");
+                                  " jobs waiting for an arm)");
   }
   BEHACT_RETURN_IF_ERROR(store_->Save(job));
-  live_[job.id] = Live{job, false};
-  queue_.push_back(job.id);
-  cv_.notify_all();
+  std::lock_guard<std::mutex> lock(mu_);
+  ++submit_seq_;
+  NotifyChangeLocked();
   return job.id;
 }
 
@@ -116,61 +177,92 @@ StatusOr<JobRecord> Orchestrator::Get(const std::string& id) {
 
 StatusOr<std::vector<JobRecord>> Orchestrator::List(int limit) { return store_->List(limit); }
 
-Status Orchestrator::Cancel(const std::string& id) {
-  bool was_queued = false;
+StatusOr<std::vector<CellRecord>> Orchestrator::ListCells() { return store_->ListCells(); }
+
+Orchestrator::Cell* Orchestrator::FindCell(const std::string& name) {
+  if (name.empty()) return cells_.front().get();
+  for (const auto& c : cells_) {
+    if (c->endpoint.name == name) return c.get();
+  }
+  return nullptr;
+}
+
+void Orchestrator::CancelRunning(Cell* cell, const std::string& id, bool stop_arm) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = live_.find(id);
-    if (it == live_.end()) {
-      auto stored = store_->Load(id);
-      if (!stored.ok()) return stored.status();
-      return FailedPreconditionError("command " + id + " already " + std::string(JobStatusName(stored->status)));
-    }
-    if (IsTerminal(it->second.job.status)) {
-      return FailedPreconditionError("command " + id + " already " + std::string(JobStatusName(it->second.job.status)));
-    }
-    it->second.cancel_requested = true;
-    for (auto q = queue_.begin(); q != queue_.end(); ++q) {
-      if (*q == id) {
-        queue_.erase(q);
-        was_queued = true;
-        break;
-      }
-    }
-    if (!was_queued && running_id_ == id && current_call_) {
-      static_cast<grpc::ClientContext*>(current_call_)->TryCancel();
+    if (it != live_.end()) it->second.cancel_requested = true;
+    if (cell->running_id == id && cell->current_call) {
+      static_cast<grpc::ClientContext*>(cell->current_call)->TryCancel();
     }
   }
-  if (was_queued) {
-    FinishCancelled(id, "cancelled before it started");
-    return Status::Ok();
-  }
+  if (!stop_arm) return;
   // Halt the arm at once; the worker sees the flag and ends the job `cancelled`.
   grpc::ClientContext ctx;
   SetDeadline(&ctx, 500);
   v1::StopRequest req;
   v1::StopResponse resp;
-  grpc::Status s = clients_->bridge->Stop(&ctx, req, &resp);
-  if (!s.ok()) log::Warn("cancel_stop_failed", {{"id", id}, {"error", s.error_message()}});
-  return Status::Ok();
+  grpc::Status s = cell->clients->bridge->Stop(&ctx, req, &resp);
+  if (!s.ok()) log::Warn("cancel_stop_failed", {{"id", id}, {"cell", cell->endpoint.name}, {"error", s.error_message()}});
+}
+
+Status Orchestrator::Cancel(const std::string& id) {
+  Cell* running_here = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = live_.find(id);
+    if (it != live_.end()) {
+      if (IsTerminal(it->second.job.status)) {
+        return FailedPreconditionError("command " + id + " already " +
+                                       std::string(JobStatusName(it->second.job.status)));
+      }
+      running_here = it->second.cell;
+    }
+  }
+  if (running_here != nullptr) {
+    CancelRunning(running_here, id, /*stop_arm=*/true);
+    return Status::Ok();
+  }
+  BEHACT_ASSIGN_OR_RETURN(bool cancelled, store_->CancelIfQueued(id, "cancelled before it started"));
+  if (cancelled) {
+    metrics_->CountJob("cancelled");
+    std::lock_guard<std::mutex> lock(mu_);
+    NotifyChangeLocked();
+    return Status::Ok();
+  }
+  BEHACT_ASSIGN_OR_RETURN(JobRecord stored, store_->Load(id));
+  if (IsTerminal(stored.status)) {
+    return FailedPreconditionError("command " + id + " already " + std::string(JobStatusName(stored.status)));
+  }
+  // Claimed by another gateway (or by this one's worker a moment ago): its lease renewal sees it.
+  return store_->RequestCancel(id);
 }
 
 StatusOr<JobRecord> Orchestrator::WaitForUpdate(const std::string& id, int64_t after_version,
                                                 std::chrono::milliseconds timeout) {
-  std::unique_lock<std::mutex> lock(mu_);
-  auto it = live_.find(id);
-  if (it == live_.end()) {
-    lock.unlock();
-    return store_->Load(id);
+  const auto deadline = Clock::now() + timeout;
+  for (;;) {
+    std::unique_lock<std::mutex> lock(mu_);
+    const int64_t seq = update_seq_;
+    StatusOr<JobRecord> snap = NotFoundError("");
+    auto it = live_.find(id);
+    if (it != live_.end()) {
+      snap = it->second.job;
+    } else {
+      lock.unlock();
+      snap = store_->Load(id);
+      lock.lock();
+    }
+    if (!snap.ok() || snap->version > after_version || IsTerminal(snap->status) || stopping_ ||
+        Clock::now() >= deadline) {
+      return snap;
+    }
+    // Changes by other gateways arrive through the lease thread's look at the store; a look
+    // every second of its own covers one that a change mark missed.
+    auto until = deadline;
+    if (store_->shared()) until = std::min(until, Clock::now() + std::chrono::seconds(1));
+    cv_.wait_until(lock, until, [&] { return stopping_ || update_seq_ != seq; });
   }
-  cv_.wait_for(lock, timeout, [&] {
-    auto j = live_.find(id);
-    return stopping_ || j == live_.end() || j->second.job.version > after_version || IsTerminal(j->second.job.status);
-  });
-  auto j = live_.find(id);
-  if (j != live_.end()) return j->second.job;
-  lock.unlock();
-  return store_->Load(id);
 }
 
 int64_t Orchestrator::WaitForAnyUpdate(int64_t after_seq, std::chrono::milliseconds timeout) {
@@ -183,18 +275,23 @@ std::vector<std::string> Orchestrator::RequiredServices() const {
   std::vector<std::string> out = {"brain", "bridge", "arm"};
   if (options_.action_source == ActionSource::kActor) out.push_back("actor");
   // A configured sim is needed by every job: the expert, the scene reset, the success check.
-  if (!options_.endpoints.sim.empty()) out.push_back("sim");
+  if (std::any_of(cells_.begin(), cells_.end(), [](const auto& c) { return !c->endpoint.sim.empty(); })) {
+    out.push_back("sim");
+  }
+  if (store_->shared()) out.push_back("database");
   return out;
 }
 
 int64_t Orchestrator::queued() const {
-  std::lock_guard<std::mutex> lock(mu_);
-  return static_cast<int64_t>(queue_.size());
+  auto n = store_->CountQueued("");
+  return n.ok() ? *n : 0;
 }
 
 int64_t Orchestrator::running() const {
   std::lock_guard<std::mutex> lock(mu_);
-  return running_id_.empty() ? 0 : 1;
+  int64_t n = 0;
+  for (const auto& c : cells_) n += c->running_id.empty() ? 0 : 1;
+  return n;
 }
 
 bool Orchestrator::stopping() const {
@@ -202,37 +299,180 @@ bool Orchestrator::stopping() const {
   return stopping_;
 }
 
-void Orchestrator::WorkerLoop() {
+void Orchestrator::NotifyChangeLocked() {
+  ++update_seq_;
+  cv_.notify_all();
+}
+
+void Orchestrator::WorkerLoop(Cell* cell) {
+  const std::string& name = cell->endpoint.name;
+  auto next_error_log = Clock::now();
   for (;;) {
-    std::string id;
+    int64_t seen_submits;
     {
-      std::unique_lock<std::mutex> lock(mu_);
-      cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
-      if (queue_.empty()) return;  // stopping
-      id = queue_.front();
-      queue_.pop_front();
-      running_id_ = id;
+      std::lock_guard<std::mutex> lock(mu_);
+      if (stopping_) return;
+      seen_submits = submit_seq_;
     }
+    StatusOr<std::optional<JobRecord>> claimed = store_->Claim(name, options_.gateway_id, options_.lease_timeout_ms);
+    if (!claimed.ok() && Clock::now() >= next_error_log) {
+      log::Error("job_claim_failed", {{"cell", name}, {"error", claimed.status().message()}});
+      next_error_log = Clock::now() + std::chrono::seconds(10);
+    }
+    if (!claimed.ok() || !claimed->has_value()) {
+      std::unique_lock<std::mutex> lock(mu_);
+      // A local submit wakes the worker at once; other gateways' submits and an expired lease
+      // are seen at the next look.
+      const auto wait = store_->shared() || !claimed.ok() ? std::chrono::milliseconds(options_.poll_interval_ms)
+                                                          : std::chrono::milliseconds(5000);
+      cv_.wait_for(lock, wait, [&] { return stopping_ || submit_seq_ != seen_submits; });
+      continue;
+    }
+    JobRecord job = std::move(**claimed);
+    const std::string id = job.id;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      Live& live = live_[id];
+      live = Live{job, cell, false, ""};
+      cell->running_id = id;
+      NotifyChangeLocked();
+    }
+    log::Info("job_claimed", {{"id", id}, {"cell", name}, {"gateway", options_.gateway_id}});
     try {
-      RunJob(id);
+      RunJob(cell, id);
     } catch (const std::exception& e) {
       // Nothing in a job may take the gateway down; the job ends with the reason.
       log::Error("job_exception", {{"id", id}, {"what", e.what()}});
       Fail(id, InternalError(std::string("gateway: internal error: ") + e.what()), -1);
     }
+    if (Status released = store_->Release(name, options_.gateway_id, id); !released.ok()) {
+      log::Warn("cell_release_failed", {{"cell", name}, {"id", id}, {"error", released.message()}});
+    }
     {
       std::lock_guard<std::mutex> lock(mu_);
-      running_id_.clear();
+      cell->running_id.clear();
+      auto it = live_.find(id);
+      if (it != live_.end()) {
+        it->second.cell = nullptr;
+        if (!it->second.store_error.empty()) unsaved_.push_back(it->second.job);
+      }
       EvictOldLocked();
+      NotifyChangeLocked();
     }
-    cv_.notify_all();
+  }
+}
+
+void Orchestrator::LeaseLoop() {
+  int64_t mark = -1;
+  auto next_error_log = Clock::now();
+  const auto warn = [&](const char* event, const Status& s) {
+    if (Clock::now() < next_error_log) return;
+    log::Warn(event, {{"error", s.message()}});
+    next_error_log = Clock::now() + std::chrono::seconds(10);
+  };
+  for (;;) {
+    {
+      std::unique_lock<std::mutex> lock(mu_);
+      cv_.wait_for(lock, std::chrono::milliseconds(options_.poll_interval_ms), [&] { return stopping_; });
+      if (stopping_) {
+        bool busy = false;
+        for (const auto& c : cells_) busy = busy || !c->running_id.empty();
+        if (!busy) return;
+      }
+    }
+    RenewLeases();
+    auto failed = store_->FailExpiredLeases(options_.gateway_id);
+    if (!failed.ok()) {
+      warn("lease_expiry_check_failed", failed.status());
+    } else if (!failed->empty()) {
+      for (const std::string& id : *failed) {
+        log::Warn("job_lease_expired", {{"id", id}, {"taken_over_by", options_.gateway_id}});
+        metrics_->CountJob("failed");
+      }
+    }
+    // Terminal records the store could not take when they ended.
+    std::vector<JobRecord> unsaved;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      unsaved.swap(unsaved_);
+    }
+    for (JobRecord& job : unsaved) {
+      Status s = store_->Save(job);
+      if (s.ok() || s.code() == StatusCode::kFailedPrecondition) {
+        std::lock_guard<std::mutex> lock(mu_);
+        auto it = live_.find(job.id);
+        // A job another gateway took is read from the store from now on: its record is that one's.
+        if (it != live_.end() && s.ok()) it->second.store_error.clear();
+        if (it != live_.end() && !s.ok()) live_.erase(it);
+        NotifyChangeLocked();
+        continue;
+      }
+      std::lock_guard<std::mutex> lock(mu_);
+      unsaved_.push_back(std::move(job));
+    }
+    if (store_->shared()) {
+      auto now_mark = store_->ChangeMark();
+      if (now_mark.ok() && *now_mark != mark) {
+        mark = *now_mark;
+        std::lock_guard<std::mutex> lock(mu_);
+        NotifyChangeLocked();
+      }
+    }
+    // The registry's state of each idle cell: whether its arm answers.
+    for (const auto& c : cells_) {
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (stopping_ || !c->running_id.empty() || Clock::now() < c->next_probe) continue;
+        c->next_probe = Clock::now() + std::chrono::milliseconds(options_.cell_probe_interval_ms);
+      }
+      const Status arm = ProbeArm(c.get());
+      if (Status s = store_->SetCellHealth(c->endpoint.name, arm.ok(), arm.ok() ? "" : arm.message()); !s.ok()) {
+        warn("cell_health_write_failed", s);
+      }
+    }
+  }
+}
+
+void Orchestrator::RenewLeases() {
+  std::vector<std::pair<Cell*, std::string>> held;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& c : cells_) {
+      if (!c->running_id.empty()) held.emplace_back(c.get(), c->running_id);
+    }
+  }
+  for (const auto& [cell, id] : held) {
+    StatusOr<LeaseState> lease = store_->Renew(cell->endpoint.name, options_.gateway_id, id, options_.lease_timeout_ms);
+    if (!lease.ok()) {
+      // The database is away: the job fails at its next step with the store's reason.
+      std::lock_guard<std::mutex> lock(mu_);
+      auto it = live_.find(id);
+      if (it != live_.end() && it->second.store_error.empty()) it->second.store_error = lease.status().message();
+      continue;
+    }
+    if (!lease->held) {
+      log::Error("job_lease_lost", {{"id", id}, {"cell", cell->endpoint.name}});
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        auto it = live_.find(id);
+        if (it != live_.end()) {
+          it->second.store_error = "gateway '" + options_.gateway_id + "' lost its lease on cell '" +
+                                   cell->endpoint.name + "'; another gateway took the job";
+        }
+      }
+      CancelRunning(cell, id, /*stop_arm=*/true);
+    } else if (lease->cancel_requested) {
+      CancelRunning(cell, id, /*stop_arm=*/true);
+    }
   }
 }
 
 void Orchestrator::EvictOldLocked() {
   constexpr size_t kKeepFinished = 256;
   while (finished_order_.size() > kKeepFinished) {
-    live_.erase(finished_order_.front());
+    auto it = live_.find(finished_order_.front());
+    // A record the store has not taken yet stays readable here.
+    if (it != live_.end() && it->second.store_error.empty()) live_.erase(it);
     finished_order_.pop_front();
   }
 }
@@ -247,8 +487,12 @@ void Orchestrator::Update(const std::string& id, const std::function<void(JobRec
   ++job.version;
   job.updated_ms = NowMs();
   Status saved = store_->Save(job);
-  if (!saved.ok()) log::Error("job_store_write_failed", {{"id", id}, {"error", saved.message()}});
-  ++update_seq_;
+  if (!saved.ok()) {
+    log::Error("job_store_write_failed", {{"id", id}, {"error", saved.message()}});
+    if (it->second.store_error.empty()) it->second.store_error = saved.message();
+  } else if (saved.ok() && it->second.store_error.rfind("job store", 0) == 0) {
+    it->second.store_error.clear();  // the database is back
+  }
   if (!was_terminal && IsTerminal(job.status)) {
     finished_order_.push_back(id);
     metrics_->CountJob(std::string(JobStatusName(job.status)));
@@ -256,13 +500,19 @@ void Orchestrator::Update(const std::string& id, const std::function<void(JobRec
     log::Info("job_finished",
               {{"id", id}, {"status", std::string(JobStatusName(job.status))}, {"error", job.error.message}});
   }
-  cv_.notify_all();
+  NotifyChangeLocked();
 }
 
 bool Orchestrator::CancelRequested(const std::string& id) {
   std::lock_guard<std::mutex> lock(mu_);
   auto it = live_.find(id);
   return it != live_.end() && it->second.cancel_requested;
+}
+
+std::string Orchestrator::StoreError(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = live_.find(id);
+  return it == live_.end() ? std::string() : it->second.store_error;
 }
 
 void Orchestrator::FinishCancelled(const std::string& id, const std::string& message) {
@@ -297,26 +547,26 @@ void Orchestrator::Fail(const std::string& id, const ErrorInfo& err, int step_in
 
 void Orchestrator::Finalize(const std::string& id, const std::function<void(JobRecord&)>& terminal) {
   JobRecord ending;
+  Cell* cell = nullptr;
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = live_.find(id);
-    if (recording_id_ != id || it == live_.end()) {
-      ending.id.clear();
-    } else {
-      recording_id_.clear();  // taken by this call alone
+    if (it != live_.end() && it->second.cell != nullptr && it->second.cell->recording_id == id) {
+      cell = it->second.cell;
+      cell->recording_id.clear();  // taken by this call alone
       ending = it->second.job;
     }
   }
-  if (ending.id.empty()) return Update(id, terminal);
+  if (cell == nullptr) return Update(id, terminal);
   terminal(ending);
-  const Status closed = StopRecording(ending);
+  const Status closed = StopRecording(cell, ending);
   Update(id, [&](JobRecord& job) {
     terminal(job);
     if (!closed.ok()) job.recording_error = closed.message();
   });
 }
 
-Status Orchestrator::StopRecording(const JobRecord& job) {
+Status Orchestrator::StopRecording(Cell* cell, const JobRecord& job) {
   v1::StopRecordingRequest req;
   v1::RecordingAnnotation* a = req.add_annotations();
   a->set_topic("/behact/job");
@@ -328,7 +578,7 @@ Status Orchestrator::StopRecording(const JobRecord& job) {
   grpc::ClientContext ctx;
   SetDeadline(&ctx, options_.recording_deadline_ms);
   v1::StopRecordingResponse resp;
-  const grpc::Status s = clients_->bridge->StopRecording(&ctx, req, &resp);
+  const grpc::Status s = cell->clients->bridge->StopRecording(&ctx, req, &resp);
   if (!s.ok()) {
     log::Error("job_recording_failed", {{"id", job.id}, {"error", s.error_message()}});
     return ServiceError("bridge", "StopRecording", s, options_.recording_deadline_ms);
@@ -338,28 +588,28 @@ Status Orchestrator::StopRecording(const JobRecord& job) {
   return Status::Ok();
 }
 
-Status Orchestrator::ProbeSim() {
-  if (!clients_->sim_ch) return Status::Ok();
+Status Orchestrator::ProbeSim(Cell* cell) {
+  if (!cell->clients->sim_ch) return Status::Ok();
   std::string why;
-  if (CheckHealth(clients_->sim_ch, options_.health_deadline_ms, &why)) return Status::Ok();
+  if (CheckHealth(cell->clients->sim_ch, options_.health_deadline_ms, &why)) return Status::Ok();
   return UnavailableError("sim: not answering (" + why + ")");
 }
 
-void Orchestrator::RememberFrame(const void* observe_response) {
-  std::lock_guard<std::mutex> lock(camera_mu_);
-  RememberFrameLocked(observe_response);
+void Orchestrator::RememberFrame(Cell* cell, const void* observe_response) {
+  std::lock_guard<std::mutex> lock(cell->camera_mu);
+  RememberFrameLocked(cell, observe_response);
 }
 
-void Orchestrator::RememberFrameLocked(const void* observe_response) {
+void Orchestrator::RememberFrameLocked(Cell* cell, const void* observe_response) {
   const auto& resp = *static_cast<const v1::ObserveResponse*>(observe_response);
   if (resp.observation().frames_size() == 0) return;
   const v1::RgbdFrame& f = resp.observation().frames(0);
-  camera_rgb_.assign(f.rgb().begin(), f.rgb().end());
-  camera_width_ = static_cast<int>(f.intrinsics().width());
-  camera_height_ = static_cast<int>(f.intrinsics().height());
-  camera_name_ = f.camera_name();
-  camera_stamp_ns_ = f.stamp_ns();
-  camera_dirty_ = true;
+  cell->camera_rgb.assign(f.rgb().begin(), f.rgb().end());
+  cell->camera_width = static_cast<int>(f.intrinsics().width());
+  cell->camera_height = static_cast<int>(f.intrinsics().height());
+  cell->camera_name = f.camera_name();
+  cell->camera_stamp_ns = f.stamp_ns();
+  cell->camera_dirty = true;
 }
 
 StatusOr<PlanResult> Orchestrator::Plan(const std::string& text) {
@@ -370,7 +620,7 @@ StatusOr<PlanResult> Orchestrator::Plan(const std::string& text) {
   req.set_command(text);
   v1::PlanResponse resp;
   auto t0 = Clock::now();
-  grpc::Status s = clients_->brain->Plan(&ctx, req, &resp);
+  grpc::Status s = cells_.front()->clients->brain->Plan(&ctx, req, &resp);
   metrics_->plan_seconds().Observe(MsSince(t0) / 1000.0);
   if (!s.ok()) {
     if (s.error_code() == grpc::StatusCode::INVALID_ARGUMENT) return InvalidArgumentError(s.error_message());
@@ -385,7 +635,7 @@ StatusOr<nlohmann::json> Orchestrator::ListBehaviors() {
   SetDeadline(&ctx, options_.plan_deadline_ms);
   v1::ListBehaviorsRequest req;
   v1::ListBehaviorsResponse resp;
-  grpc::Status s = clients_->brain->ListBehaviors(&ctx, req, &resp);
+  grpc::Status s = cells_.front()->clients->brain->ListBehaviors(&ctx, req, &resp);
   if (!s.ok()) {
     metrics_->CountServiceFailure("brain");
     return ServiceError("brain", "ListBehaviors", s, options_.plan_deadline_ms);
@@ -397,64 +647,92 @@ StatusOr<nlohmann::json> Orchestrator::ListBehaviors() {
   return out;
 }
 
-StatusOr<CameraImage> Orchestrator::LatestCamera() {
-  std::lock_guard<std::mutex> lock(camera_mu_);
-  const bool fresh = Clock::now() - camera_time_ < std::chrono::milliseconds(200);
-  if (!camera_dirty_ && fresh && !camera_cache_.png.empty()) return camera_cache_;
-  if (!camera_dirty_ || !fresh) {
+StatusOr<CameraImage> Orchestrator::LatestCamera(const std::string& cell_name) {
+  Cell* cell = FindCell(cell_name);
+  if (cell == nullptr) return NotFoundError("this gateway drives no cell named '" + cell_name + "'");
+  std::lock_guard<std::mutex> lock(cell->camera_mu);
+  const bool fresh = Clock::now() - cell->camera_time < std::chrono::milliseconds(200);
+  if (!cell->camera_dirty && fresh && !cell->camera_cache.png.empty()) return cell->camera_cache;
+  if (!cell->camera_dirty || !fresh) {
     // Ask the bridge for a current frame (between jobs nobody else does).
     grpc::ClientContext ctx;
     SetDeadline(&ctx, 1000);
     v1::ObserveRequest req;
     v1::ObserveResponse resp;
-    grpc::Status s = clients_->bridge->Observe(&ctx, req, &resp);
+    grpc::Status s = cell->clients->bridge->Observe(&ctx, req, &resp);
     if (s.ok() && resp.observation().frames_size() > 0) {
-      RememberFrameLocked(&resp);
-    } else if (camera_rgb_.empty()) {
+      RememberFrameLocked(cell, &resp);
+    } else if (cell->camera_rgb.empty()) {
       if (!s.ok()) return ServiceError("bridge", "Observe", s, 1000);
       return UnavailableError("bridge: Observe returned no camera frames");
     }
   }
-  if (camera_dirty_) {
-    BEHACT_ASSIGN_OR_RETURN(std::string png, EncodeRgbPng(camera_rgb_, camera_width_, camera_height_));
-    camera_cache_ = CameraImage{std::move(png), camera_name_, camera_stamp_ns_};
-    camera_dirty_ = false;
-    camera_time_ = Clock::now();
+  if (cell->camera_dirty) {
+    BEHACT_ASSIGN_OR_RETURN(std::string png, EncodeRgbPng(cell->camera_rgb, cell->camera_width, cell->camera_height));
+    cell->camera_cache = CameraImage{std::move(png), cell->camera_name, cell->camera_stamp_ns};
+    cell->camera_dirty = false;
+    cell->camera_time = Clock::now();
   }
-  return camera_cache_;
+  return cell->camera_cache;
 }
 
 std::map<std::string, bool> Orchestrator::ServiceHealth() {
   std::map<std::string, bool> out;
-  int ms = options_.health_deadline_ms;
-  out["brain"] = CheckHealth(clients_->brain_ch, ms, nullptr);
-  out["actor"] = CheckHealth(clients_->actor_ch, ms, nullptr);
-  out["bridge"] = CheckHealth(clients_->bridge_ch, ms, nullptr);
-  // The arm behind the bridge: Observe succeeds only with fresh joint states and a current
-  // frame from every camera, so a stopped simulator or driver shows here, not at the first job.
-  out["arm"] = out["bridge"] && ProbeArm().ok();
-  if (clients_->sim_ch) out["sim"] = CheckHealth(clients_->sim_ch, ms, nullptr);
+  const int ms = options_.health_deadline_ms;
+  const Clients& shared = *cells_.front()->clients;
+  out["brain"] = CheckHealth(shared.brain_ch, ms, nullptr);
+  out["actor"] = CheckHealth(shared.actor_ch, ms, nullptr);
+  const bool one = cells_.size() == 1;
+  out["bridge"] = out["arm"] = false;
+  for (const auto& c : cells_) {
+    const bool bridge = CheckHealth(c->clients->bridge_ch, ms, nullptr);
+    // The arm behind the bridge: Observe succeeds only with fresh joint states and a current
+    // frame from every camera, so a stopped simulator or driver shows here, not at the first job.
+    const bool arm = bridge && ProbeArm(c.get()).ok();
+    out["bridge"] = out["bridge"] || bridge;
+    out["arm"] = out["arm"] || arm;
+    const std::string prefix = c->endpoint.name + "/";
+    if (!one) {
+      out[prefix + "bridge"] = bridge;
+      out[prefix + "arm"] = arm;
+    }
+    if (c->clients->sim_ch) {
+      const bool sim = CheckHealth(c->clients->sim_ch, ms, nullptr);
+      out["sim"] = (out.count("sim") && out["sim"]) || sim;
+      if (!one) out[prefix + "sim"] = sim;
+    }
+  }
+  if (store_->shared()) out["database"] = store_->Ping().ok();
   return out;
 }
 
-Status Orchestrator::ProbeArm() {
+Status Orchestrator::ProbeArm(Cell* cell) {
   grpc::ClientContext ctx;
   SetDeadline(&ctx, options_.health_deadline_ms);
   v1::ObserveResponse resp;
-  const grpc::Status s = clients_->bridge->Observe(&ctx, v1::ObserveRequest(), &resp);
+  const grpc::Status s = cell->clients->bridge->Observe(&ctx, v1::ObserveRequest(), &resp);
   if (!s.ok()) return ServiceError("bridge", "Observe", s, options_.health_deadline_ms);
-  RememberFrame(&resp);
+  RememberFrame(cell, &resp);
   return Status::Ok();
 }
 
 StatusOr<std::vector<BridgeDrop>> Orchestrator::BridgeSampleDrops() {
-  grpc::ClientContext ctx;
-  SetDeadline(&ctx, options_.health_deadline_ms);
-  v1::BridgeStats stats;
-  grpc::Status s = clients_->bridge->GetStats(&ctx, v1::GetStatsRequest(), &stats);
-  if (!s.ok()) return ServiceError("bridge", "GetStats", s, options_.health_deadline_ms);
   std::vector<BridgeDrop> drops;
-  for (const v1::SampleDrop& d : stats.drops()) drops.push_back({d.topic(), d.reason(), d.count()});
+  Status first_error;
+  bool any = false;
+  for (const auto& c : cells_) {
+    grpc::ClientContext ctx;
+    SetDeadline(&ctx, options_.health_deadline_ms);
+    v1::BridgeStats stats;
+    grpc::Status s = c->clients->bridge->GetStats(&ctx, v1::GetStatsRequest(), &stats);
+    if (!s.ok()) {
+      if (first_error.ok()) first_error = ServiceError("bridge", "GetStats", s, options_.health_deadline_ms);
+      continue;
+    }
+    any = true;
+    for (const v1::SampleDrop& d : stats.drops()) drops.push_back({d.topic(), d.reason(), d.count()});
+  }
+  if (!any) return first_error;
   return drops;
 }
 

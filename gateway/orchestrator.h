@@ -1,12 +1,17 @@
 #pragma once
 /// The command-job orchestrator: plans a command through the brain, then runs each
 /// behavior as Observe (robot bridge) -> act (actor Predict, or the simulator's scripted
-/// expert) -> Execute (robot bridge). One job executes at a time (one arm); the others
-/// wait in a bounded FIFO queue. Every gRPC call has a deadline; a failed call ends the
-/// job with a reason that names the service ("actor: Predict failed (unavailable): ...").
+/// expert) -> Execute (robot bridge). The gateway drives one or more cells (an arm with its
+/// bridge, and its simulator when simulated); each cell executes one job at a time. Jobs wait in
+/// the store's bounded FIFO queue; a worker per cell claims the next one the cell may run, with a
+/// lease on the cell (gateway/job_store.h). With a shared store (PostgreSQL), any gateway may run
+/// any job, and a job whose gateway stops renewing its lease is failed by another within the
+/// lease timeout. Every gRPC call has a deadline; a failed call ends the job with a reason that
+/// names the service ("actor: Predict failed (unavailable): ...").
 ///
-/// Thread safety: all public methods may be called from any thread. One worker thread
-/// runs the jobs. Every change is written to the JobStore before waiters are notified.
+/// Thread safety: all public methods may be called from any thread. One worker thread per cell
+/// runs the jobs; one more renews leases, fails expired ones, probes idle arms and follows other
+/// gateways' changes. Every change is written to the JobStore before waiters are notified.
 
 #include <chrono>
 #include <condition_variable>
@@ -29,7 +34,9 @@
 
 namespace behact::gateway {
 
-/// Addresses ("127.0.0.1:50051") of the services; an empty sim address means none.
+/// Addresses ("127.0.0.1:50051") of the services; an empty sim address means none. The actor's
+/// may list several replicas ("HOST:PORT,HOST:PORT") or be a gRPC name ("dns:///actor:50052"):
+/// calls are balanced over every address (gateway/clients.h).
 struct Endpoints {
   std::string brain;
   std::string actor;
@@ -37,8 +44,30 @@ struct Endpoints {
   std::string sim;
 };
 
+/// One cell the gateway drives: its name and the addresses of its bridge and simulator.
+struct CellEndpoint {
+  std::string name;
+  std::string bridge;
+  std::string sim;  ///< "" for a real arm
+};
+
+/// The cell of a gateway started without a cell list (its --bridge and --sim).
+inline constexpr char kDefaultCell[] = "default";
+
 struct OrchestratorOptions {
+  /// The brain and actor, and (without `cells`) the one cell's bridge and sim.
   Endpoints endpoints;
+  /// The cells this gateway drives; empty: one cell named kDefaultCell at endpoints.bridge/sim.
+  std::vector<CellEndpoint> cells;
+  /// This gateway's name in leases and job records; unique within a fleet.
+  std::string gateway_id = "gateway";
+  /// A cell lease not renewed for this long has expired (the job is failed by another gateway).
+  int lease_timeout_ms = 5000;
+  /// How often the lease thread ticks (renewals, expiries, other gateways' changes), and how long
+  /// an idle worker of a shared store waits before it looks at the queue again.
+  int poll_interval_ms = 250;
+  /// How often an idle cell's arm is probed for its state in the registry.
+  int cell_probe_interval_ms = 2000;
   ActionSource action_source = ActionSource::kActor;
   /// Jobs that may wait behind the running one; Submit answers RESOURCE_EXHAUSTED beyond it.
   int queue_capacity = 16;
@@ -106,23 +135,29 @@ class Orchestrator {
   Orchestrator(const Orchestrator&) = delete;
   Orchestrator& operator=(const Orchestrator&) = delete;
 
-  /// Starts the worker thread.
-  void Start();
-  /// Stops accepting jobs, lets the running one finish for up to `drain`, then cancels it
-  /// and every queued job ("gateway shutting down"), and joins the worker.
+  /// Stops accepting jobs, lets the running ones finish for up to `drain`, then cancels them
+  /// (and, with an unshared store, every queued job: "gateway shutting down"; with a shared one
+  /// the queue stays for the other gateways), and joins the threads.
   void Stop(std::chrono::milliseconds drain = std::chrono::milliseconds(10000));
 
+  /// Registers the cells in the store and starts the workers. The store's error when it
+  /// cannot register them.
+  Status Start();
   /// Queues a job. `source` overrides the configured action source for this job;
-  /// `command_steps` is the number of steps of a Conditioning::kCommand job.
+  /// `command_steps` is the number of steps of a Conditioning::kCommand job; `cell` names the
+  /// cell to run on ("" for any free one).
   /// INVALID_ARGUMENT for empty text (or the expert without a sim, or command conditioning
   /// with steps outside [1, kMaxCommandSteps] or with the expert, which acts per behavior);
+  /// NOT_FOUND for an unknown cell, FAILED_PRECONDITION for a busy one (running or waited for);
   /// RESOURCE_EXHAUSTED when the queue is full; UNAVAILABLE while stopping. Returns the job id.
   StatusOr<std::string> Submit(const std::string& text, bool dry_run, std::optional<ActionSource> source = std::nullopt,
-                               Conditioning conditioning = Conditioning::kBehavior, int command_steps = 0);
+                               Conditioning conditioning = Conditioning::kBehavior, int command_steps = 0,
+                               const std::string& cell = "");
   /// NOT_FOUND for an unknown id.
   StatusOr<JobRecord> Get(const std::string& id);
   StatusOr<std::vector<JobRecord>> List(int limit);
-  /// Cancels a queued or running job (a running one stops the arm and ends `cancelled`).
+  /// Cancels a queued or running job (a running one stops the arm and ends `cancelled`; one
+  /// running on another gateway is cancelled by it at its next lease renewal).
   /// NOT_FOUND for unknown ids, FAILED_PRECONDITION for jobs already finished.
   Status Cancel(const std::string& id);
   /// Blocks until job `id` has a version above `after_version`, it is terminal, the
@@ -138,36 +173,73 @@ class Orchestrator {
   StatusOr<PlanResult> Plan(const std::string& text);
   /// The brain's behavior library as [{name, effect, restrictions}].
   StatusOr<nlohmann::json> ListBehaviors();
-  /// The bridge's latest camera frame as PNG (cached for 200 ms).
-  StatusOr<CameraImage> LatestCamera();
+  /// The latest camera frame of `cell`'s bridge ("": this gateway's first cell) as PNG (cached
+  /// for 200 ms). NOT_FOUND for a cell this gateway does not drive.
+  StatusOr<CameraImage> LatestCamera(const std::string& cell = "");
   /// Health of each configured service, and of the arm behind the bridge (its Observe answers
-  /// with fresh joint states and camera frames): {"brain": true, "arm": false, ...}.
+  /// with fresh joint states and camera frames): {"brain": true, "arm": false, ...}. With several
+  /// cells, "bridge", "arm" and "sim" are true when any cell has them, and "<name>/bridge",
+  /// "<name>/arm", "<name>/sim" tell each cell's; with a shared store, "database" too.
   std::map<std::string, bool> ServiceHealth();
-  /// The bridge's counters of refused DDS samples (GetStats, with the health-check deadline);
-  /// the bridge's error, naming it, when it does not answer.
+  /// The bridges' counters of refused DDS samples (GetStats, with the health-check deadline);
+  /// the first bridge's error, naming it, when none answers.
   StatusOr<std::vector<BridgeDrop>> BridgeSampleDrops();
+  /// Every cell of the registry (this gateway's and the fleet's), by name.
+  StatusOr<std::vector<CellRecord>> ListCells();
 
   /// What a job needs (the names of ServiceHealth): brain, bridge, arm, the actor (actor
-  /// source) and the sim whenever one is configured (expert, scene reset, success check).
+  /// source), the sim whenever one is configured (expert, scene reset, success check), and the
+  /// database when it is shared.
   std::vector<std::string> RequiredServices() const;
+  const std::string& gateway_id() const { return options_.gateway_id; }
 
   int64_t queued() const;
   int64_t running() const;
   bool stopping() const;
 
  private:
+  /// One arm this gateway drives, with its worker and what its running job needs.
+  struct Cell {
+    CellEndpoint endpoint;
+    std::unique_ptr<Clients> clients;
+    std::thread worker;
+    // Guarded by the orchestrator's mu_:
+    std::string running_id;         // the job this gateway runs on the cell
+    std::string recording_id;       // the job whose recording is open on the bridge
+    void* current_call = nullptr;   // grpc::ClientContext* of the call in flight
+    std::chrono::steady_clock::time_point next_probe{};
+    // The latest camera frame (camera_mu):
+    std::mutex camera_mu;
+    CameraImage camera_cache;
+    std::vector<uint8_t> camera_rgb;  // the latest raw frame seen (encoded lazily by LatestCamera)
+    int camera_width = 0, camera_height = 0;
+    std::string camera_name;
+    int64_t camera_stamp_ns = 0;
+    bool camera_dirty = false;
+    std::chrono::steady_clock::time_point camera_time{};
+  };
   struct Live {
     JobRecord job;
+    Cell* cell = nullptr;
     bool cancel_requested = false;
+    std::string store_error;  // the last write of the job the store refused or could not take
   };
   class JobRun;  // one job's named steps (job_run.cc)
 
-  void WorkerLoop();
-  /// Runs a queued job to its end: reset, plan, each step (observe, act, execute), finish.
-  void RunJob(const std::string& id);
+  void WorkerLoop(Cell* cell);
+  /// Renews this gateway's leases, fails other gateways' expired ones, probes idle arms and
+  /// notices other gateways' changes, every poll interval.
+  void LeaseLoop();
+  void RenewLeases();
+  /// Runs a claimed job to its end: reset, plan, each step (observe, act, execute), finish.
+  void RunJob(Cell* cell, const std::string& id);
   /// Applies `fn` to the live job, bumps its version, persists it and notifies waiters.
   void Update(const std::string& id, const std::function<void(JobRecord&)>& fn);
+  /// Cancels the job running on `cell` here: sets the flag, aborts the call, stops the arm.
+  void CancelRunning(Cell* cell, const std::string& id, bool stop_arm);
   bool CancelRequested(const std::string& id);
+  /// The store's error for the job's last write, "" when it took it.
+  std::string StoreError(const std::string& id);
   void FinishCancelled(const std::string& id, const std::string& message);
   /// Ends the job failed with `error`, also on step `step_index` when it is one.
   void Fail(const std::string& id, const ErrorInfo& error, int step_index);
@@ -176,42 +248,32 @@ class Orchestrator {
   /// stopped first, annotated with the job as it ends, and a failure to close it is the job's
   /// recording_error: a client that sees the job ended finds its recording complete.
   void Finalize(const std::string& id, const std::function<void(JobRecord&)>& terminal);
-  /// StopRecording on the bridge with `job`'s JSON on /behact/job and its plan on /behact/plan.
-  Status StopRecording(const JobRecord& job);
+  /// StopRecording on the cell's bridge with `job`'s JSON on /behact/job and its plan on /behact/plan.
+  Status StopRecording(Cell* cell, const JobRecord& job);
+  void NotifyChangeLocked();
   void EvictOldLocked();
-  Status ProbeSim();
-  /// OK when the bridge's Observe answers within the health-check deadline.
-  Status ProbeArm();
-  void RememberFrame(const void* observe_response);
-  void RememberFrameLocked(const void* observe_response);  // camera_mu_ held
+  Cell* FindCell(const std::string& name);
+  Status ProbeSim(Cell* cell);
+  /// OK when the cell's bridge's Observe answers within the health-check deadline.
+  Status ProbeArm(Cell* cell);
+  void RememberFrame(Cell* cell, const void* observe_response);
+  void RememberFrameLocked(Cell* cell, const void* observe_response);  // cell->camera_mu held
 
   OrchestratorOptions options_;
   JobStore* store_;
   Metrics* metrics_;
-  std::unique_ptr<Clients> clients_;
+  std::vector<std::unique_ptr<Cell>> cells_;  // fixed after construction
 
   mutable std::mutex mu_;
   std::condition_variable cv_;        // job changes and queue arrivals
   int64_t update_seq_ = 0;            // bumped by every job change (WaitForAnyUpdate)
-  std::map<std::string, Live> live_;  // recent jobs by id
+  int64_t submit_seq_ = 0;            // bumped by every local submit (wakes idle workers)
+  std::map<std::string, Live> live_;  // the jobs this gateway runs and ran lately, by id
   std::deque<std::string> finished_order_;
-  std::deque<std::string> queue_;
-  std::string running_id_;
-  std::string recording_id_;      // the job whose recording is open on the bridge
-  void* current_call_ = nullptr;  // grpc::ClientContext* of the call in flight
+  std::vector<JobRecord> unsaved_;    // terminal records the store could not take yet
   bool stopping_ = false;
   bool started_ = false;
-  std::thread worker_;
-
-  std::mutex camera_mu_;
-  CameraImage camera_cache_;
-  // The latest raw frame seen by a job step (encoded lazily by LatestCamera).
-  std::vector<uint8_t> camera_rgb_;
-  int camera_width_ = 0, camera_height_ = 0;
-  std::string camera_name_;
-  int64_t camera_stamp_ns_ = 0;
-  bool camera_dirty_ = false;
-  std::chrono::steady_clock::time_point camera_time_{};
+  std::thread lease_thread_;
 };
 
 }  // namespace behact::gateway

@@ -55,7 +55,7 @@ TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
                     fakes.sim_server.address()};
   opts.action_source = ActionSource::kExpert;
   Orchestrator orch(opts, store->get(), &metrics);
-  orch.Start();
+  ASSERT_TRUE(orch.Start().ok());
   // The shipped page, plus click.html: the same page with a script that presses Run once loaded
   // (a user's click; --dump-dom cannot click).
   const std::string shipped = ResolveProjectPath("gateway/web");
