@@ -26,8 +26,8 @@ add_library(behact_gateway
 )
 target_link_libraries(behact_gateway
   PUBLIC behact_common behact_grpc_security behact_http_server nlohmann_json::nlohmann_json
-  PRIVATE behact_demos behact_wire behact_brain_proto behact_actor_proto behact_bridge_proto behact_sim_proto behact_health_proto
-          gRPC::grpc++ SQLite::SQLite3 PostgreSQL::PostgreSQL ${OpenCV_LIBS})
+  PRIVATE behact_demos behact_postgres behact_wire behact_brain_proto behact_actor_proto behact_bridge_proto
+          behact_sim_proto behact_health_proto gRPC::grpc++ SQLite::SQLite3 ${OpenCV_LIBS})
 
 add_executable(behact-gateway gateway_main.cc)
 target_link_libraries(behact-gateway PRIVATE behact_gateway behact_common)

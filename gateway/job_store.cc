@@ -9,6 +9,7 @@
 
 #include "gateway/job_store_pg.h"
 #include "services/common/config.h"
+#include "services/common/postgres.h"
 #include "services/common/sqlite_statement.h"
 
 namespace behact::gateway {
@@ -166,9 +167,7 @@ std::string UpsertAssignments() {
 
 }  // namespace job_rows
 
-bool IsPostgresUrl(const std::string& location) {
-  return location.rfind("postgresql://", 0) == 0 || location.rfind("postgres://", 0) == 0;
-}
+bool IsPostgresUrl(const std::string& location) { return pg::IsPostgresUrl(location); }
 
 StatusOr<std::unique_ptr<JobStore>> OpenJobStore(const std::string& location) {
   if (IsPostgresUrl(location)) return PgJobStore::Open(location);
@@ -176,7 +175,7 @@ StatusOr<std::unique_ptr<JobStore>> OpenJobStore(const std::string& location) {
 }
 
 std::string JobStoreName(const std::string& location) {
-  return IsPostgresUrl(location) ? PostgresUrlName(location) : location;
+  return IsPostgresUrl(location) ? pg::UrlName(location) : location;
 }
 
 StatusOr<std::unique_ptr<JobStore>> SqliteJobStore::Open(const std::string& path) {

@@ -120,7 +120,7 @@ StatusOr<std::unique_ptr<JobStore>> OpenJobStore(const std::string& location);
 /// how long ago the lease ran out and `taker`, the gateway that failed the job.
 std::string ExpiredLeaseMessage(const CellRecord& cell, const std::string& taker, int64_t now_ms);
 
-/// True when OpenJobStore takes `location` as a PostgreSQL URL.
+/// True when OpenJobStore takes `location` as a PostgreSQL URL (pg::IsPostgresUrl).
 bool IsPostgresUrl(const std::string& location);
 
 /// How messages and logs name `location`: a SQLite path as given, a PostgreSQL URL as

@@ -1,9 +1,9 @@
 #pragma once
-/// Job records in PostgreSQL over libpq, for gateways that share one database or keep it off
-/// the gateway's machine. Same contracts as SqliteJobStore (gateway/job_store.h); the tables
-/// `jobs`, `steps` and `cells` have the SQLite schema's columns. Claims lock the cell and the job
-/// with FOR UPDATE SKIP LOCKED, so gateways claiming together never wait for each other, and
-/// leases are timed by the database's clock.
+/// Job records in PostgreSQL (over pg::Connection, services/common/postgres.h), for gateways
+/// that share one database or keep it off the gateway's machine. Same contracts as
+/// SqliteJobStore (gateway/job_store.h); the tables `jobs`, `steps` and `cells` have the SQLite
+/// schema's columns. Claims lock the cell and the job with FOR UPDATE SKIP LOCKED, so gateways
+/// claiming together never wait for each other, and leases are timed by the database's clock.
 ///
 /// Schema: versioned migrations, applied at Open in order, each in one transaction holding a
 /// fixed advisory lock (so gateways starting together do not race) and recorded in
@@ -22,12 +22,13 @@
 #include <memory>
 #include <mutex>
 #include <string>
-#include <utility>
 #include <vector>
 
 #include "gateway/job_store.h"
 
-struct pg_conn;
+namespace behact::pg {
+class Connection;
+}  // namespace behact::pg
 
 namespace behact::gateway {
 
@@ -64,17 +65,10 @@ class PgJobStore final : public JobStore {
   StatusOr<std::vector<CellRecord>> ListCells() override;
 
  private:
-  PgJobStore(pg_conn* conn, std::string name) : conn_(conn), name_(std::move(name)) {}
-  // Resets a lost connection once; UNAVAILABLE when that fails too. Call with mu_ held.
-  Status EnsureConnected();
+  explicit PgJobStore(std::unique_ptr<pg::Connection> conn);
 
   std::mutex mu_;
-  pg_conn* conn_;     // guarded by mu_
-  std::string name_;  // postgresql://HOST:PORT/DATABASE, for messages
+  std::unique_ptr<pg::Connection> conn_;  // guarded by mu_; owner "job store"
 };
-
-/// `url` as messages name it: postgresql://HOST:PORT/DATABASE, libpq's defaults filled in, user
-/// and password left out; "postgresql://(invalid URL)" when libpq cannot parse it.
-std::string PostgresUrlName(const std::string& url);
 
 }  // namespace behact::gateway
