@@ -741,7 +741,9 @@ TEST(Gateway, ServerLimitsGuardTheApi) {
   ASSERT_EQ(replies.size(), 300u);
   int limited = 0;
   for (size_t i = 0; i < replies.size(); ++i) {
-    if (i < 100) EXPECT_EQ(replies[i].status, 200) << i;
+    if (i < 100) {
+      EXPECT_EQ(replies[i].status, 200) << i;
+    }
     if (replies[i].status != 429) continue;
     ++limited;
     EXPECT_NE(replies[i].head.find("Retry-After: "), std::string::npos);

@@ -6,6 +6,14 @@ behact_test(stack_e2e_test
   LABELS e2e
   TIMEOUT 900)
 
+# The fleet: PostgreSQL, one brain, two actor replicas, two simulated cells and two gateways; a
+# gateway and an actor replica killed mid-run.
+behact_test(fleet_test
+  SOURCES fleet_test.cc
+  LIBS behact_common behact_httplib nlohmann_json::nlohmann_json
+  LABELS e2e
+  TIMEOUT 300)
+
 # One episode of every seen variation with the shipped model: the Table I subset that guards the seen bar.
 add_test(NAME table1_seen_subset COMMAND bash ${CMAKE_SOURCE_DIR}/tests/table1_subset.sh)
 set_tests_properties(table1_seen_subset PROPERTIES
