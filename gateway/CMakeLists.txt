@@ -68,3 +68,9 @@ behact_benchmark(bench_gateway
 behact_benchmark(bench_http_starvation
   SOURCES bench_http_starvation.cc
   LIBS behact_gateway behact_gateway_fakes)
+
+# Two actor replicas behind the gateway's actor channel: each one's share of 16 callers' requests.
+behact_benchmark(bench_fleet
+  SOURCES bench_fleet.cc
+  LIBS behact_gateway behact_actor_training behact_wire behact_httplib)
+add_dependencies(bench_fleet behact-actor)
