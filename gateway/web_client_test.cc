@@ -97,6 +97,8 @@ TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
   EXPECT_NE(dom.find("succeeded: put the poker in the box"), std::string::npos) << dom;
   EXPECT_NE(dom.find("drop box"), std::string::npos);
   EXPECT_NE(dom.find("voxel 50,0,0"), std::string::npos) << "each step's action is shown";
+  EXPECT_NE(dom.find("class=\"cell-idle\">default \u2014 idle</li>"), std::string::npos) << "the cells are listed";
+  EXPECT_NE(dom.find("<option value=\"default\">cell default</option>"), std::string::npos) << "a cell can be chosen";
 
   // A command the brain refuses shows its "did you mean" candidates as buttons to pick.
   const std::string refused = base + "/click.html?command=cover%20the%20poker'";

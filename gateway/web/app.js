@@ -153,6 +153,7 @@ async function run(text) {
   try {
     const body = { text, dry_run: false };
     if ($('source').value) body.action_source = $('source').value;
+    if ($('cell').value) body.cell = $('cell').value;
     const { id } = await api('POST', '/v1/commands', body);
     await follow(id);
   } catch (e) {
@@ -174,7 +175,8 @@ async function planOnly(text) {
 
 async function refreshCamera() {
   try {
-    const path = '/v1/camera/latest.png';
+    // The chosen cell's camera; with "any free cell", the gateway's first one.
+    const path = '/v1/camera/latest.png' + ($('cell').value ? '?cell=' + encodeURIComponent($('cell').value) : '');
     const res = await fetch(path, { headers: headers(path, false), cache: 'no-store' });
     if (res.ok) {
       const blob = await res.blob();
@@ -209,6 +211,36 @@ async function loadRecent() {
   } catch (e) { /* the list is optional */ }
 }
 
+// The registry's cells and their state, every 2 s; the cell menu keeps the user's choice.
+async function loadCells() {
+  try {
+    const { cells } = await api('GET', '/v1/cells');
+    const ul = $('cells');
+    ul.innerHTML = '';
+    const select = $('cell');
+    const chosen = select.value;
+    const names = cells.map((c) => c.name);
+    for (const option of Array.from(select.options)) {
+      if (option.value && !names.includes(option.value)) option.remove();
+    }
+    for (const c of cells) {
+      const li = document.createElement('li');
+      li.textContent = c.name + ' \u2014 ' + c.state + (c.job ? ' (' + c.job + ' on ' + c.gateway + ')' : '') +
+          (c.error ? ': ' + c.error : '');
+      li.className = 'cell-' + c.state;
+      ul.appendChild(li);
+      if (!Array.from(select.options).some((o) => o.value === c.name)) {
+        const option = document.createElement('option');
+        option.value = c.name;
+        option.textContent = 'cell ' + c.name;
+        select.appendChild(option);
+      }
+    }
+    select.value = chosen;
+  } catch (e) { /* the list is optional */ }
+  setTimeout(loadCells, 2000);
+}
+
 function setupSpeech() {
   const Recognition = window.SpeechRecognition || window.webkitSpeechRecognition;
   if (!Recognition) return;  // no speech recognition in this browser: typing only
@@ -235,6 +267,7 @@ function init() {
   setupSpeech();
   refreshCamera();
   loadRecent();
+  loadCells();
   // ?command=...[&source=expert] only fills the form: a link (from any site) never moves the
   // arm; the user reads the command and presses Run.
   const params = new URLSearchParams(location.search);
