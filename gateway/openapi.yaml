@@ -75,6 +75,13 @@ paths:
                   minimum: 1
                   maximum: 32
                   description: 'required with `"conditioning": "command"` (and only allowed with it)'
+                cell:
+                  type: string
+                  minLength: 1
+                  maxLength: 64
+                  description: >
+                    the cell (arm) to run on, by its name in GET /v1/cells; absent: the first free
+                    cell takes the job
       responses:
         '202':
           description: Queued
@@ -88,6 +95,16 @@ paths:
                   id: {type: string, example: cmd_5f423c36ddee9b51}
                   status: {type: string, example: queued}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '404':
+          description: No cell has the name in `cell` (the message names it and lists the cells)
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '409':
+          description: The cell named in `cell` is busy (a job holds it or waits for it)
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
         '403': {$ref: '#/components/responses/CrossOrigin'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '421': {$ref: '#/components/responses/MisdirectedRequest'}
@@ -230,9 +247,45 @@ paths:
                         restrictions: {type: string}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '503': {$ref: '#/components/responses/Unavailable'}
+  /v1/cells:
+    get:
+      summary: The cell registry, shared by every gateway on the database
+      description: >
+        Each cell is an arm with its bridge (and simulator when simulated). A cell runs one job at
+        a time, held by a gateway's lease; `busy` while the lease holds, else `offline` when the
+        last probe of its arm failed (`error` says why), else `idle`.
+      responses:
+        '200':
+          description: Cells by name, and the gateway that answered
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  gateway: {type: string}
+                  cells:
+                    type: array
+                    items:
+                      type: object
+                      properties:
+                        name: {type: string}
+                        state: {type: string, enum: [idle, busy, offline]}
+                        bridge: {type: string, example: '127.0.0.1:50054'}
+                        sim: {type: string, nullable: true}
+                        job: {type: string, nullable: true, description: the job holding the cell}
+                        gateway: {type: string, nullable: true, description: the gateway running it}
+                        probed_ms: {type: integer, description: when the arm was last probed}
+                        error: {type: string, description: the last probe's failure (offline only)}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '503': {$ref: '#/components/responses/Unavailable'}
   /v1/camera/latest.png:
     get:
       summary: The latest camera image from the robot bridge (PNG)
+      parameters:
+        - name: cell
+          in: query
+          schema: {type: string}
+          description: a cell this gateway drives (default its first); 404 for another
       responses:
         '200':
           description: PNG image; headers X-Camera-Name and X-Camera-Stamp-Ns
@@ -253,7 +306,9 @@ paths:
         Readiness: every service a job needs answers its health check, and the arm behind the
         bridge is live (the bridge's Observe returns fresh joint states and camera frames;
         "arm" in services). Needed: brain, bridge, arm, the actor (actor source), the sim when
-        one is configured (expert, scene reset, success check).
+        one is configured (expert, scene reset, success check), and the database when it is
+        PostgreSQL. With several cells, bridge, arm and sim hold when any cell has them, and
+        "<cell>/arm" etc. tell each cell's.
       security: []
       responses:
         '200': {description: '{"ready": true, "services": {"brain": "serving", "arm": "serving", ...}}'}
@@ -386,6 +441,16 @@ components:
           description: >
             Why the recording could not be started or closed ("bridge: StartRecording failed
             (failed_precondition): ..."); a recording failure never fails the job, it shows here.
+        cell:
+          type: string
+          nullable: true
+          description: the cell asked for, and once claimed the cell it runs on
+        gateway:
+          type: string
+          nullable: true
+          description: >
+            the gateway that claimed the job (its --gateway-id); after a lost lease, the gateway
+            that failed it
         created_ms: {type: integer}
         updated_ms: {type: integer}
   responses:
