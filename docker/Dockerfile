@@ -4,6 +4,8 @@
 #   runtime  - only the shared libraries the binaries load (found with ldd + dpkg -S in the builder),
 #              the binaries, configs and models; runs as an unprivileged user
 #   <service> targets (gateway, brain, actor, bridge, sim) set the entrypoint, port and health check.
+#   postgres - Debian's PostgreSQL server, the job and knowledge database of the fleet layout
+#              (docker/compose.fleet.yaml, docker/k8s); independent of the builder.
 # Build: podman build -f docker/Dockerfile --target gateway -t behact-gateway .
 
 ARG DEBIAN_IMAGE=docker.io/library/debian:bookworm-slim
@@ -77,3 +79,32 @@ FROM runtime AS sim
 EXPOSE 50055
 HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["/opt/behact/bin/behact", "probe", "grpc://127.0.0.1:50055"]
 ENTRYPOINT ["/opt/behact/bin/behact-sim"]
+
+# PostgreSQL from Debian's packages. The postgres user has a fixed uid/gid (999) so that Kubernetes
+# can check runAsNonRoot and give the volume to that group (fsGroup). Debian's default cluster is not
+# created; docker/postgres-entrypoint.sh makes one in $PGDATA on first start, a subfolder of the
+# volume (a fresh volume may hold lost+found, which initdb refuses).
+FROM ${DEBIAN_IMAGE} AS postgres
+ENV DEBIAN_FRONTEND=noninteractive
+RUN groupadd --system --gid 999 postgres \
+ && useradd --system --uid 999 --gid postgres --home-dir /var/lib/postgresql --shell /bin/bash postgres \
+ && apt-get update -qq \
+ && apt-get install -y -qq --no-install-recommends postgresql-common \
+ && sed -ri 's/^#?[[:space:]]*create_main_cluster[[:space:]]*=.*/create_main_cluster = false/' \
+      /etc/postgresql-common/createcluster.conf \
+ && apt-get install -y -qq --no-install-recommends postgresql \
+ && rm -rf /var/lib/apt/lists/* \
+ && bindir="$(ls -d /usr/lib/postgresql/*/bin | sort -V | tail -n 1)" \
+ && for tool in initdb postgres pg_isready psql; do ln -sf "$bindir/$tool" /usr/local/bin/$tool; done \
+ && install -d -o postgres -g postgres -m 0700 /var/lib/postgresql/data \
+ && install -d -o postgres -g postgres -m 2775 /var/run/postgresql
+COPY --chmod=0755 docker/postgres-entrypoint.sh /usr/local/bin/postgres-entrypoint
+ENV PGDATA=/var/lib/postgresql/data/pgdata PGPORT=5432 POSTGRES_USER=behact POSTGRES_DB=behact
+VOLUME /var/lib/postgresql/data
+WORKDIR /var/lib/postgresql
+USER postgres
+EXPOSE 5432
+# pg_isready asks the server whether it accepts connections without logging in; it reads $PGPORT.
+HEALTHCHECK --interval=5s --timeout=3s --retries=12 CMD ["pg_isready", "-q", "-h", "127.0.0.1"]
+STOPSIGNAL SIGTERM
+ENTRYPOINT ["/usr/local/bin/postgres-entrypoint"]

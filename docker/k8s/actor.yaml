@@ -30,13 +30,17 @@ spec:
             requests: { cpu: "2", memory: 1Gi }
             limits: { memory: 4Gi }
 ---
+# Headless: the name resolves to every ready replica's address, and each gateway spreads its calls
+# over all of them (gRPC round_robin on dns:///actor-headless.behact.svc.cluster.local:50052, with
+# health checks). A ClusterIP would pin each gateway's one HTTP/2 connection to one replica.
 apiVersion: v1
 kind: Service
 metadata:
-  name: actor
+  name: actor-headless
   namespace: behact
   labels: { app.kubernetes.io/name: actor, app.kubernetes.io/part-of: behact }
 spec:
+  clusterIP: None
   selector: { app.kubernetes.io/name: actor }
   ports:
     - { name: grpc, port: 50052, targetPort: grpc }

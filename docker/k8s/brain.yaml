@@ -17,7 +17,9 @@ spec:
       containers:
         - name: brain
           image: localhost/behact-brain:latest
-          args: ["--listen", "0.0.0.0:50051", "--db", "/var/lib/behact/brain.db"]
+          # Every replica keeps the knowledge base in the shared PostgreSQL database (BEHACT_DB_URL)
+          # and checks it for the others' changes every --kb-refresh-ms (default 1000).
+          args: ["--listen", "0.0.0.0:50051"]
           ports: [{ name: grpc, containerPort: 50051 }]
           env:
             - name: BEHACT_LLM_BASE_URL
@@ -26,13 +28,13 @@ spec:
               valueFrom: { configMapKeyRef: { name: behact-config, key: BEHACT_LLM_MODEL } }
             - name: BEHACT_LLM_API_KEY
               valueFrom: { secretKeyRef: { name: behact-secrets, key: llm-api-key } }
+            - name: BEHACT_DB_URL
+              valueFrom: { secretKeyRef: { name: behact-postgres, key: db-url } }
           readinessProbe: { grpc: { port: 50051 }, periodSeconds: 5 }
           livenessProbe: { grpc: { port: 50051 }, periodSeconds: 10, failureThreshold: 3 }
           resources:
             requests: { cpu: 250m, memory: 256Mi }
             limits: { memory: 1Gi }
-          volumeMounts: [{ name: data, mountPath: /var/lib/behact }]
-      volumes: [{ name: data, emptyDir: {} }]
 ---
 apiVersion: v1
 kind: Service

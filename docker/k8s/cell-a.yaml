@@ -1,20 +1,22 @@
-# One pod per arm: the robot bridge next to its arm. Here the arm is the simulator, in the same pod
-# so that DDS stays on the pod's loopback. For a real cell, drop the sim container, run the pod on
-# the cell's computer (nodeSelector) with hostNetwork: true and the cell's own DDS configuration.
+# One cell: the robot bridge next to its arm, one pod, so that DDS stays on the pod's loopback. Here
+# the arm is the simulator, a second container of the pod. For a real cell, drop the sim container,
+# run the pod on the cell's computer (nodeSelector) with hostNetwork: true and the cell's own DDS
+# configuration. Another cell: copy this file with the name changed throughout, list it in
+# kustomization.yaml and give every gateway a --cell-endpoint for it (gateway.yaml).
 apiVersion: apps/v1
 kind: StatefulSet
 metadata:
-  name: arm
+  name: cell-a
   namespace: behact
-  labels: { app.kubernetes.io/name: arm, app.kubernetes.io/part-of: behact }
+  labels: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-a, app.kubernetes.io/part-of: behact }
 spec:
-  serviceName: arm
+  serviceName: cell-a
   replicas: 1
   selector:
-    matchLabels: { app.kubernetes.io/name: arm }
+    matchLabels: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-a }
   template:
     metadata:
-      labels: { app.kubernetes.io/name: arm, app.kubernetes.io/part-of: behact }
+      labels: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-a, app.kubernetes.io/part-of: behact }
     spec:
       terminationGracePeriodSeconds: 30
       securityContext: { runAsNonRoot: true, runAsUser: 10001 }
@@ -45,14 +47,15 @@ spec:
         - name: config
           configMap: { name: behact-config, items: [{ key: cyclonedds.xml, path: cyclonedds.xml }] }
 ---
+# The cell's stable address for the gateways: the bridge and the simulator's SimControl.
 apiVersion: v1
 kind: Service
 metadata:
-  name: arm
+  name: cell-a
   namespace: behact
-  labels: { app.kubernetes.io/name: arm, app.kubernetes.io/part-of: behact }
+  labels: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-a, app.kubernetes.io/part-of: behact }
 spec:
-  selector: { app.kubernetes.io/name: arm }
+  selector: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-a }
   ports:
     - { name: bridge, port: 50054, targetPort: bridge }
     - { name: sim, port: 50055, targetPort: sim }

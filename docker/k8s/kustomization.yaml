@@ -3,7 +3,9 @@ kind: Kustomization
 resources:
   - namespace.yaml
   - config.yaml
+  - postgres.yaml
   - brain.yaml
   - actor.yaml
-  - arm.yaml
+  - cell-a.yaml
+  - cell-b.yaml
   - gateway.yaml

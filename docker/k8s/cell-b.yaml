@@ -1,0 +1,57 @@
+# The second cell, the same as cell-a.yaml (see there) under another name.
+apiVersion: apps/v1
+kind: StatefulSet
+metadata:
+  name: cell-b
+  namespace: behact
+  labels: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-b, app.kubernetes.io/part-of: behact }
+spec:
+  serviceName: cell-b
+  replicas: 1
+  selector:
+    matchLabels: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-b }
+  template:
+    metadata:
+      labels: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-b, app.kubernetes.io/part-of: behact }
+    spec:
+      terminationGracePeriodSeconds: 30
+      securityContext: { runAsNonRoot: true, runAsUser: 10001 }
+      containers:
+        - name: bridge
+          image: localhost/behact-bridge:latest
+          args: ["--listen", "0.0.0.0:50054", "--dds-domain", "0"]
+          env: [{ name: CYCLONEDDS_URI, value: "file:///etc/behact/cyclonedds.xml" }]
+          ports: [{ name: bridge, containerPort: 50054 }]
+          readinessProbe: { grpc: { port: 50054 }, periodSeconds: 5 }
+          livenessProbe: { grpc: { port: 50054 }, periodSeconds: 10, failureThreshold: 3 }
+          resources:
+            requests: { cpu: 500m, memory: 256Mi }
+            limits: { memory: 1Gi }
+          volumeMounts: [{ name: config, mountPath: /etc/behact, readOnly: true }]
+        - name: sim
+          image: localhost/behact-sim:latest
+          args: ["--listen", "0.0.0.0:50055", "--dds-domain", "0"]
+          env: [{ name: CYCLONEDDS_URI, value: "file:///etc/behact/cyclonedds.xml" }]
+          ports: [{ name: sim, containerPort: 50055 }]
+          readinessProbe: { grpc: { port: 50055 }, periodSeconds: 5 }
+          livenessProbe: { grpc: { port: 50055 }, periodSeconds: 10, failureThreshold: 3 }
+          resources:
+            requests: { cpu: "1", memory: 256Mi }
+            limits: { memory: 1Gi }
+          volumeMounts: [{ name: config, mountPath: /etc/behact, readOnly: true }]
+      volumes:
+        - name: config
+          configMap: { name: behact-config, items: [{ key: cyclonedds.xml, path: cyclonedds.xml }] }
+---
+# The cell's stable address for the gateways: the bridge and the simulator's SimControl.
+apiVersion: v1
+kind: Service
+metadata:
+  name: cell-b
+  namespace: behact
+  labels: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-b, app.kubernetes.io/part-of: behact }
+spec:
+  selector: { app.kubernetes.io/name: cell, app.kubernetes.io/instance: cell-b }
+  ports:
+    - { name: bridge, port: 50054, targetPort: bridge }
+    - { name: sim, port: 50055, targetPort: sim }
