@@ -3,6 +3,7 @@
 #include <pthread.h>
 #include <sched.h>
 
+#include <atomic>
 #include <csignal>
 #include <cstdio>
 #include <ctime>
@@ -18,11 +19,33 @@ sigset_t ShutdownSet() {
   return s;
 }
 
+// The signal a thread that does not block them caught (one a library started before main, such
+// as OpenBLAS's workers); 0 for none. A lock-free atomic is safe to write from a handler.
+std::atomic<int> caught{0};
+static_assert(std::atomic<int>::is_always_lock_free);
+
+void OnShutdownSignal(int sig) { caught.store(sig); }
+
+// A signal caught by a handler, or one pending for sigtimedwait within `ms`; 0 for none.
+int TakeSignal(int ms) {
+  if (const int sig = caught.exchange(0); sig != 0) return sig;
+  const sigset_t s = ShutdownSet();
+  const timespec t{ms / 1000, (ms % 1000) * 1000L * 1000L};
+  const int sig = sigtimedwait(&s, nullptr, &t);
+  if (sig == SIGINT || sig == SIGTERM) return sig;
+  return caught.exchange(0);
+}
+
 }  // namespace
 
 sigset_t BlockShutdownSignals(int extra) {
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
+  // A handler rather than the default action: a thread that was started before this call (and so
+  // does not block them) takes the signal into `caught` instead of ending the process.
+  struct sigaction action {};
+  action.sa_handler = OnShutdownSignal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
   sigset_t s = ShutdownSet();
   if (extra != 0) sigaddset(&s, extra);
   pthread_sigmask(SIG_BLOCK, &s, nullptr);
@@ -30,19 +53,12 @@ sigset_t BlockShutdownSignals(int extra) {
 }
 
 int WaitForShutdownSignal() {
-  const sigset_t s = ShutdownSet();
-  int sig = 0;
-  while (sigwait(&s, &sig) != 0) {
+  for (;;) {
+    if (const int sig = TakeSignal(100); sig != 0) return sig;
   }
-  return sig;
 }
 
-bool ShutdownSignalWithin(int ms) {
-  const sigset_t s = ShutdownSet();
-  const timespec t{ms / 1000, (ms % 1000) * 1000L * 1000L};
-  const int sig = sigtimedwait(&s, nullptr, &t);
-  return sig == SIGINT || sig == SIGTERM;
-}
+bool ShutdownSignalWithin(int ms) { return TakeSignal(ms) != 0; }
 
 void AnnounceListening(const std::string& host, int port) {
   std::printf("LISTENING %s:%d\n", host.c_str(), port);

@@ -9,9 +9,10 @@
 namespace behact::process {
 
 /// Blocks SIGINT and SIGTERM (plus `extra`, e.g. SIGCHLD; 0 for none) in the calling thread, and
-/// so in every thread started after it: call it in main before any thread starts. Their
-/// disposition is reset to the default first, because a shell starts background jobs with SIGINT
-/// ignored and an ignored signal never becomes pending. Returns the blocked set.
+/// so in every thread started after it: call it in main before any thread of ours starts. They get
+/// a handler first (a shell starts background jobs with SIGINT ignored, and an ignored signal never
+/// becomes pending): a thread a library started earlier, which does not block them, takes the
+/// signal in the handler, and the waiters below see it as well. Returns the blocked set.
 sigset_t BlockShutdownSignals(int extra = 0);
 
 /// Waits until SIGINT or SIGTERM arrives; returns it.
