@@ -441,7 +441,7 @@ StatusOr<int64_t> PgJobStore::ChangeMark() {
   std::lock_guard<std::mutex> lock(mu_);
   BEHACT_RETURN_IF_ERROR(conn_->EnsureConnected());
   BEHACT_ASSIGN_OR_RETURN(pg::Result r,
-                          conn_->Exec("read change mark", "SELECT coalesce(max(change_seq), 0) + count(*) FROM jobs"));
+                          conn_->Exec("read change mark", "SELECT coalesce(max(change_seq), 0) FROM jobs"));
   return r.Int(0, 0);
 }
 

@@ -320,11 +320,21 @@ void Orchestrator::WorkerLoop(Cell* cell) {
       next_error_log = Clock::now() + std::chrono::seconds(10);
     }
     if (!claimed.ok() || !claimed->has_value()) {
+      // An idle cell's state in the registry: whether its arm answers (here, so that a dead
+      // bridge delays only its own cell).
+      if (Clock::now() >= cell->next_probe) {
+        cell->next_probe = Clock::now() + std::chrono::milliseconds(options_.cell_probe_interval_ms);
+        const Status arm = ProbeArm(cell);
+        if (Status s = store_->SetCellHealth(name, arm.ok(), arm.ok() ? "" : arm.message()); !s.ok()) {
+          log::Warn("cell_health_write_failed", {{"cell", name}, {"error", s.message()}});
+        }
+      }
       std::unique_lock<std::mutex> lock(mu_);
       // A local submit wakes the worker at once; other gateways' submits and an expired lease
       // are seen at the next look.
-      const auto wait = store_->shared() || !claimed.ok() ? std::chrono::milliseconds(options_.poll_interval_ms)
-                                                          : std::chrono::milliseconds(5000);
+      const auto wait = store_->shared() || !claimed.ok()
+                            ? std::chrono::milliseconds(options_.poll_interval_ms)
+                            : std::chrono::milliseconds(options_.cell_probe_interval_ms);
       cv_.wait_for(lock, wait, [&] { return stopping_ || submit_seq_ != seen_submits; });
       continue;
     }
@@ -416,18 +426,6 @@ void Orchestrator::LeaseLoop() {
         mark = *now_mark;
         std::lock_guard<std::mutex> lock(mu_);
         NotifyChangeLocked();
-      }
-    }
-    // The registry's state of each idle cell: whether its arm answers.
-    for (const auto& c : cells_) {
-      {
-        std::lock_guard<std::mutex> lock(mu_);
-        if (stopping_ || !c->running_id.empty() || Clock::now() < c->next_probe) continue;
-        c->next_probe = Clock::now() + std::chrono::milliseconds(options_.cell_probe_interval_ms);
-      }
-      const Status arm = ProbeArm(c.get());
-      if (Status s = store_->SetCellHealth(c->endpoint.name, arm.ok(), arm.ok() ? "" : arm.message()); !s.ok()) {
-        warn("cell_health_write_failed", s);
       }
     }
   }

@@ -10,8 +10,8 @@
 /// names the service ("actor: Predict failed (unavailable): ...").
 ///
 /// Thread safety: all public methods may be called from any thread. One worker thread per cell
-/// runs the jobs; one more renews leases, fails expired ones, probes idle arms and follows other
-/// gateways' changes. Every change is written to the JobStore before waiters are notified.
+/// runs its jobs and, while idle, probes its arm; one more renews leases, fails expired ones and
+/// follows other gateways' changes. Every change is written to the JobStore before waiters are notified.
 
 #include <chrono>
 #include <condition_variable>
@@ -207,7 +207,7 @@ class Orchestrator {
     std::string running_id;         // the job this gateway runs on the cell
     std::string recording_id;       // the job whose recording is open on the bridge
     void* current_call = nullptr;   // grpc::ClientContext* of the call in flight
-    std::chrono::steady_clock::time_point next_probe{};
+    std::chrono::steady_clock::time_point next_probe{};  // the worker's alone
     // The latest camera frame (camera_mu):
     std::mutex camera_mu;
     CameraImage camera_cache;
@@ -227,8 +227,8 @@ class Orchestrator {
   class JobRun;  // one job's named steps (job_run.cc)
 
   void WorkerLoop(Cell* cell);
-  /// Renews this gateway's leases, fails other gateways' expired ones, probes idle arms and
-  /// notices other gateways' changes, every poll interval.
+  /// Renews this gateway's leases, fails other gateways' expired ones and notices other
+  /// gateways' changes, every poll interval. (Each idle worker probes its own cell's arm.)
   void LeaseLoop();
   void RenewLeases();
   /// Runs a claimed job to its end: reset, plan, each step (observe, act, execute), finish.
