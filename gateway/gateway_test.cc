@@ -5,6 +5,9 @@
 
 #include <filesystem>
 #include <fstream>
+#include <set>
+#include <string>
+#include <vector>
 #include <thread>
 
 #include "gateway/fake_services.h"
@@ -113,6 +116,76 @@ class Harness {
   int port = 0;
   std::unique_ptr<httplib::Client> client;
 };
+
+// Two cells on one gateway (two fake bridges and sims behind one brain and actor): jobs spread
+// over both, a job can name its cell, and an unknown or busy cell is refused naming it.
+TEST(Gateway, TwoCellsRunJobsSideBySideAndRefuseUnknownOrBusyCells) {
+  FakeStack a, b;
+  auto store = OpenJobStore(TempDb("cells"));
+  ASSERT_TRUE(store.ok());
+  Metrics metrics;
+  OrchestratorOptions opts;
+  opts.endpoints = {a.brain_server.address(), a.actor_server.address(), "", ""};
+  opts.cells = {{"left", a.bridge_server.address(), a.sim_server.address()},
+                {"right", b.bridge_server.address(), b.sim_server.address()}};
+  opts.action_source = ActionSource::kExpert;
+  opts.gateway_id = "gw-test";
+  Orchestrator orch(opts, store->get(), &metrics);
+  ASSERT_TRUE(orch.Start().ok());
+  auto cells = orch.ListCells();
+  ASSERT_TRUE(cells.ok());
+  ASSERT_EQ(cells->size(), 2u);
+  EXPECT_EQ((*cells)[0].name, "left");
+  EXPECT_EQ((*cells)[1].bridge, b.bridge_server.address());
+
+  auto unknown = orch.Submit("put the poker in the box", false, std::nullopt, Conditioning::kBehavior, 0, "middle");
+  EXPECT_EQ(unknown.status().code(), StatusCode::kNotFound);
+  EXPECT_NE(unknown.status().message().find("'middle' (cells: left, right)"), std::string::npos)
+      << unknown.status().message();
+
+  // Right's bridge holds its first motion: its job runs, and the cell is busy for anyone else.
+  b.bridge.gate.Close();
+  auto on_right = orch.Submit("put the poker in the box", false, std::nullopt, Conditioning::kBehavior, 0, "right");
+  ASSERT_TRUE(on_right.ok()) << on_right.status().ToString();
+  ASSERT_TRUE(b.bridge.gate.WaitForWaiting(1));
+  auto busy = orch.Submit("put the poker in the box", false, std::nullopt, Conditioning::kBehavior, 0, "right");
+  EXPECT_EQ(busy.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(busy.status().message().find("cell 'right' is busy with command " + *on_right), std::string::npos)
+      << busy.status().message();
+  // Meanwhile a job for any cell runs on the free one.
+  const std::string meanwhile = *orch.Submit("put the poker in the box", false);
+  StatusOr<JobRecord> left_job = orch.WaitForUpdate(meanwhile, 1 << 30, std::chrono::seconds(20));
+  for (int i = 0; i < 200 && left_job.ok() && !IsTerminal(left_job->status); ++i) {
+    left_job = orch.WaitForUpdate(meanwhile, left_job->version, std::chrono::milliseconds(100));
+  }
+  ASSERT_TRUE(left_job.ok());
+  EXPECT_EQ(left_job->status, JobStatus::kSucceeded);
+  EXPECT_EQ(left_job->cell, "left");
+  b.bridge.gate.Open();
+  std::vector<std::string> any;
+  for (int i = 0; i < 4; ++i) any.push_back(*orch.Submit("put the poker in the box", false));
+  std::set<std::string> used;
+  for (const std::string& id : any) {
+    StatusOr<JobRecord> job = orch.WaitForUpdate(id, 1 << 30, std::chrono::seconds(20));
+    for (int i = 0; i < 200 && job.ok() && !IsTerminal(job->status); ++i) {
+      job = orch.WaitForUpdate(id, job->version, std::chrono::milliseconds(100));
+    }
+    ASSERT_TRUE(job.ok() && IsTerminal(job->status));
+    EXPECT_EQ(job->status, JobStatus::kSucceeded) << job->error.message;
+    EXPECT_EQ(job->gateway, "gw-test");
+    used.insert(job->cell);
+  }
+  EXPECT_EQ(used, (std::set<std::string>{"left", "right"}));
+  StatusOr<JobRecord> right = orch.WaitForUpdate(*on_right, 1 << 30, std::chrono::seconds(20));
+  ASSERT_TRUE(right.ok());
+  EXPECT_EQ(right->cell, "right");
+  EXPECT_GT(b.bridge.executes.load(), 0);
+  EXPECT_GT(a.bridge.executes.load(), 0);
+  const auto health = orch.ServiceHealth();
+  EXPECT_TRUE(health.at("left/arm"));
+  EXPECT_TRUE(health.at("right/arm"));
+  orch.Stop(std::chrono::milliseconds(2000));
+}
 
 TEST(Gateway, ExpertJobSucceedsWithThreeExecutedSteps) {
   FakeStack fakes;
