@@ -143,12 +143,19 @@ class FakeBridge final : public v1::RobotBridge::Service {
     std::string rgb(8 * 6 * 3, '\0');
     for (size_t i = 0; i < rgb.size(); ++i) rgb[i] = static_cast<char>(i * 5);
     f->set_rgb(rgb);
-    f->set_depth_m(std::string(8 * 6 * 4, '\0'));
+    // 0.5 m everywhere but pixel (0, 0), which has no return.
+    std::vector<float> depth(8 * 6, 0.5f);
+    depth[0] = 0.f;
+    f->set_depth_m(std::string(reinterpret_cast<const char*>(depth.data()), depth.size() * sizeof(float)));
     f->set_stamp_ns(++stamp);
     return grpc::Status::OK;
   }
   grpc::Status Execute(grpc::ServerContext* ctx, const v1::ExecuteRequest* req, v1::ExecuteResponse* resp) override {
     ++executes;
+    {
+      std::lock_guard<std::mutex> l(mu);
+      executed.push_back(*req);
+    }
     if (!gate.Pass(ctx)) return {grpc::StatusCode::CANCELLED, "cancelled"};
     if (refuse.load()) return {grpc::StatusCode::FAILED_PRECONDITION, "target outside the workspace"};
     resp->set_suction_on(req->suction_on());
@@ -188,7 +195,8 @@ class FakeBridge final : public v1::RobotBridge::Service {
   /// The arm behind the bridge publishes nothing: Observe answers UNAVAILABLE.
   std::atomic<bool> arm_down{false};
   std::atomic<bool> refuse_recording{false}, fail_recording_stop{false};
-  std::mutex mu;  // guards the recording calls below
+  std::mutex mu;  // guards the recording calls and `executed` below
+  std::vector<v1::ExecuteRequest> executed;
   std::vector<std::string> recording_paths;
   std::vector<v1::StopRecordingRequest> recording_stops;
   std::atomic<int> observes{0}, executes{0}, stops{0};

@@ -12,6 +12,7 @@
 #include "gateway/job_store.h"
 #include "gateway/orchestrator.h"
 #include "gateway/request_policy.h"
+#include "services/common/cell_config.h"
 #include "services/common/cli.h"
 #include "services/common/config.h"
 #include "services/common/grpc_security.h"
@@ -64,7 +65,7 @@ int main(int argc, char** argv) {
   using namespace behact::gateway;
   namespace cli = behact::cli;
   std::string listen = "127.0.0.1:8080", db = "behact-gateway.db", log_level = "info";
-  std::string web_dir, action_source = "actor", unused_cell;
+  std::string web_dir, action_source = "actor", cell_file;
   OrchestratorOptions opts;
   opts.endpoints = {"127.0.0.1:50051", "127.0.0.1:50052", "127.0.0.1:50054", ""};
   HttpOptions http;
@@ -144,7 +145,10 @@ int main(int argc, char** argv) {
   cli::AddPositive(app, "--queue-capacity", &opts.queue_capacity, "jobs that may wait for the arm");
   app.add_option("--web-dir", web_dir, "web client files (default gateway/web under the project root)")
       ->type_name("DIR");
-  cli::AddCell(app, &unused_cell, "cell config (accepted for uniformity; unused)");
+  cli::AddCell(app, &cell_file,
+               "cell file: its workspace and voxel grid for supervised jobs (default configs/cell.json)");
+  cli::AddPositive(app, "--supervision-timeout-ms", &opts.supervision_timeout_ms,
+                   "a supervised job's step not decided for this long fails the job");
   cli::AddLogLevel(app, &log_level);
   if (auto code = cli::Parse(app, argc, argv)) return *code;
   opts.action_source = ParseActionSource(action_source).value_or(ActionSource::kActor);
@@ -199,6 +203,18 @@ int main(int argc, char** argv) {
   opts.grpc_credentials = *grpc_credentials;
   if (auto s = behact::log::Init("gateway", log_level); !s.ok()) return bad_flag(s.message());
   http.web_dir = behact::ResolveProjectPath(web_dir.empty() ? "gateway/web" : web_dir);
+  {
+    // A named cell file must load; without one, supervised jobs are refused while it is missing.
+    auto cell_config = behact::LoadCellConfig(cell_file.empty() ? behact::DefaultCellConfigPath() : cell_file);
+    if (cell_config.ok()) {
+      opts.cell_config = std::make_shared<const behact::CellConfig>(std::move(*cell_config));
+    } else if (!cell_file.empty()) {
+      return bad_flag("--cell: " + cell_config.status().message());
+    } else {
+      behact::log::Warn("cell_file_missing", {{"error", cell_config.status().message()},
+                                              {"effect", "supervised jobs are refused"}});
+    }
+  }
 
   // Signals are taken by one thread with sigwait; block them everywhere else first.
   behact::process::BlockShutdownSignals();

@@ -1,5 +1,8 @@
 // Orchestration, queueing, cancel, persistence, auth, bad input and SSE, against
 // in-process fakes of the four services.
+// The cell file's Eigen types before httplib, whose resolv.h defines `_res`, a name Eigen uses.
+#include "services/common/cell_config.h"
+
 #include <gtest/gtest.h>
 #include <httplib.h>
 
@@ -15,6 +18,7 @@
 #include "gateway/job_store.h"
 #include "gateway/orchestrator.h"
 #include "gateway/raw_http_client.h"
+#include "services/demos/demo_format.h"
 
 namespace behact::gateway {
 namespace {
@@ -38,6 +42,8 @@ struct HarnessOptions {
   std::string corrections_dir = {};
   std::string record_dir = {};
   bool with_sim = true;
+  std::shared_ptr<const CellConfig> cell_config = {};
+  int supervision_timeout_ms = 600000;
 };
 
 /// The gateway (store, orchestrator, HTTP API on port 0) over a FakeStack.
@@ -57,6 +63,8 @@ class Harness {
     opts.reset_scene_variation = o.reset_variation;
     opts.corrections_dir = o.corrections_dir;
     opts.record_dir = o.record_dir;
+    opts.cell_config = o.cell_config;
+    opts.supervision_timeout_ms = o.supervision_timeout_ms;
     orch = std::make_unique<Orchestrator>(opts, store.get(), &metrics);
     EXPECT_TRUE(orch->Start().ok());
     HttpOptions http;
@@ -829,6 +837,297 @@ TEST(Gateway, ServerLimitsGuardTheApi) {
             std::string::npos)
       << r.body;
   EXPECT_NE(r.body.find("behact_http_refused_requests_total{reason=\"header_limit\"} 1"), std::string::npos);
+}
+
+
+// The supervised jobs' cell: 40^3 voxels over a box the fake camera (at the base origin, looking
+// along +z, 8x6 pixels, depth 0.5 m but pixel (0, 0)) sees; the fake actor's voxel (10, 20, 30)
+// lies inside it.
+CellConfig SupervisedCell() {
+  CellConfig cell;
+  cell.bounds.min_m = Eigen::Vector3d(-0.4, -0.3, 0.3);
+  cell.bounds.max_m = Eigen::Vector3d(0.4, 0.3, 0.7);
+  cell.grid_dims = Eigen::Vector3i::Constant(40);
+  return cell;
+}
+
+HarnessOptions Supervised(const std::string& corrections_dir = "", int timeout_ms = 600000) {
+  HarnessOptions o;
+  o.source = ActionSource::kActor;
+  o.cell_config = std::make_shared<const CellConfig>(SupervisedCell());
+  o.corrections_dir = corrections_dir;
+  o.supervision_timeout_ms = timeout_ms;
+  return o;
+}
+
+std::string SubmitSupervised(Harness& h) {
+  auto r = h.client->Post("/v1/commands", json{{"text", "put the poker in the box"}, {"supervised", true}}.dump(),
+                          "application/json");
+  EXPECT_TRUE(r);
+  if (!r) return "";
+  EXPECT_EQ(r->status, 202) << r->body;
+  return json::parse(r->body).value("id", "");
+}
+
+// Waits (bounded) until job `id` awaits the operator on step `step`; returns the job.
+json WaitPending(Harness& h, const std::string& id, int step) {
+  for (int i = 0; i < 2000; ++i) {
+    json job = h.GetJob(id);
+    if (job["status"] == "awaiting_operator" && job["pending"].is_object() && job["pending"]["step"] == step) {
+      return job;
+    }
+    if (job["status"] != "queued" && job["status"] != "planning" && job["status"] != "executing" &&
+        job["status"] != "awaiting_operator") {
+      ADD_FAILURE() << "job ended: " << job.dump();
+      return job;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ADD_FAILURE() << "job " << id << " never awaited step " << step;
+  return h.GetJob(id);
+}
+
+httplib::Result Decide(Harness& h, const std::string& id, int step, const json& body) {
+  return h.client->Post(("/v1/commands/" + id + "/steps/" + std::to_string(step) + "/decision").c_str(), body.dump(),
+                        "application/json");
+}
+
+json ExecutedVoxel(FakeStack& fakes, size_t n) {
+  std::lock_guard<std::mutex> l(fakes.bridge.mu);
+  if (n >= fakes.bridge.executed.size()) return json();
+  const auto& v = fakes.bridge.executed[n].action().voxel();
+  return json{v.x(), v.y(), v.z()};
+}
+
+// A supervised job stops before each motion with the actor's proposal; accept, a voxel and a
+// pixel substitute each run, the executed action being the decided one; refusals keep it waiting.
+TEST(Supervised, WaitsWithTheProposalAndRunsEachDecision) {
+  FakeStack fakes;
+  std::string dir = ::testing::TempDir() + "/behact_supervised_corr_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  Harness h(&fakes, TempDb("supervised"), Supervised(dir));
+  const std::string id = SubmitSupervised(h);
+  json job = WaitPending(h, id, 1);
+  EXPECT_EQ(job["supervised"], true);
+  EXPECT_EQ(fakes.bridge.executes.load(), 0) << "nothing moves before the operator decides";
+  const json& p = job["pending"];
+  EXPECT_EQ(p["behavior"], "get poker");
+  EXPECT_EQ(p["proposed"]["voxel"], json({10, 20, 30}));
+  EXPECT_EQ(p["proposed"]["suction_on"], true);
+  EXPECT_NEAR(p["proposed"]["confidence"]["translation"].get<double>(), 0.9, 1e-6);
+  const VoxelGrid grid = SupervisedCell().grid();
+  const Eigen::Vector3d centre = *grid.IndexToCenter(Eigen::Vector3i(10, 20, 30));
+  EXPECT_NEAR(p["proposed"]["tool_position_m"][2].get<double>(), centre.z(), 1e-9);
+  EXPECT_EQ(p["proposed"]["pixel"], json({std::lround(10 * centre.x() / centre.z() + 4),
+                                          std::lround(10 * centre.y() / centre.z() + 3)}));
+  EXPECT_GT(p["deadline_ms"].get<int64_t>(), p["since_ms"].get<int64_t>());
+  auto png = h.client->Get(("/v1/commands/" + id + "/steps/1/observation.png").c_str());
+  ASSERT_TRUE(png);
+  EXPECT_EQ(png->status, 200);
+  EXPECT_EQ(png->body.substr(1, 3), "PNG");
+
+  // Wrong step, unknown job, bad bodies.
+  auto r = Decide(h, id, 2, {{"accept", true}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404) << r->body;
+  r = Decide(h, "cmd_unknown", 1, {{"accept", true}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404);
+  r = Decide(h, id, 1, {{"substitute", {{"voxel", {1, 2}}}}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400);
+  EXPECT_NE(r->body.find("substitute.voxel"), std::string::npos) << r->body;
+  // Out of the workspace, and a pixel without depth: refused with the reason, still waiting.
+  r = Decide(h, id, 1, {{"substitute", {{"position_m", {2.0, 2.0, 2.0}}}}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 422) << r->body;
+  EXPECT_NE(r->body.find("outside the workspace bounds"), std::string::npos) << r->body;
+  r = Decide(h, id, 1, {{"substitute", {{"pixel", {0, 0}}}}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 422) << r->body;
+  EXPECT_NE(r->body.find("has no depth"), std::string::npos) << r->body;
+  job = h.GetJob(id);
+  EXPECT_EQ(job["status"], "awaiting_operator");
+  EXPECT_NE(job["pending"]["refused"]["reason"].get<std::string>().find("has no depth"), std::string::npos);
+  EXPECT_EQ(fakes.bridge.executes.load(), 0);
+
+  // Step 1: accepted as proposed.
+  r = Decide(h, id, 1, {{"accept", true}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200) << r->body;
+  job = WaitPending(h, id, 2);
+  EXPECT_EQ(ExecutedVoxel(fakes, 0), json({10, 20, 30}));
+  r = Decide(h, id, 1, {{"accept", true}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404) << "step 1 is no longer pending";
+  // Step 2: a voxel, with a yaw bin and suction.
+  r = Decide(h, id, 2, {{"substitute", {{"voxel", {3, 4, 5}}}}, {"rotation", {0, 0, 9}}, {"suction_on", true}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200) << r->body;
+  WaitPending(h, id, 3);
+  EXPECT_EQ(ExecutedVoxel(fakes, 1), json({3, 4, 5}));
+  {
+    std::lock_guard<std::mutex> l(fakes.bridge.mu);
+    EXPECT_EQ(fakes.bridge.executed[1].action().rotation().yaw(), 9);
+    EXPECT_TRUE(fakes.bridge.executed[1].suction_on());
+  }
+  // Step 3: a pixel, back-projected at its depth into the grid.
+  r = Decide(h, id, 3, {{"substitute", {{"pixel", {6, 4}}}}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200) << r->body;
+  job = h.WaitTerminal(id);
+  EXPECT_EQ(job["status"], "succeeded") << job.dump();
+  const Eigen::Vector3i picked = *grid.PointToIndex(Eigen::Vector3d((6 - 4) / 10.0 * 0.5, (4 - 3) / 10.0 * 0.5, 0.5));
+  EXPECT_EQ(ExecutedVoxel(fakes, 2), json({picked.x(), picked.y(), picked.z()}));
+  EXPECT_EQ(job["corrected_steps"], 2);
+  EXPECT_EQ(job["steps"][0]["action"]["decision"], "accept");
+  EXPECT_EQ(job["steps"][2]["action"]["decision"], "substitute");
+  EXPECT_EQ(job["steps"][2]["action"]["proposed"]["voxel"], json({10, 20, 30}));
+  EXPECT_TRUE(job["pending"].is_null());
+  r = Decide(h, id, 3, {{"accept", true}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 409) << "a finished job awaits nothing";
+
+  // The episode: every step, the substituted ones marked with the proposal they replaced.
+  auto episode = demos::LoadEpisode(dir + "/corr-" + id);
+  ASSERT_TRUE(episode.ok()) << episode.status().ToString();
+  ASSERT_EQ(episode->keyframes.size(), 3u);
+  EXPECT_FALSE(episode->keyframes[0].correction);
+  EXPECT_FALSE(episode->keyframes[0].proposed.has_value());
+  EXPECT_TRUE(episode->keyframes[1].correction);
+  EXPECT_EQ(episode->keyframes[1].action.voxel, Eigen::Vector3i(3, 4, 5));
+  ASSERT_TRUE(episode->keyframes[2].proposed.has_value());
+  EXPECT_EQ(episode->keyframes[2].proposed->voxel, Eigen::Vector3i(10, 20, 30));
+  EXPECT_EQ(episode->keyframes[2].action.voxel, picked);
+  EXPECT_EQ(episode->keyframes[2].behavior, "drop box");
+  EXPECT_EQ(episode->keyframes[2].observation.frames.size(), 1u);
+}
+
+TEST(Supervised, ExpertSubstitutionCancelAndTimeout) {
+  FakeStack fakes;
+  {
+    Harness h(&fakes, TempDb("supervised_expert"), Supervised());
+    const std::string id = SubmitSupervised(h);
+    WaitPending(h, id, 1);
+    auto r = Decide(h, id, 1, {{"expert", true}});
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 200) << r->body;
+    json job = WaitPending(h, id, 2);
+    EXPECT_EQ(job["corrected_steps"], 1);
+    EXPECT_EQ(job["steps"][0]["action"]["source"], "expert");
+    {
+      std::lock_guard<std::mutex> l(fakes.sim.mu);
+      EXPECT_EQ(fakes.sim.behaviors, (std::vector<std::string>{"get poker"}));
+    }
+    // Cancel while waiting ends the job at once.
+    r = h.client->Post(("/v1/commands/" + id + "/cancel").c_str(), "", "application/json");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 202);
+    job = h.WaitTerminal(id);
+    EXPECT_EQ(job["status"], "cancelled");
+    EXPECT_EQ(fakes.bridge.executes.load(), 1);
+  }
+  {
+    Harness h(&fakes, TempDb("supervised_timeout"), Supervised("", 200));
+    const std::string id = SubmitSupervised(h);
+    json job = h.WaitTerminal(id);
+    EXPECT_EQ(job["status"], "failed");
+    EXPECT_EQ(job["error"]["code"], "deadline_exceeded");
+    EXPECT_NE(job["error"]["message"].get<std::string>().find("step 1 (\"get poker\")"), std::string::npos)
+        << job.dump();
+    EXPECT_EQ(job["steps"][0]["status"], "failed");
+  }
+  // Refused at submit: the expert source, and a non-boolean.
+  Harness h(&fakes, TempDb("supervised_refused"), Supervised());
+  auto r = h.client->Post("/v1/commands",
+                          json{{"text", "x"}, {"supervised", true}, {"action_source", "expert"}}.dump(),
+                          "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400);
+  EXPECT_NE(r->body.find("'supervised'"), std::string::npos) << r->body;
+  r = h.client->Post("/v1/commands", json{{"text", "x"}, {"supervised", "yes"}}.dump(), "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400);
+  EXPECT_NE(r->body.find("'supervised' must be a boolean"), std::string::npos) << r->body;
+}
+
+// A decision sent to a second gateway (another orchestrator and store on the same SQLite file)
+// reaches the gateway running the job through the store.
+TEST(Supervised, ADecisionThroughAnotherGatewayReachesTheRunningOne) {
+  FakeStack fakes;
+  const std::string db = TempDb("supervised_two");
+  Harness h(&fakes, db, Supervised());
+  auto other_store = OpenJobStore(db);
+  ASSERT_TRUE(other_store.ok());
+  Metrics metrics;
+  OrchestratorOptions opts;
+  opts.endpoints = {fakes.brain_server.address(), fakes.actor_server.address(), fakes.bridge_server.address(), ""};
+  opts.gateway_id = "gw-other";
+  opts.cell_config = std::make_shared<const CellConfig>(SupervisedCell());
+  Orchestrator other(opts, other_store->get(), &metrics);  // not started: it runs nothing
+  const std::string id = SubmitSupervised(h);
+  WaitPending(h, id, 1);
+  auto outcome = other.Decide(id, 1, json{{"substitute", {{"voxel", {1, 1, 1}}}}}.dump());
+  ASSERT_TRUE(outcome.ok()) << outcome.status().ToString();
+  EXPECT_EQ(outcome->verdict, "accepted");
+  auto refused = other.Decide(id, 2, json{{"substitute", {{"voxel", {40, 0, 0}}}}}.dump());
+  if (refused.ok() && refused->verdict == "accepted") FAIL() << "a voxel outside the grid was accepted";
+  WaitPending(h, id, 2);
+  EXPECT_EQ(ExecutedVoxel(fakes, 0), json({1, 1, 1}));
+  refused = other.Decide(id, 2, json{{"substitute", {{"voxel", {40, 0, 0}}}}}.dump());
+  ASSERT_TRUE(refused.ok()) << refused.status().ToString();
+  EXPECT_EQ(refused->verdict, "refused");
+  EXPECT_NE(refused->reason.find("outside the workspace grid"), std::string::npos) << refused->reason;
+  EXPECT_EQ(other.Decide("cmd_none", 1, "{\"accept\": true}").status().code(), StatusCode::kNotFound);
+  other.Stop(std::chrono::milliseconds(0));
+  ASSERT_TRUE(h.orch->Cancel(id).ok());
+  EXPECT_EQ(h.WaitTerminal(id)["status"], "cancelled");
+}
+
+// An interrupt turns a running actor job supervised from its next step on.
+TEST(Supervised, InterruptSupervisesARunningJobFromItsNextStep) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("supervised_interrupt"), Supervised());
+  fakes.bridge.gate.Close();
+  const std::string id = h.Submit("put the poker in the box");
+  ASSERT_TRUE(fakes.bridge.gate.WaitForWaiting(1));
+  auto r = h.client->Post(("/v1/commands/" + id + "/interrupt").c_str(), "", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 202) << r->body;
+  fakes.bridge.gate.Open();
+  json job = WaitPending(h, id, 2);
+  EXPECT_EQ(job["supervised"], true);
+  EXPECT_EQ(fakes.bridge.executes.load(), 1) << "the motion in progress finished";
+  r = Decide(h, id, 2, {{"accept", true}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200);
+  WaitPending(h, id, 3);
+  r = Decide(h, id, 3, {{"accept", true}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(h.WaitTerminal(id)["status"], "succeeded");
+  r = h.client->Post(("/v1/commands/" + id + "/interrupt").c_str(), "", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 409);
+  r = h.client->Post("/v1/commands/cmd_unknown/interrupt", "", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404);
+}
+
+// A corrections folder that cannot be written: the job says so and still succeeds.
+TEST(Supervised, AnUnwritableCorrectionsFolderIsReportedOnTheJob) {
+  FakeStack fakes;
+  const std::string file = ::testing::TempDir() + "/behact_supervised_not_a_dir_" + std::to_string(::getpid());
+  std::ofstream(file) << "a file, not a folder";
+  Harness h(&fakes, TempDb("supervised_corr_error"), Supervised(file));
+  const std::string id = SubmitSupervised(h);
+  for (int step = 1; step <= 3; ++step) {
+    WaitPending(h, id, step);
+    auto r = Decide(h, id, step, {{"accept", true}});
+    ASSERT_TRUE(r);
+  }
+  json job = h.WaitTerminal(id);
+  EXPECT_EQ(job["status"], "succeeded");
+  EXPECT_TRUE(job["corrections_error"].is_string()) << job.dump();
 }
 
 }  // namespace

@@ -387,7 +387,7 @@ http::Router HttpApi::Routes() {
       return;
     }
     auto id = orch_->Submit(request->text, request->dry_run, request->action_source, request->conditioning,
-                            request->steps, request->cell);
+                            request->steps, request->cell, request->supervised);
     if (!id.ok()) {
       SendStatus(res, id.status());
       return;
@@ -437,6 +437,42 @@ http::Router HttpApi::Routes() {
              SendJson(res, 202, job.ok() ? JobToJson(*job) : nlohmann::json{{"id", id}});
            },
            Lane::kControl);
+  svr.Post(R"(/v1/commands/([^/]+)/interrupt)",
+           [this](const Request& req, Response& res) {
+             const std::string id = req.matches[1];
+             if (Status s = orch_->Interrupt(id); !s.ok()) {
+               SendStatus(res, s);
+               return;
+             }
+             auto job = orch_->Get(id);
+             SendJson(res, 202, job.ok() ? JobToJson(*job) : nlohmann::json{{"id", id}});
+           },
+           Lane::kControl);
+  svr.Post(R"(/v1/commands/([^/]+)/steps/([0-9]{1,6})/decision)", [this](const Request& req, Response& res) {
+    const std::string id = req.matches[1];
+    auto outcome = orch_->Decide(id, std::stoi(req.matches[2]), req.body);
+    if (!outcome.ok()) {
+      SendStatus(res, outcome.status());
+      return;
+    }
+    if (outcome->verdict == "refused") {
+      SendError(res, 422, "decision_refused", outcome->reason);
+      return;
+    }
+    auto job = orch_->Get(id);
+    nlohmann::json out = {{"decision", {{"id", outcome->decision_id}, {"verdict", outcome->verdict}}}};
+    if (job.ok()) out["command"] = JobToJson(*job);
+    SendJson(res, outcome->verdict == "accepted" ? 200 : 202, out);
+  });
+  svr.Get(R"(/v1/commands/([^/]+)/steps/([0-9]{1,6})/observation\.png)", [this](const Request& req, Response& res) {
+    auto png = orch_->PendingObservationPng(req.matches[1], std::stoi(req.matches[2]));
+    if (!png.ok()) {
+      SendStatus(res, png.status());
+      return;
+    }
+    res.headers.Set("Cache-Control", "no-store");
+    res.SetContent(*png, "image/png");
+  });
   svr.Get(R"(/v1/commands/([^/]+)/events)", [this](const Request& req, Response& res) {
     const std::string id = req.matches[1];
     auto job = orch_->Get(id);

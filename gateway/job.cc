@@ -32,6 +32,8 @@ std::string_view JobStatusName(JobStatus s) {
       return "cancelled";
     case JobStatus::kExecuted:
       return "executed";
+    case JobStatus::kAwaitingOperator:
+      return "awaiting_operator";
   }
   return "failed";
 }
@@ -61,7 +63,7 @@ std::string_view ConditioningName(Conditioning c) { return c == Conditioning::kC
 std::optional<JobStatus> ParseJobStatus(std::string_view name) {
   return ParseName(name,
                    {JobStatus::kQueued, JobStatus::kPlanning, JobStatus::kExecuting, JobStatus::kSucceeded,
-                    JobStatus::kFailed, JobStatus::kCancelled, JobStatus::kExecuted},
+                    JobStatus::kFailed, JobStatus::kCancelled, JobStatus::kExecuted, JobStatus::kAwaitingOperator},
                    JobStatusName);
 }
 
@@ -101,7 +103,12 @@ nlohmann::json JobToJson(const JobRecord& job) {
           {"action_source", ActionSourceName(job.action_source)},
           {"conditioning", ConditioningName(job.conditioning)},
           {"requested_steps", job.requested_steps},
+          {"supervised", job.supervised},
           {"status", JobStatusName(job.status)},
+          {"pending", job.status == JobStatus::kAwaitingOperator ? job.pending : nlohmann::json()},
+          {"corrected_steps", job.corrected_steps},
+          {"corrections_error",
+           job.corrections_error.empty() ? nlohmann::json() : nlohmann::json(job.corrections_error)},
           {"planner", job.planner},
           {"plan", job.plan},
           {"behaviors", job.behaviors},

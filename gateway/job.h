@@ -19,10 +19,21 @@ namespace behact::gateway {
 /// the task is done: executed and verified; a dry run: planned), kExecuted (every step executed
 /// but no check was available: no sim configured, or the check call failed; `check` says which),
 /// kFailed (a step failed, the plan was refused, or the check says the task failed: error
-/// code "verification_failed"), kCancelled.
-enum class JobStatus { kQueued, kPlanning, kExecuting, kSucceeded, kFailed, kCancelled, kExecuted };
+/// code "verification_failed"), kCancelled. kAwaitingOperator (not terminal): a supervised job
+/// stopped before a step's motion until the operator decides on the proposed action.
+enum class JobStatus {
+  kQueued,
+  kPlanning,
+  kExecuting,
+  kSucceeded,
+  kFailed,
+  kCancelled,
+  kExecuted,
+  kAwaitingOperator
+};
 
-/// "queued", "planning", "executing", "succeeded", "failed", "cancelled", "executed".
+/// "queued", "planning", "executing", "succeeded", "failed", "cancelled", "executed",
+/// "awaiting_operator".
 std::string_view JobStatusName(JobStatus s);
 std::optional<JobStatus> ParseJobStatus(std::string_view name);
 inline bool IsTerminal(JobStatus s) {
@@ -87,6 +98,16 @@ struct JobRecord {
   Conditioning conditioning = Conditioning::kBehavior;
   /// Steps asked for by a command-conditioned job (1..32); 0 otherwise.
   int requested_steps = 0;
+  /// Every step's action waits for the operator's decision before it executes (asked for at
+  /// submit, or from the next step on after an interrupt). Actor-sourced jobs only.
+  bool supervised = false;
+  /// While status is kAwaitingOperator: {step (1-based), behavior, proposed {voxel, rotation,
+  /// suction_on, confidence, tool_position_m, pixel}, since_ms, deadline_ms, refused?}; else null.
+  nlohmann::json pending;
+  /// Steps whose action the operator replaced (a substitute or the expert's).
+  int corrected_steps = 0;
+  /// Why the job's corrections episode could not be written; "" when it was (or none was due).
+  std::string corrections_error;
   JobStatus status = JobStatus::kQueued;
   std::string planner;
   /// How the brain planned it: {confidence, rationale, fallback_reason?, not_understood?} for a

@@ -4,13 +4,18 @@
 // had) and failed (verification_failed). Every step that fails ends the job itself and says
 // whether to go on.
 // With a record dir, the bridge records the job's motions from before the first step to its end.
+#include <cmath>
 #include <filesystem>
 #include <functional>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "gateway/camera_png.h"
 #include "gateway/clients.h"
+#include "gateway/command_request.h"
+#include "services/common/cell_config.h"
+#include "services/common/config.h"
 #include "services/common/log.h"
 #include "services/demos/demo_format.h"
 #include "services/wire/wire.h"
@@ -38,6 +43,8 @@ class Orchestrator::JobRun {
     bool has_expert_pose = false;
     nlohmann::json result;     // the bridge's outcome of Execute
     bool sim_dropped = false;  // the sim's connection broke during Observe or Execute
+    bool correction = false;   // the operator replaced the actor's action
+    std::optional<v1::Action> proposed;  // the actor's action the operator replaced
   };
 
   bool Reset();
@@ -50,6 +57,15 @@ class Orchestrator::JobRun {
   Status ExpertAction(Step& step);
   Status Predict(Step& step);
   Status Execute(Step& step);
+  /// A supervised step: shows the proposal, waits for an accepted decision (or a cancel, or the
+  /// supervision timeout) and leaves the action to execute in `step`.
+  Status AwaitOperator(Step& step);
+  /// The proposal of `step` as `pending.proposed` shows it.
+  nlohmann::json Proposal(const Step& step) const;
+  /// Applies an operator's decision to `step`; an error (the reason) refuses it.
+  Status Judge(Step& step, const std::string& body);
+  /// True when the job is supervised from this step on (an interrupt turns it on).
+  bool Supervised();
   void FailStep(const Step& step, Status st);
   void Finish();
 
@@ -74,7 +90,8 @@ class Orchestrator::JobRun {
   const int command_steps_;             // > 0: command conditioning, no brain
   std::vector<std::string> behaviors_;  // one actor instruction (or expert behavior) per step
   int64_t reset_stamp_ns_ = 0;          // the sim's clock after the reset: the first frame is newer
-  const bool record_;                   // expert steps become a corrections episode
+  const bool collect_;                  // steps are kept for a corrections episode
+  bool supervised_;                     // the operator decides each step's action
   demos::Episode corrections_;
 };
 
@@ -88,7 +105,8 @@ Orchestrator::JobRun::JobRun(Orchestrator* orch, Cell* cell, const JobRecord& jo
       dry_run_(job.dry_run),
       expert_(job.action_source == ActionSource::kExpert),
       command_steps_(job.conditioning == Conditioning::kCommand ? job.requested_steps : 0),
-      record_(expert_ && !options_.corrections_dir.empty()) {
+      collect_(!options_.corrections_dir.empty()),
+      supervised_(job.supervised && !expert_) {
   corrections_.name = "corr-" + id_;
   corrections_.command = text_;
   corrections_.variation = options_.reset_scene_variation;
@@ -269,13 +287,14 @@ bool Orchestrator::JobRun::RunStep(int index) {
   const auto t_step = Clock::now();
   Status st = Observe(step);
   if (st.ok()) st = Act(step);
+  if (st.ok() && !expert_ && Supervised()) st = AwaitOperator(step);
   if (st.ok()) st = Execute(step);
   step.timings["total"] = MsSince(t_step);
   if (!st.ok()) {
     FailStep(step, std::move(st));
     return false;
   }
-  if (record_) AddCorrection(step);
+  if (collect_) AddCorrection(step);
   orch_.metrics_->step_seconds().Observe(step.timings["total"].get<double>() / 1000.0);
   orch_.Update(id_, [&](JobRecord& j) {
     j.steps[index].status = StepStatus::kSucceeded;
@@ -434,16 +453,248 @@ void Orchestrator::JobRun::AddCorrection(const Step& step) {
   k.observation = std::move(*observation);
   k.action = wire::FromProto(step.action);
   k.target.suction_on = k.action.suction_on;
-  if (auto pose = wire::FromProto(step.expert_pose); pose.ok()) k.target.T_base_tool = *pose;
+  k.correction = step.correction;
+  if (step.proposed) k.proposed = wire::FromProto(*step.proposed);
+  if (step.has_expert_pose) {
+    if (auto pose = wire::FromProto(step.expert_pose); pose.ok()) k.target.T_base_tool = *pose;
+  } else if (options_.cell_config) {
+    // The actor's discrete keyframe as a metric one: the voxel's centre, the bins' rotation.
+    const CellConfig& cell = *options_.cell_config;
+    if (auto centre = cell.grid().IndexToCenter(k.action.voxel); centre.ok()) {
+      k.target.T_base_tool.translation() = *centre;
+    }
+    if (auto q = cell.rotation_binner().BinsToQuaternion(k.action.rotation_bins); q.ok()) {
+      k.target.T_base_tool.linear() = q->toRotationMatrix();
+    }
+  }
   corrections_.keyframes.push_back(std::move(k));
 }
 
 void Orchestrator::JobRun::WriteCorrections(bool success) {
-  if (!record_ || corrections_.keyframes.empty()) return;
+  // Expert jobs and supervised runs are corrections; an unsupervised actor job is not.
+  if (!collect_ || corrections_.keyframes.empty() || !(expert_ || supervised_)) return;
   corrections_.success = success;
   Status w = demos::WriteEpisode(options_.corrections_dir, corrections_);
   if (w.ok()) w = demos::AddToIndex(options_.corrections_dir, corrections_.name);
-  if (!w.ok()) log::Error("corrections_write_failed", {{"id", id_}, {"error", w.message()}});
+  if (!w.ok()) {
+    log::Error("corrections_write_failed", {{"id", id_}, {"error", w.message()}});
+    orch_.Update(id_, [&](JobRecord& j) { j.corrections_error = w.message(); });
+  }
+}
+
+bool Orchestrator::JobRun::Supervised() {
+  if (supervised_) return true;
+  {
+    std::lock_guard<std::mutex> lock(orch_.mu_);
+    auto it = orch_.live_.find(id_);
+    if (it == orch_.live_.end() || !it->second.interrupt_requested) return false;
+    it->second.interrupt_requested = false;
+  }
+  supervised_ = true;
+  log::Info("job_interrupted", {{"id", id_}});
+  orch_.Update(id_, [](JobRecord& j) { j.supervised = true; });
+  return true;
+}
+
+nlohmann::json Orchestrator::JobRun::Proposal(const Step& step) const {
+  nlohmann::json p = ActionToJson(step.action);
+  p["confidence"] = step.action_json.value("confidence", nlohmann::json::object());
+  p["tool_position_m"] = nullptr;
+  p["pixel"] = nullptr;
+  if (!options_.cell_config) return p;
+  const Action a = wire::FromProto(step.action);
+  auto centre = options_.cell_config->grid().IndexToCenter(a.voxel);
+  if (!centre.ok()) return p;
+  p["tool_position_m"] = {centre->x(), centre->y(), centre->z()};
+  if (step.observed.observation().frames_size() == 0) return p;
+  auto frame = wire::FromProto(step.observed.observation().frames(0));
+  if (!frame.ok()) return p;
+  // The voxel centre in the camera's optical frame, through the pinhole.
+  const Eigen::Vector3d c = frame->T_base_camera.inverse() * *centre;
+  if (c.z() <= 0) return p;
+  const CameraIntrinsics& in = frame->intrinsics;
+  p["pixel"] = {std::lround(in.fx * c.x() / c.z() + in.cx), std::lround(in.fy * c.y() / c.z() + in.cy)};
+  return p;
+}
+
+Status Orchestrator::JobRun::AwaitOperator(Step& step) {
+  const int number = step.index + 1;
+  const std::string name = "step " + std::to_string(number) + " (\"" + step.behavior + "\")";
+  const int64_t since = NowMs();
+  const nlohmann::json proposed = Proposal(step);
+  nlohmann::json pending = {{"step", number},
+                            {"behavior", step.behavior},
+                            {"proposed", proposed},
+                            {"since_ms", since},
+                            {"deadline_ms", since + options_.supervision_timeout_ms}};
+  std::string png;
+  if (step.observed.observation().frames_size() > 0) {
+    const v1::RgbdFrame& f = step.observed.observation().frames(0);
+    auto encoded = EncodeRgbPng(std::vector<uint8_t>(f.rgb().begin(), f.rgb().end()),
+                                static_cast<int>(f.intrinsics().width()), static_cast<int>(f.intrinsics().height()));
+    if (encoded.ok()) png = std::move(*encoded);
+  }
+  {
+    std::lock_guard<std::mutex> lock(orch_.mu_);
+    auto it = orch_.live_.find(id_);
+    if (it != orch_.live_.end()) {
+      it->second.pending_step = number;
+      it->second.pending_png = std::move(png);
+    }
+  }
+  const auto clear_pending = [&] {
+    std::lock_guard<std::mutex> lock(orch_.mu_);
+    auto it = orch_.live_.find(id_);
+    if (it != orch_.live_.end()) {
+      it->second.pending_step = 0;
+      it->second.pending_png.clear();
+    }
+  };
+  orch_.Update(id_, [&](JobRecord& j) {
+    j.status = JobStatus::kAwaitingOperator;
+    j.pending = pending;
+    j.steps[step.index].action = step.action_json;
+    j.steps[step.index].timings_ms = step.timings;
+  });
+  log::Info("job_awaiting_operator", {{"id", id_}, {"step", number}});
+  const auto t0 = Clock::now();
+  const auto deadline = t0 + std::chrono::milliseconds(options_.supervision_timeout_ms);
+  for (;;) {
+    if (orch_.CancelRequested(id_) || !orch_.StoreError(id_).empty()) {
+      clear_pending();
+      return Status(StatusCode::kCancelled, "operator: " + name + " was waiting when the job stopped");
+    }
+    StatusOr<std::optional<StepDecision>> next = orch_.store_->NextDecision(id_, number);
+    if (!next.ok()) log::Warn("decision_read_failed", {{"id", id_}, {"error", next.status().message()}});
+    if (next.ok() && next->has_value()) {
+      const StepDecision& d = **next;
+      Status verdict = Judge(step, d.decision);
+      Status saved = orch_.store_->SetDecisionVerdict(d.id, verdict.ok() ? "accepted" : "refused",
+                                                      verdict.ok() ? "" : verdict.message());
+      if (!saved.ok()) log::Warn("decision_verdict_failed", {{"id", id_}, {"error", saved.message()}});
+      if (verdict.ok()) {
+        clear_pending();
+        step.timings["operator"] = MsSince(t0);
+        orch_.Update(id_, [&](JobRecord& j) {
+          j.status = JobStatus::kExecuting;
+          j.pending = nullptr;
+          if (step.correction) ++j.corrected_steps;
+        });
+        return Status::Ok();
+      }
+      log::Info("decision_refused", {{"id", id_}, {"step", number}, {"reason", verdict.message()}});
+      orch_.Update(id_, [&](JobRecord& j) {
+        j.pending["refused"] = {{"decision", d.id}, {"reason", verdict.message()}};
+      });
+      continue;  // another decision may be waiting already
+    }
+    if (Clock::now() >= deadline) {
+      clear_pending();
+      return DeadlineExceededError("operator: no decision on " + name + " within " +
+                                   std::to_string(options_.supervision_timeout_ms) + " ms (--supervision-timeout-ms)");
+    }
+    // A local decision or cancel wakes this at once; another gateway's is read at the next look.
+    std::unique_lock<std::mutex> lock(orch_.mu_);
+    const int64_t seen = orch_.decision_seq_;
+    const auto until = std::min(deadline, Clock::now() + std::chrono::milliseconds(options_.poll_interval_ms));
+    orch_.cv_.wait_until(lock, until, [&] {
+      auto it = orch_.live_.find(id_);
+      return orch_.decision_seq_ != seen || (it != orch_.live_.end() && it->second.cancel_requested);
+    });
+  }
+}
+
+Status Orchestrator::JobRun::Judge(Step& step, const std::string& body) {
+  StatusOr<OperatorDecision> parsed = ParseOperatorDecision(body);
+  if (!parsed.ok()) return parsed.status();
+  const OperatorDecision& d = *parsed;
+  const v1::Action proposal = step.action;
+  const nlohmann::json proposal_json = step.action_json;
+  if (d.kind == OperatorDecision::Kind::kAccept) {
+    step.action_json["decision"] = "accept";
+    return Status::Ok();
+  }
+  if (d.kind == OperatorDecision::Kind::kExpert) {
+    Status st = ExpertAction(step);
+    if (!st.ok()) {
+      step.action = proposal;
+      step.action_json = proposal_json;
+      step.has_expert_pose = false;
+      return st;
+    }
+  } else {
+    const CellConfig& cell = *options_.cell_config;
+    const VoxelGrid grid = cell.grid();
+    Eigen::Vector3i voxel;
+    if (d.target == OperatorDecision::Target::kVoxel) {
+      voxel = Eigen::Vector3i(static_cast<int>(d.value[0]), static_cast<int>(d.value[1]), static_cast<int>(d.value[2]));
+      if (!grid.IsValidIndex(voxel)) {
+        return OutOfRangeError("voxel (" + std::to_string(voxel.x()) + ", " + std::to_string(voxel.y()) + ", " +
+                               std::to_string(voxel.z()) + ") is outside the workspace grid (" +
+                               std::to_string(grid.dims().x()) + "x" + std::to_string(grid.dims().y()) + "x" +
+                               std::to_string(grid.dims().z()) + ")");
+      }
+    } else {
+      Eigen::Vector3d point(d.value[0], d.value[1], d.value[2]);
+      std::string what;
+      if (d.target == OperatorDecision::Target::kPixel) {
+        if (step.observed.observation().frames_size() == 0) {
+          return FailedPreconditionError("the pending observation has no camera frame to pick a pixel in");
+        }
+        BEHACT_ASSIGN_OR_RETURN(RgbdFrame frame, wire::FromProto(step.observed.observation().frames(0)));
+        const CameraIntrinsics& in = frame.intrinsics;
+        const long u = std::lround(d.value[0]), v = std::lround(d.value[1]);
+        const std::string px = "pixel (" + std::to_string(u) + ", " + std::to_string(v) + ")";
+        if (u < 0 || v < 0 || u >= in.width || v >= in.height) {
+          return OutOfRangeError(px + " is outside the " + std::to_string(in.width) + "x" +
+                                 std::to_string(in.height) + " image of camera '" + frame.camera_name + "'");
+        }
+        const float depth = frame.depth_m[static_cast<size_t>(v) * in.width + u];
+        if (!(depth > 0.f) || !std::isfinite(depth)) {
+          return OutOfRangeError(px + " of camera '" + frame.camera_name + "' has no depth");
+        }
+        // Back-projection through the pinhole, as the actor's voxelizer does for every pixel.
+        const Eigen::Vector3d c((u - in.cx) / in.fx * depth, (v - in.cy) / in.fy * depth, depth);
+        point = frame.T_base_camera * c;
+        what = px + " at depth " + std::to_string(depth) + " m is ";
+      }
+      StatusOr<Eigen::Vector3i> index = grid.PointToIndex(point);
+      if (!index.ok()) {
+        char buf[160];
+        std::snprintf(buf, sizeof(buf), "target (%.3f, %.3f, %.3f) m is outside the workspace bounds [%.3f, %.3f] x "
+                                        "[%.3f, %.3f] x [%.3f, %.3f] m",
+                      point.x(), point.y(), point.z(), grid.bounds().min_m.x(), grid.bounds().max_m.x(),
+                      grid.bounds().min_m.y(), grid.bounds().max_m.y(), grid.bounds().min_m.z(),
+                      grid.bounds().max_m.z());
+        return OutOfRangeError(what + buf);
+      }
+      voxel = *index;
+    }
+    if (d.rotation) {
+      const Eigen::Vector3i bins((*d.rotation)[0], (*d.rotation)[1], (*d.rotation)[2]);
+      if (!cell.rotation_binner().AreValidBins(bins)) {
+        return OutOfRangeError("rotation bins must be in [0, " + std::to_string(cell.rotation_binner().bins_per_axis()) +
+                               ")");
+      }
+      step.action.mutable_rotation()->set_roll(bins.x());
+      step.action.mutable_rotation()->set_pitch(bins.y());
+      step.action.mutable_rotation()->set_yaw(bins.z());
+    }
+    step.action.mutable_voxel()->set_x(voxel.x());
+    step.action.mutable_voxel()->set_y(voxel.y());
+    step.action.mutable_voxel()->set_z(voxel.z());
+    if (d.suction_on) step.action.set_suction_on(*d.suction_on);
+    step.action_json = ActionToJson(step.action);
+    step.action_json["source"] = "operator";
+    if (auto centre = grid.IndexToCenter(voxel); centre.ok()) {
+      step.action_json["tool_position_m"] = {centre->x(), centre->y(), centre->z()};
+    }
+  }
+  step.action_json["decision"] = d.kind == OperatorDecision::Kind::kExpert ? "expert" : "substitute";
+  step.action_json["proposed"] = proposal_json;
+  step.correction = true;
+  step.proposed = proposal;
+  return Status::Ok();
 }
 
 void Orchestrator::JobRun::Finish() {

@@ -54,9 +54,19 @@ CREATE TABLE IF NOT EXISTS cells (
   arm_error TEXT NOT NULL DEFAULT '',
   probed_ms INTEGER NOT NULL DEFAULT 0
 );
+CREATE TABLE IF NOT EXISTS step_decisions (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  job_id TEXT NOT NULL,
+  step INTEGER NOT NULL,
+  decision TEXT NOT NULL,
+  verdict TEXT NOT NULL DEFAULT '',
+  reason TEXT NOT NULL DEFAULT '',
+  created_ms INTEGER NOT NULL
+);
+CREATE INDEX IF NOT EXISTS step_decisions_by_step ON step_decisions(job_id, step, id);
 )sql";
 
-constexpr const char* kInFlight = "('queued','planning','executing')";
+constexpr const char* kInFlight = "('queued','planning','executing','awaiting_operator')";
 
 // RAII prepared statement.
 using Stmt = sqlite::Statement;
@@ -94,7 +104,11 @@ std::vector<std::string> JobColumns(const JobRecord& job) {
           job.recording_error,
           job.cell,
           job.gateway,
-          std::to_string(job.version)};
+          std::to_string(job.version),
+          job.supervised ? "1" : "0",
+          DumpOrEmpty(job.pending),
+          std::to_string(job.corrected_steps),
+          job.corrections_error};
 }
 
 JobRecord JobFromColumns(std::vector<std::string> c) {
@@ -124,6 +138,10 @@ JobRecord JobFromColumns(std::vector<std::string> c) {
   job.cell = c[17];
   job.gateway = c[18];
   job.version = ParseInt(c[19]);
+  job.supervised = c[20] == "t" || ParseInt(c[20]) != 0;
+  job.pending = ParseOrNull(c[21]);
+  job.corrected_steps = static_cast<int>(ParseInt(c[22]));
+  job.corrections_error = c[23];
   return job;
 }
 
@@ -161,6 +179,15 @@ std::string UpsertAssignments() {
     name.erase(0, name.find_first_not_of(' '));
     if (name != "id") out += (out.empty() ? "" : ", ") + name + " = EXCLUDED." + name;
     begin = end + 1;
+  }
+  return out;
+}
+
+std::string JobPlaceholders(bool numbered) {
+  std::string out;
+  for (size_t i = 1; i <= kJobColumnCount; ++i) {
+    if (i > 1) out += numbered ? ", " : ",";
+    out += numbered ? "$" + std::to_string(i) : std::string("?");
   }
   return out;
 }
@@ -227,6 +254,11 @@ Status SqliteJobStore::AddMissingColumns() {
       {"gateway", "ALTER TABLE jobs ADD COLUMN gateway TEXT NOT NULL DEFAULT '';"},
       {"version", "ALTER TABLE jobs ADD COLUMN version INTEGER NOT NULL DEFAULT 0;"},
       {"cancel_requested", "ALTER TABLE jobs ADD COLUMN cancel_requested INTEGER NOT NULL DEFAULT 0;"},
+      {"supervised", "ALTER TABLE jobs ADD COLUMN supervised INTEGER NOT NULL DEFAULT 0;"},
+      {"pending_json", "ALTER TABLE jobs ADD COLUMN pending_json TEXT NOT NULL DEFAULT '';"},
+      {"corrected_steps", "ALTER TABLE jobs ADD COLUMN corrected_steps INTEGER NOT NULL DEFAULT 0;"},
+      {"corrections_error", "ALTER TABLE jobs ADD COLUMN corrections_error TEXT NOT NULL DEFAULT '';"},
+      {"interrupt_requested", "ALTER TABLE jobs ADD COLUMN interrupt_requested INTEGER NOT NULL DEFAULT 0;"},
   };
   for (const auto& [name, sql] : added) {
     if (!columns.count(name)) BEHACT_RETURN_IF_ERROR(Exec(sql));
@@ -237,7 +269,7 @@ Status SqliteJobStore::AddMissingColumns() {
 Status SqliteJobStore::Save(const JobRecord& job) {
   std::lock_guard<std::mutex> lock(mu_);
   static const std::string upsert = std::string("INSERT INTO jobs (") + job_rows::kJobColumns +
-                                    ") VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?) ON CONFLICT(id) DO UPDATE SET " +
+                                    ") VALUES (" + job_rows::JobPlaceholders(false) + ") ON CONFLICT(id) DO UPDATE SET " +
                                     job_rows::UpsertAssignments() +
                                     " WHERE jobs.gateway = '' OR jobs.gateway = EXCLUDED.gateway";
   return InTransaction([&]() -> Status {
@@ -516,10 +548,13 @@ StatusOr<LeaseState> SqliteJobStore::Renew(const std::string& cell, const std::s
   u.Text(4, job_id);
   if (u.Step() != SQLITE_DONE) return Error("renew lease");
   state.held = sqlite3_changes(db_) == 1;
-  Stmt q(db_, "SELECT cancel_requested FROM jobs WHERE id = ?");
+  Stmt q(db_, "SELECT cancel_requested, interrupt_requested FROM jobs WHERE id = ?");
   if (!q.ok()) return Error("prepare");
   q.Text(1, job_id);
-  if (q.Step() == SQLITE_ROW) state.cancel_requested = q.ColInt(0) != 0;
+  if (q.Step() == SQLITE_ROW) {
+    state.cancel_requested = q.ColInt(0) != 0;
+    state.interrupt_requested = q.ColInt(1) != 0;
+  }
   return state;
 }
 
@@ -587,6 +622,74 @@ Status SqliteJobStore::RequestCancel(const std::string& id) {
   u.Text(1, id);
   if (u.Step() != SQLITE_DONE) return Error("request cancel");
   return Status::Ok();
+}
+
+Status SqliteJobStore::RequestInterrupt(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt u(db_, "UPDATE jobs SET interrupt_requested = 1 WHERE id = ?");
+  if (!u.ok()) return Error("prepare");
+  u.Text(1, id);
+  if (u.Step() != SQLITE_DONE) return Error("request interrupt");
+  return Status::Ok();
+}
+
+StatusOr<int64_t> SqliteJobStore::AddDecision(const std::string& job_id, int step, const std::string& decision) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt u(db_, "INSERT INTO step_decisions (job_id, step, decision, created_ms) VALUES (?, ?, ?, ?)");
+  if (!u.ok()) return Error("prepare");
+  u.Text(1, job_id);
+  u.Int(2, step);
+  u.Text(3, decision);
+  u.Int(4, NowMs());
+  if (u.Step() != SQLITE_DONE) return Error("store decision");
+  return static_cast<int64_t>(sqlite3_last_insert_rowid(db_));
+}
+
+StatusOr<std::optional<StepDecision>> SqliteJobStore::NextDecision(const std::string& job_id, int step) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt q(db_, "SELECT id, decision FROM step_decisions WHERE job_id = ? AND step = ? AND verdict = '' "
+              "ORDER BY id LIMIT 1");
+  if (!q.ok()) return Error("prepare");
+  q.Text(1, job_id);
+  q.Int(2, step);
+  const int rc = q.Step();
+  if (rc == SQLITE_DONE) return std::optional<StepDecision>();
+  if (rc != SQLITE_ROW) return Error("read decision");
+  StepDecision d;
+  d.id = q.ColInt(0);
+  d.job_id = job_id;
+  d.step = step;
+  d.decision = q.ColText(1);
+  return std::optional<StepDecision>(std::move(d));
+}
+
+Status SqliteJobStore::SetDecisionVerdict(int64_t id, const std::string& verdict, const std::string& reason) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt u(db_, "UPDATE step_decisions SET verdict = ?, reason = ? WHERE id = ?");
+  if (!u.ok()) return Error("prepare");
+  u.Text(1, verdict);
+  u.Text(2, reason);
+  u.Int(3, id);
+  if (u.Step() != SQLITE_DONE) return Error("judge decision");
+  return Status::Ok();
+}
+
+StatusOr<StepDecision> SqliteJobStore::GetDecision(int64_t id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt q(db_, "SELECT job_id, step, decision, verdict, reason FROM step_decisions WHERE id = ?");
+  if (!q.ok()) return Error("prepare");
+  q.Int(1, id);
+  const int rc = q.Step();
+  if (rc == SQLITE_DONE) return NotFoundError("no decision " + std::to_string(id));
+  if (rc != SQLITE_ROW) return Error("read decision");
+  StepDecision d;
+  d.id = id;
+  d.job_id = q.ColText(0);
+  d.step = static_cast<int>(q.ColInt(1));
+  d.decision = q.ColText(2);
+  d.verdict = q.ColText(3);
+  d.reason = q.ColText(4);
+  return d;
 }
 
 StatusOr<int64_t> SqliteJobStore::ChangeMark() {

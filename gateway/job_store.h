@@ -52,6 +52,19 @@ struct CellRecord {
 struct LeaseState {
   bool held = false;              ///< false: the lease expired and another gateway took the job
   bool cancel_requested = false;  ///< a gateway was asked to cancel the job (RequestCancel)
+  bool interrupt_requested = false;  ///< a gateway was asked to supervise it (RequestInterrupt)
+};
+
+/// An operator's decision on a supervised job's pending step, as any gateway stored it for the
+/// gateway running the job (table `step_decisions`).
+struct StepDecision {
+  int64_t id = 0;
+  std::string job_id;
+  int step = 0;          ///< 1-based, as the job's `pending.step`
+  std::string decision;  ///< the request body, JSON text
+  /// "" until the running gateway looked at it, then "accepted" or "refused".
+  std::string verdict;
+  std::string reason;  ///< why it was refused
 };
 
 class JobStore {
@@ -100,6 +113,17 @@ class JobStore {
   virtual StatusOr<std::vector<std::string>> CancelQueued(const std::string& message) = 0;
   /// Asks the gateway running the job to cancel it (it sees the request when it renews its lease).
   virtual Status RequestCancel(const std::string& id) = 0;
+  /// Asks the gateway running the job to supervise it from its next step on (seen at its
+  /// lease renewal, as a cancel request is).
+  virtual Status RequestInterrupt(const std::string& id) = 0;
+  /// Stores an operator's decision on step `step` of job `job_id`; returns its id.
+  virtual StatusOr<int64_t> AddDecision(const std::string& job_id, int step, const std::string& decision) = 0;
+  /// The oldest decision on that step no gateway has judged yet; nullopt when none.
+  virtual StatusOr<std::optional<StepDecision>> NextDecision(const std::string& job_id, int step) = 0;
+  /// Records the running gateway's verdict ("accepted" or "refused") on decision `id`.
+  virtual Status SetDecisionVerdict(int64_t id, const std::string& verdict, const std::string& reason) = 0;
+  /// NOT_FOUND for an unknown id.
+  virtual StatusOr<StepDecision> GetDecision(int64_t id) = 0;
   /// A value that changes whenever any job changes, by any gateway.
   virtual StatusOr<int64_t> ChangeMark() = 0;
 
@@ -137,8 +161,8 @@ namespace job_rows {
 inline constexpr char kJobColumns[] =
     "id, text, dry_run, action_source, status, planner, behaviors, error_code, error_message, check_json, "
     "created_ms, updated_ms, conditioning, requested_steps, plan_json, recording, recording_error, cell, gateway, "
-    "version";
-inline constexpr size_t kJobColumnCount = 20;
+    "version, supervised, pending_json, corrected_steps, corrections_error";
+inline constexpr size_t kJobColumnCount = 24;
 /// The `steps` table's columns after (job_id, idx), in the order of StepColumns.
 inline constexpr char kStepColumns[] = "behavior, status, action, timings, result, error_code, error_message";
 inline constexpr size_t kStepColumnCount = 7;
@@ -150,6 +174,8 @@ std::vector<std::string> StepColumns(const StepRecord& step);
 StepRecord StepFromColumns(std::vector<std::string> columns);
 /// "text = EXCLUDED.text, ..." for every column of kJobColumns but id: an upsert's assignments.
 std::string UpsertAssignments();
+/// The VALUES list of one job row: "?,?,...", or "$1, $2, ..." when `numbered` (PostgreSQL).
+std::string JobPlaceholders(bool numbered);
 
 }  // namespace job_rows
 
@@ -178,6 +204,11 @@ class SqliteJobStore final : public JobStore {
   StatusOr<bool> CancelIfQueued(const std::string& id, const std::string& message) override;
   StatusOr<std::vector<std::string>> CancelQueued(const std::string& message) override;
   Status RequestCancel(const std::string& id) override;
+  Status RequestInterrupt(const std::string& id) override;
+  StatusOr<int64_t> AddDecision(const std::string& job_id, int step, const std::string& decision) override;
+  StatusOr<std::optional<StepDecision>> NextDecision(const std::string& job_id, int step) override;
+  Status SetDecisionVerdict(int64_t id, const std::string& verdict, const std::string& reason) override;
+  StatusOr<StepDecision> GetDecision(int64_t id) override;
   StatusOr<int64_t> ChangeMark() override;
   Status RegisterCell(const CellRecord& cell) override;
   Status SetCellHealth(const std::string& name, bool ok, const std::string& error) override;

@@ -70,13 +70,30 @@ CREATE TABLE cells (
   probed_ms bigint NOT NULL DEFAULT 0
 );
 )sql"},
+    {3, R"sql(
+ALTER TABLE jobs ADD COLUMN supervised boolean NOT NULL DEFAULT false;
+ALTER TABLE jobs ADD COLUMN pending_json text NOT NULL DEFAULT '';
+ALTER TABLE jobs ADD COLUMN corrected_steps integer NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN corrections_error text NOT NULL DEFAULT '';
+ALTER TABLE jobs ADD COLUMN interrupt_requested boolean NOT NULL DEFAULT false;
+CREATE TABLE step_decisions (
+  id bigint GENERATED ALWAYS AS IDENTITY PRIMARY KEY,
+  job_id text NOT NULL,
+  step integer NOT NULL,
+  decision text NOT NULL,
+  verdict text NOT NULL DEFAULT '',
+  reason text NOT NULL DEFAULT '',
+  created_ms bigint NOT NULL
+);
+CREATE INDEX step_decisions_by_step ON step_decisions (job_id, step, id);
+)sql"},
 };
 static_assert(kMigrations[std::size(kMigrations) - 1].version == PgJobStore::kSchemaVersion);
 
 // pg_advisory_xact_lock's key while migrating ("behactmg" in ASCII): the same for every gateway.
 constexpr int64_t kMigrationLockKey = 0x6265686163746d67;
 
-constexpr char kInFlight[] = "('queued','planning','executing')";
+constexpr char kInFlight[] = "('queued','planning','executing','awaiting_operator')";
 
 // The database's clock in milliseconds since the epoch: every lease is timed by it, so that the
 // gateways' clocks need not agree.
@@ -208,8 +225,7 @@ Status PgJobStore::Save(const JobRecord& job) {
   // The guard in the WHERE clause leaves a job another gateway took as it is (0 rows).
   static const std::string upsert_job =
       std::string("INSERT INTO jobs (") + job_rows::kJobColumns +
-      ", change_seq) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, "
-      "$20, nextval('job_changes')) ON CONFLICT (id) DO UPDATE SET " +
+      ", change_seq) VALUES (" + job_rows::JobPlaceholders(true) + ", nextval('job_changes')) ON CONFLICT (id) DO UPDATE SET " +
       job_rows::UpsertAssignments() +
       ", change_seq = EXCLUDED.change_seq WHERE jobs.gateway = '' OR jobs.gateway = EXCLUDED.gateway";
   const std::string insert_step = std::string("INSERT INTO steps (job_id, idx, ") + job_rows::kStepColumns +
@@ -362,12 +378,14 @@ StatusOr<LeaseState> PgJobStore::Renew(const std::string& cell, const std::strin
                           conn_->Exec("renew lease",
                                       std::string("UPDATE cells SET lease_until_ms = ") + kNowMs +
                                           " + $4::bigint WHERE name = $1 AND gateway = $2 AND job_id = $3 "
-                                          "RETURNING (SELECT cancel_requested FROM jobs WHERE id = $3)",
+                                          "RETURNING (SELECT cancel_requested FROM jobs WHERE id = $3), "
+                                          "(SELECT interrupt_requested FROM jobs WHERE id = $3)",
                                       {cell, gateway, job_id, std::to_string(lease_ms)}));
   LeaseState state;
   state.held = r.rows() == 1;
   if (state.held) {
     state.cancel_requested = r.Text(0, 0) == "t";
+    state.interrupt_requested = r.Text(0, 1) == "t";
   } else {
     BEHACT_ASSIGN_OR_RETURN(pg::Result c,
                             conn_->Exec("read job", "SELECT cancel_requested FROM jobs WHERE id = $1", {job_id}));
@@ -435,6 +453,67 @@ Status PgJobStore::RequestCancel(const std::string& id) {
   std::lock_guard<std::mutex> lock(mu_);
   BEHACT_RETURN_IF_ERROR(conn_->EnsureConnected());
   return conn_->Exec("request cancel", "UPDATE jobs SET cancel_requested = true WHERE id = $1", {id}).status();
+}
+
+Status PgJobStore::RequestInterrupt(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(conn_->EnsureConnected());
+  return conn_->Exec("request interrupt", "UPDATE jobs SET interrupt_requested = true WHERE id = $1", {id}).status();
+}
+
+StatusOr<int64_t> PgJobStore::AddDecision(const std::string& job_id, int step, const std::string& decision) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(conn_->EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(pg::Result r,
+                          conn_->Exec("store decision",
+                                      std::string("INSERT INTO step_decisions (job_id, step, decision, created_ms) "
+                                                  "VALUES ($1, $2, $3, ") +
+                                          kNowMs + ") RETURNING id",
+                                      {job_id, std::to_string(step), decision}));
+  return r.Int(0, 0);
+}
+
+StatusOr<std::optional<StepDecision>> PgJobStore::NextDecision(const std::string& job_id, int step) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(conn_->EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(pg::Result r, conn_->Exec("read decision",
+                                                    "SELECT id, decision FROM step_decisions WHERE job_id = $1 AND "
+                                                    "step = $2 AND verdict = '' ORDER BY id LIMIT 1",
+                                                    {job_id, std::to_string(step)}));
+  if (r.rows() == 0) return std::optional<StepDecision>();
+  StepDecision d;
+  d.id = r.Int(0, 0);
+  d.job_id = job_id;
+  d.step = step;
+  d.decision = r.Text(0, 1);
+  return std::optional<StepDecision>(std::move(d));
+}
+
+Status PgJobStore::SetDecisionVerdict(int64_t id, const std::string& verdict, const std::string& reason) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(conn_->EnsureConnected());
+  return conn_
+      ->Exec("judge decision", "UPDATE step_decisions SET verdict = $2, reason = $3 WHERE id = $1",
+             {std::to_string(id), verdict, reason})
+      .status();
+}
+
+StatusOr<StepDecision> PgJobStore::GetDecision(int64_t id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  BEHACT_RETURN_IF_ERROR(conn_->EnsureConnected());
+  BEHACT_ASSIGN_OR_RETURN(
+      pg::Result r, conn_->Exec("read decision",
+                                "SELECT job_id, step, decision, verdict, reason FROM step_decisions WHERE id = $1",
+                                {std::to_string(id)}));
+  if (r.rows() == 0) return NotFoundError("no decision " + std::to_string(id));
+  StepDecision d;
+  d.id = id;
+  d.job_id = r.Text(0, 0);
+  d.step = static_cast<int>(r.Int(0, 1));
+  d.decision = r.Text(0, 2);
+  d.verdict = r.Text(0, 3);
+  d.reason = r.Text(0, 4);
+  return d;
 }
 
 StatusOr<int64_t> PgJobStore::ChangeMark() {

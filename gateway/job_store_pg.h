@@ -35,7 +35,7 @@ namespace behact::gateway {
 class PgJobStore final : public JobStore {
  public:
   /// The schema version the migrations bring a database to (the newest row of schema_migrations).
-  static constexpr int kSchemaVersion = 2;
+  static constexpr int kSchemaVersion = 3;
 
   /// Connects to `url` (postgresql://[USER[:PASSWORD]@]HOST[:PORT]/DATABASE[?OPTION=VALUE...],
   /// libpq's URI form; postgres:// too) and applies the migrations it lacks.
@@ -59,6 +59,11 @@ class PgJobStore final : public JobStore {
   StatusOr<bool> CancelIfQueued(const std::string& id, const std::string& message) override;
   StatusOr<std::vector<std::string>> CancelQueued(const std::string& message) override;
   Status RequestCancel(const std::string& id) override;
+  Status RequestInterrupt(const std::string& id) override;
+  StatusOr<int64_t> AddDecision(const std::string& job_id, int step, const std::string& decision) override;
+  StatusOr<std::optional<StepDecision>> NextDecision(const std::string& job_id, int step) override;
+  Status SetDecisionVerdict(int64_t id, const std::string& verdict, const std::string& reason) override;
+  StatusOr<StepDecision> GetDecision(int64_t id) override;
   StatusOr<int64_t> ChangeMark() override;
   Status RegisterCell(const CellRecord& cell) override;
   Status SetCellHealth(const std::string& name, bool ok, const std::string& error) override;

@@ -5,6 +5,8 @@
 
 #include "gateway/camera_png.h"
 #include "gateway/clients.h"
+#include "gateway/command_request.h"
+#include "services/common/cell_config.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
 
@@ -104,7 +106,8 @@ void Orchestrator::Stop(std::chrono::milliseconds drain) {
 }
 
 StatusOr<std::string> Orchestrator::Submit(const std::string& text, bool dry_run, std::optional<ActionSource> source,
-                                           Conditioning conditioning, int command_steps, const std::string& cell) {
+                                           Conditioning conditioning, int command_steps, const std::string& cell,
+                                           bool supervised) {
   BEHACT_RETURN_IF_ERROR(ValidateText(text));
   JobRecord job;
   job.id = NewJobId();
@@ -112,6 +115,16 @@ StatusOr<std::string> Orchestrator::Submit(const std::string& text, bool dry_run
   job.dry_run = dry_run;
   const ActionSource src = source.value_or(options_.action_source);
   job.action_source = src;
+  if (supervised) {
+    if (src == ActionSource::kExpert) {
+      return InvalidArgumentError(
+          "'supervised' needs the actor action source (the operator decides on the actor's proposals)");
+    }
+    if (!options_.cell_config) {
+      return InvalidArgumentError("'supervised' needs the cell file (the gateway's --cell), which did not load");
+    }
+    job.supervised = true;
+  }
   if (conditioning == Conditioning::kCommand) {
     if (command_steps < 1 || command_steps > kMaxCommandSteps) {
       return InvalidArgumentError("'steps' must be an integer in [1, " + std::to_string(kMaxCommandSteps) +
@@ -195,6 +208,7 @@ void Orchestrator::CancelRunning(Cell* cell, const std::string& id, bool stop_ar
     if (cell->running_id == id && cell->current_call) {
       static_cast<grpc::ClientContext*>(cell->current_call)->TryCancel();
     }
+    cv_.notify_all();  // a step waiting for the operator ends at once
   }
   if (!stop_arm) return;
   // Halt the arm at once; the worker sees the flag and ends the job `cancelled`.
@@ -236,6 +250,76 @@ Status Orchestrator::Cancel(const std::string& id) {
   }
   // Claimed by another gateway (or by this one's worker a moment ago): its lease renewal sees it.
   return store_->RequestCancel(id);
+}
+
+StatusOr<DecisionOutcome> Orchestrator::Decide(const std::string& id, int step, const std::string& body) {
+  BEHACT_ASSIGN_OR_RETURN(JobRecord job, Get(id));
+  if (job.status != JobStatus::kAwaitingOperator) {
+    return FailedPreconditionError("command " + id + " is not awaiting the operator (status " +
+                                   std::string(JobStatusName(job.status)) + ")");
+  }
+  const int pending = job.pending.is_object() ? job.pending.value("step", 0) : 0;
+  if (step != pending) {
+    return NotFoundError("command " + id + " has no pending step " + std::to_string(step) + " (the pending step is " +
+                         std::to_string(pending) + ")");
+  }
+  BEHACT_RETURN_IF_ERROR(ParseOperatorDecision(body).status());
+  BEHACT_ASSIGN_OR_RETURN(int64_t decision_id, store_->AddDecision(id, step, body));
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    ++decision_seq_;
+    cv_.notify_all();
+  }
+  // The running gateway judges it: this one at once, another within its poll interval.
+  const auto deadline = Clock::now() + std::chrono::milliseconds(std::max(2000, 8 * options_.poll_interval_ms));
+  for (;;) {
+    BEHACT_ASSIGN_OR_RETURN(StepDecision d, store_->GetDecision(decision_id));
+    if (!d.verdict.empty()) return DecisionOutcome{d.verdict, d.reason, decision_id};
+    if (Clock::now() >= deadline) return DecisionOutcome{"submitted", "", decision_id};
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait_for(lock, std::chrono::milliseconds(20));
+  }
+}
+
+Status Orchestrator::Interrupt(const std::string& id) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = live_.find(id);
+    if (it != live_.end() && it->second.cell != nullptr) {
+      const JobRecord& job = it->second.job;
+      if (IsTerminal(job.status)) {
+        return FailedPreconditionError("command " + id + " already " + std::string(JobStatusName(job.status)));
+      }
+      if (job.action_source == ActionSource::kExpert) {
+        return FailedPreconditionError("command " + id + " takes the expert's actions; only actor jobs are supervised");
+      }
+      if (!options_.cell_config) {
+        return FailedPreconditionError("supervision needs the cell file (the gateway's --cell), which did not load");
+      }
+      if (!job.supervised) it->second.interrupt_requested = true;
+      cv_.notify_all();
+      return Status::Ok();
+    }
+  }
+  BEHACT_ASSIGN_OR_RETURN(JobRecord stored, store_->Load(id));
+  if (IsTerminal(stored.status)) {
+    return FailedPreconditionError("command " + id + " already " + std::string(JobStatusName(stored.status)));
+  }
+  if (stored.action_source == ActionSource::kExpert) {
+    return FailedPreconditionError("command " + id + " takes the expert's actions; only actor jobs are supervised");
+  }
+  // Queued, or running on another gateway: its lease renewal sees the request.
+  return store_->RequestInterrupt(id);
+}
+
+StatusOr<std::string> Orchestrator::PendingObservationPng(const std::string& id, int step) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = live_.find(id);
+  if (it == live_.end() || it->second.pending_step != step || it->second.pending_png.empty()) {
+    return NotFoundError("no observation of a pending step " + std::to_string(step) + " of command " + id +
+                         " on gateway '" + options_.gateway_id + "' (the gateway running the job serves it)");
+  }
+  return it->second.pending_png;
 }
 
 StatusOr<JobRecord> Orchestrator::WaitForUpdate(const std::string& id, int64_t after_version,
@@ -343,7 +427,7 @@ void Orchestrator::WorkerLoop(Cell* cell) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       Live& live = live_[id];
-      live = Live{job, cell, false, ""};
+      live = Live{job, cell, false, "", false, 0, ""};
       cell->running_id = id;
       NotifyChangeLocked();
     }
@@ -461,6 +545,10 @@ void Orchestrator::RenewLeases() {
       CancelRunning(cell, id, /*stop_arm=*/true);
     } else if (lease->cancel_requested) {
       CancelRunning(cell, id, /*stop_arm=*/true);
+    } else if (lease->interrupt_requested) {
+      std::lock_guard<std::mutex> lock(mu_);
+      auto it = live_.find(id);
+      if (it != live_.end() && !it->second.job.supervised) it->second.interrupt_requested = true;
     }
   }
 }

@@ -32,6 +32,10 @@
 #include "services/common/grpc_security.h"
 #include "services/common/status.h"
 
+namespace behact {
+struct CellConfig;  // services/common/cell_config.h
+}  // namespace behact
+
 namespace behact::gateway {
 
 /// Addresses ("127.0.0.1:50051") of the services; an empty sim address means none. The actor's
@@ -90,6 +94,12 @@ struct OrchestratorOptions {
   /// allowed to write there (its own --record-dir). The job is ended only once the file is closed.
   std::string record_dir;
   int recording_deadline_ms = 10000;
+  /// A supervised job's step not decided within this long fails the job, naming the step.
+  int supervision_timeout_ms = 600000;
+  /// The cell file (configs/cell.json): its workspace bounds and voxel grid turn an operator's
+  /// pixel or point into a voxel and a proposal into a tool position. Without it supervised jobs
+  /// are refused at submit. Shared, read-only.
+  std::shared_ptr<const CellConfig> cell_config;
   /// TLS and the shared token for the calls to the services (default: insecure, no token).
   grpc_security::Credentials grpc_credentials;
 };
@@ -126,6 +136,15 @@ struct CameraImage {
 /// Most steps a command-conditioned job may ask for.
 inline constexpr int kMaxCommandSteps = 32;
 
+/// What became of an operator's decision (Orchestrator::Decide).
+struct DecisionOutcome {
+  /// "accepted" (the step goes on with it), "refused" (`reason` says why; the job keeps waiting)
+  /// or "submitted" (stored; the gateway running the job has not judged it yet).
+  std::string verdict;
+  std::string reason;
+  int64_t decision_id = 0;
+};
+
 struct Clients;  // the gRPC stubs (gateway/clients.h), kept out of this header
 
 class Orchestrator {
@@ -152,7 +171,20 @@ class Orchestrator {
   /// RESOURCE_EXHAUSTED when the queue is full; UNAVAILABLE while stopping. Returns the job id.
   StatusOr<std::string> Submit(const std::string& text, bool dry_run, std::optional<ActionSource> source = std::nullopt,
                                Conditioning conditioning = Conditioning::kBehavior, int command_steps = 0,
-                               const std::string& cell = "");
+                               const std::string& cell = "", bool supervised = false);
+  /// An operator's decision (a POST .../decision body) on step `step` (1-based) of a job that
+  /// awaits the operator, from any gateway: stored, then judged by the gateway running the job
+  /// (at once when that is this one, else within its poll interval); waits for the verdict for a
+  /// few poll intervals. NOT_FOUND for an unknown job or a step that is not the pending one,
+  /// FAILED_PRECONDITION for a job not awaiting the operator, INVALID_ARGUMENT for a malformed body.
+  StatusOr<DecisionOutcome> Decide(const std::string& id, int step, const std::string& body);
+  /// Turns a running (or queued) unsupervised actor job into a supervised one from its next step
+  /// on; the motion in progress finishes. NOT_FOUND for an unknown id, FAILED_PRECONDITION for a
+  /// finished or expert-sourced job.
+  Status Interrupt(const std::string& id);
+  /// The first camera's image of the observation pending step `step` (1-based) of job `id` saw,
+  /// as PNG; held by the gateway running the job. NOT_FOUND otherwise.
+  StatusOr<std::string> PendingObservationPng(const std::string& id, int step);
   /// NOT_FOUND for an unknown id.
   StatusOr<JobRecord> Get(const std::string& id);
   StatusOr<std::vector<JobRecord>> List(int limit);
@@ -223,6 +255,9 @@ class Orchestrator {
     Cell* cell = nullptr;
     bool cancel_requested = false;
     std::string store_error;  // the last write of the job the store refused or could not take
+    bool interrupt_requested = false;  // supervise from the next step on
+    int pending_step = 0;              // 1-based step awaiting the operator; 0 for none
+    std::string pending_png;           // its observation's first camera image
   };
   class JobRun;  // one job's named steps (job_run.cc)
 
@@ -268,6 +303,7 @@ class Orchestrator {
   std::condition_variable cv_;        // job changes and queue arrivals
   int64_t update_seq_ = 0;            // bumped by every job change (WaitForAnyUpdate)
   int64_t submit_seq_ = 0;            // bumped by every local submit (wakes idle workers)
+  int64_t decision_seq_ = 0;          // bumped by every local decision (wakes a waiting step)
   std::map<std::string, Live> live_;  // the jobs this gateway runs and ran lately, by id
   std::deque<std::string> finished_order_;
   std::vector<JobRecord> unsaved_;    // terminal records the store could not take yet

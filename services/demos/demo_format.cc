@@ -185,6 +185,18 @@ StatusOr<Episode> LoadEpisode(const std::string& episode_dir) {
       kf.action.suction_on = a.value("suction_on", false);
       kf.target.suction_on = kf.action.suction_on;
       BEHACT_ASSIGN_OR_RETURN(kf.target.T_base_tool, PoseFromJson(a.at("tool_pose"), where + ": tool_pose"));
+      kf.correction = k.value("correction", false);
+      if (k.contains("proposed") && k["proposed"].is_object()) {
+        const json& p = k["proposed"];
+        Action proposed;
+        const auto v = IntArray(p.at("voxel"), "proposed.voxel");
+        const auto r = IntArray(p.at("rotation_bins"), "proposed.rotation_bins");
+        if (v.size() != 3 || r.size() != 3) return InvalidArgumentError(where + ": proposed: 3 values each");
+        proposed.voxel = Eigen::Vector3i(v[0], v[1], v[2]);
+        proposed.rotation_bins = Eigen::Vector3i(r[0], r[1], r[2]);
+        proposed.suction_on = p.value("suction_on", false);
+        kf.proposed = proposed;
+      }
       e.keyframes.push_back(std::move(kf));
     }
   } catch (const std::exception& ex) {
@@ -244,6 +256,13 @@ Status WriteEpisode(const std::string& dir, const Episode& e) {
                      {"rotation_bins", {a.rotation_bins.x(), a.rotation_bins.y(), a.rotation_bins.z()}},
                      {"suction_on", k.target.suction_on},
                      {"tool_pose", PoseToJson(k.target.T_base_tool)}}}});
+    if (k.correction) kfs.back()["correction"] = true;
+    if (k.proposed) {
+      const Action& p = *k.proposed;
+      kfs.back()["proposed"] = {{"voxel", {p.voxel.x(), p.voxel.y(), p.voxel.z()}},
+                                {"rotation_bins", {p.rotation_bins.x(), p.rotation_bins.y(), p.rotation_bins.z()}},
+                                {"suction_on", p.suction_on}};
+    }
   }
   json j = {{"variation", e.variation},
             {"task_family", e.task_family},

@@ -33,6 +33,11 @@ struct Keyframe {
   Observation observation;  ///< what the cameras and joints read before the keyframe
   Action action;            ///< on the cell grid, for reference
   ToolTarget target;        ///< T_base_tool (robot base frame) + suction state: what is learned
+  /// An operator's correction (HG-DAgger): `action` replaced the policy's `proposed` action.
+  /// Written as "correction": true and "proposed" {voxel, rotation_bins, suction_on}; files
+  /// without them read as false and none.
+  bool correction = false;
+  std::optional<Action> proposed;
 };
 
 struct Episode {
