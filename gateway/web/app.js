@@ -3,7 +3,7 @@
 'use strict';
 
 const $ = (id) => document.getElementById(id);
-const state = { jobId: null, abort: null };
+const state = { jobId: null, abort: null, pendingKey: null, pending: null };
 // succeeded: executed and verified by the sim's check; executed: every step ran, nothing
 // could verify it; failed (verification_failed when the check says the task is not done).
 const TERMINAL = ['succeeded', 'executed', 'failed', 'cancelled'];
@@ -101,6 +101,7 @@ function renderJob(job) {
   }
   const candidates = job.plan && Array.isArray(job.plan.candidates) ? job.plan.candidates : [];
   setBanner(job.status, text, candidates);
+  renderPending(job);
   const terminal = TERMINAL.includes(job.status);
   $('run-btn').disabled = !terminal;
   if (terminal) loadRecent();
@@ -146,6 +147,95 @@ async function follow(id) {
   }
 }
 
+// A supervised job waiting for the operator: the pending observation with the proposed tool
+// position marked, and the decision buttons. One image load per pending step.
+function renderPending(job) {
+  const panel = $('operator');
+  const p = job.status === 'awaiting_operator' ? job.pending : null;
+  if (!p) {
+    panel.hidden = true;
+    state.pending = null;
+    state.pendingKey = null;
+    return;
+  }
+  panel.hidden = false;
+  state.pending = { id: job.id, step: p.step, proposed: p.proposed };
+  $('op-step').textContent = String(p.step);
+  $('op-behavior').textContent = '"' + p.behavior + '"';
+  const c = p.proposed.confidence || {};
+  const pct = (x) => (x === undefined ? '?' : Math.round(x * 100) + '%');
+  $('op-info').textContent = 'proposed: ' + fmtAction(p.proposed) + ' \u2014 confidence translation ' +
+      pct(c.translation) + ', rotation ' + pct(c.rotation) + ', suction ' + pct(c.suction) +
+      ' \u2014 decide by ' + new Date(p.deadline_ms).toLocaleTimeString();
+  $('op-msg').textContent = p.refused ? 'refused: ' + p.refused.reason : '';
+  const key = job.id + '/' + p.step;
+  if (state.pendingKey === key) return;
+  state.pendingKey = key;
+  panel.dataset.step = '';
+  $('op-yaw').value = '';
+  $('op-suction').value = '';
+  $('op-marker').hidden = true;
+  loadPendingImage(job.id, p.step, p.proposed.pixel, key);
+}
+
+async function loadPendingImage(id, step, pixel, key) {
+  const path = '/v1/commands/' + encodeURIComponent(id) + '/steps/' + step + '/observation.png';
+  try {
+    const res = await fetch(path, { headers: headers(path, false), cache: 'no-store' });
+    if (!res.ok || state.pendingKey !== key) return;
+    const img = $('op-image');
+    const old = img.src;
+    img.onload = () => {
+      placeMarker(pixel);
+      $('operator').dataset.step = String(step);  // the image is ready for a click
+    };
+    img.src = URL.createObjectURL(await res.blob());
+    if (old.startsWith('blob:')) URL.revokeObjectURL(old);
+  } catch (e) {
+    $('op-msg').textContent = 'no observation image: ' + e.message;
+  }
+}
+
+function placeMarker(pixel) {
+  const img = $('op-image'), marker = $('op-marker');
+  if (!pixel || !img.naturalWidth) { marker.hidden = true; return; }
+  const sx = img.clientWidth / img.naturalWidth, sy = img.clientHeight / img.naturalHeight;
+  marker.style.left = ((pixel[0] + 0.5) * sx) + 'px';
+  marker.style.top = ((pixel[1] + 0.5) * sy) + 'px';
+  marker.hidden = false;
+}
+
+async function decide(body) {
+  const p = state.pending;
+  if (!p) return;
+  $('op-msg').textContent = 'sending\u2026';
+  try {
+    const path = '/v1/commands/' + encodeURIComponent(p.id) + '/steps/' + p.step + '/decision';
+    const out = await api('POST', path, body);
+    $('op-msg').textContent = out.decision.verdict === 'submitted' ? 'sent; waiting for the gateway running it' : '';
+  } catch (e) {
+    $('op-msg').textContent = e.message;
+  }
+}
+
+// A click on the image substitutes that pixel, with the yaw and suction controls when set.
+function substitutePixel(ev) {
+  const p = state.pending;
+  const img = $('op-image');
+  if (!p || !img.naturalWidth) return;
+  const rect = img.getBoundingClientRect();
+  const u = Math.floor((ev.clientX - rect.left) * img.naturalWidth / rect.width);
+  const v = Math.floor((ev.clientY - rect.top) * img.naturalHeight / rect.height);
+  const body = { substitute: { pixel: [u, v] } };
+  const yaw = $('op-yaw').value.trim();
+  if (yaw !== '') {
+    const r = p.proposed.rotation || [0, 0, 0];
+    body.rotation = [r[0], r[1], parseInt(yaw, 10)];
+  }
+  if ($('op-suction').value) body.suction_on = $('op-suction').value === 'on';
+  decide(body);
+}
+
 async function run(text) {
   if (!text) { setBanner('failed', 'Type a command first.'); return; }
   $('run-btn').disabled = true;
@@ -154,6 +244,7 @@ async function run(text) {
     const body = { text, dry_run: false };
     if ($('source').value) body.action_source = $('source').value;
     if ($('cell').value) body.cell = $('cell').value;
+    if ($('supervised').checked) body.supervised = true;
     const { id } = await api('POST', '/v1/commands', body);
     await follow(id);
   } catch (e) {
@@ -264,6 +355,9 @@ function init() {
   $('token').onchange = () => localStorage.setItem('behact_token', $('token').value.trim());
   $('command-form').onsubmit = (ev) => { ev.preventDefault(); run($('command').value.trim()); };
   $('plan-btn').onclick = () => planOnly($('command').value.trim());
+  $('op-accept').onclick = () => decide({ accept: true });
+  $('op-expert').onclick = () => decide({ expert: true });
+  $('op-image').onclick = substitutePixel;
   setupSpeech();
   refreshCamera();
   loadRecent();
