@@ -82,6 +82,13 @@ paths:
                   description: >
                     the cell (arm) to run on, by its name in GET /v1/cells; absent: the first free
                     cell takes the job
+                supervised:
+                  type: boolean
+                  default: false
+                  description: >
+                    before each step's motion the job waits in `awaiting_operator` with the actor's
+                    proposal until the operator decides (POST .../steps/{n}/decision); actor source
+                    only (400 naming 'supervised' with the expert)
       responses:
         '202':
           description: Queued
@@ -170,6 +177,102 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
+  /v1/commands/{id}/interrupt:
+    post:
+      summary: Supervise a running (or queued) actor job from its next step on; the motion in progress finishes
+      parameters: [{$ref: '#/components/parameters/Id'}]
+      responses:
+        '202':
+          description: Taken; the job as it is now (`supervised` turns true when its next step starts)
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '409':
+          description: The job already ended, or takes the expert's actions
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+  /v1/commands/{id}/steps/{n}/decision:
+    post:
+      summary: The operator's decision on the pending step of a supervised job
+      description: >
+        Any gateway of a fleet takes it: it is stored and judged by the gateway running the job (at
+        once when that is this one, else within its lease poll interval); the answer waits for the
+        verdict for up to max(2 s, 8 poll intervals).
+      parameters:
+        - {$ref: '#/components/parameters/Id'}
+        - {name: n, in: path, required: true, schema: {type: integer, minimum: 1}, description: the pending step, 1-based (`pending.step`)}
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              description: exactly one of accept, expert, substitute
+              properties:
+                accept: {type: boolean, enum: [true], description: run the proposed action}
+                expert: {type: boolean, enum: [true], description: "the simulator's scripted expert's action for this step (SimControl.ExpertAction)"}
+                substitute:
+                  type: object
+                  description: one of pixel, voxel, position_m
+                  properties:
+                    pixel: {type: array, items: {type: number}, minItems: 2, maxItems: 2, description: '[u, v] in the pending observation''s first camera; back-projected at its depth'}
+                    voxel: {type: array, items: {type: integer}, minItems: 3, maxItems: 3, description: the cell grid's voxel}
+                    position_m: {type: array, items: {type: number}, minItems: 3, maxItems: 3, description: robot base frame, metres}
+                rotation: {type: array, items: {type: integer}, minItems: 3, maxItems: 3, description: 'with substitute: [roll, pitch, yaw] bins; absent: the proposal''s'}
+                suction_on: {type: boolean, description: "with substitute; absent: the proposal's"}
+            example: {substitute: {pixel: [320, 240]}, rotation: [0, 0, 36]}
+      responses:
+        '200':
+          description: Accepted; the step executes it
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  decision: {type: object, properties: {id: {type: integer}, verdict: {type: string, enum: [accepted]}}}
+                  command: {$ref: '#/components/schemas/Job'}
+        '202':
+          description: Stored; the gateway running the job has not judged it yet (verdict `submitted`)
+        '400':
+          description: A malformed decision; the message names the field
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404':
+          description: Unknown job, or `n` is not the pending step
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '409':
+          description: The job is not awaiting the operator
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '422':
+          description: >
+            Refused before any motion (code decision_refused): a target outside the workspace bounds
+            or grid, a pixel outside the image or without depth, rotation bins out of range, or the
+            expert unavailable; the job keeps waiting for another decision
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+  /v1/commands/{id}/steps/{n}/observation.png:
+    get:
+      summary: The first camera's image of the observation the pending step's proposal was made from
+      description: Served by the gateway running the job (404 from the others)
+      parameters:
+        - {$ref: '#/components/parameters/Id'}
+        - {name: n, in: path, required: true, schema: {type: integer, minimum: 1}}
+      responses:
+        '200':
+          description: PNG
+          content:
+            image/png: {}
+        '404': {$ref: '#/components/responses/NotFound'}
   /v1/plan:
     post:
       summary: Plan a command without executing it
@@ -393,11 +496,34 @@ components:
         requested_steps: {type: integer, description: 'the `steps` of a command-conditioned job; 0 otherwise'}
         status:
           type: string
-          enum: [queued, planning, executing, succeeded, executed, failed, cancelled]
+          enum: [queued, planning, executing, awaiting_operator, succeeded, executed, failed, cancelled]
           description: >
             succeeded = executed and verified by the sim's check; executed = executed, not verified
             (no check available); failed with error code verification_failed = executed, and the check
-            says the task is not done
+            says the task is not done; awaiting_operator = a supervised job waits for the decision on
+            `pending`
+        supervised: {type: boolean, description: "the operator decides each step's action (from submit, or from an interrupt on)"}
+        pending:
+          type: object
+          nullable: true
+          description: the step awaiting the operator; null unless status is awaiting_operator
+          properties:
+            step: {type: integer, description: 1-based}
+            behavior: {type: string}
+            proposed:
+              type: object
+              properties:
+                voxel: {type: array, items: {type: integer}}
+                rotation: {type: array, items: {type: integer}, description: roll, pitch, yaw bins}
+                suction_on: {type: boolean}
+                confidence: {type: object, properties: {translation: {type: number}, rotation: {type: number}, suction: {type: number}}}
+                tool_position_m: {type: array, items: {type: number}, nullable: true, description: the voxel centre, robot base frame}
+                pixel: {type: array, items: {type: integer}, nullable: true, description: "[u, v], its projection into the pending observation's first camera"}
+            since_ms: {type: integer}
+            deadline_ms: {type: integer, description: the job fails unless decided by then (--supervision-timeout-ms)}
+            refused: {type: object, properties: {decision: {type: integer}, reason: {type: string}}, description: the last refused decision}
+        corrected_steps: {type: integer, description: steps whose action the operator replaced (substitute or expert)}
+        corrections_error: {type: string, nullable: true, description: why the corrections episode could not be written}
         planner: {type: string, description: 'the brain''s planner; "none" for command conditioning'}
         plan:
           type: object
