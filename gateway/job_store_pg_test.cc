@@ -440,6 +440,54 @@ TEST_P(JobStoreContract, CancelTakesAQueuedJobOnceAndAsksTheHolderForAClaimedOne
   EXPECT_EQ(*cancelled, std::vector<std::string>{"cmd_3"});
 }
 
+TEST_P(JobStoreContract, KeepsSupervisionFieldsDecisionsAndInterrupts) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  JobStore& s = **store;
+  ASSERT_TRUE(Register(s, "a").ok());
+  JobRecord j = Queued("cmd_sup", 1000);
+  ASSERT_TRUE(s.Save(j).ok());
+  ASSERT_TRUE(s.Claim("a", "gw1", 60000)->has_value());
+  EXPECT_FALSE(s.Renew("a", "gw1", "cmd_sup", 60000)->interrupt_requested);
+  ASSERT_TRUE(s.RequestInterrupt("cmd_sup").ok());
+  EXPECT_TRUE(s.Renew("a", "gw1", "cmd_sup", 60000)->interrupt_requested);
+
+  j = *s.Load("cmd_sup");
+  j.status = JobStatus::kAwaitingOperator;
+  j.supervised = true;
+  j.pending = {{"step", 2}, {"behavior", "pull up"}};
+  j.corrected_steps = 1;
+  j.corrections_error = "cannot create DIR";
+  ASSERT_TRUE(s.Save(j).ok());
+  auto loaded = s.Load("cmd_sup");
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_EQ(loaded->status, JobStatus::kAwaitingOperator);
+  EXPECT_TRUE(loaded->supervised);
+  EXPECT_EQ(loaded->pending, j.pending);
+  EXPECT_EQ(loaded->corrected_steps, 1);
+  EXPECT_EQ(loaded->corrections_error, "cannot create DIR");
+
+  EXPECT_FALSE(s.NextDecision("cmd_sup", 2)->has_value());
+  auto first = s.AddDecision("cmd_sup", 2, "{\"accept\":true}");
+  auto second = s.AddDecision("cmd_sup", 2, "{\"expert\":true}");
+  ASSERT_TRUE(first.ok() && second.ok()) << first.status().ToString();
+  EXPECT_FALSE(s.NextDecision("cmd_sup", 1)->has_value()) << "a decision names its step";
+  auto next = s.NextDecision("cmd_sup", 2);
+  ASSERT_TRUE(next.ok() && next->has_value());
+  EXPECT_EQ((*next)->id, *first);
+  EXPECT_EQ((*next)->decision, "{\"accept\":true}");
+  ASSERT_TRUE(s.SetDecisionVerdict(*first, "refused", "no depth").ok());
+  EXPECT_EQ((*s.NextDecision("cmd_sup", 2))->id, *second) << "the oldest decision not judged yet";
+  auto judged = s.GetDecision(*first);
+  ASSERT_TRUE(judged.ok());
+  EXPECT_EQ(judged->verdict, "refused");
+  EXPECT_EQ(judged->reason, "no depth");
+  EXPECT_EQ(judged->step, 2);
+  EXPECT_EQ(s.GetDecision(*second + 100).status().code(), StatusCode::kNotFound);
+  // A job waiting for the operator is in flight: a restart fails it.
+  EXPECT_EQ(*s.MarkInFlightFailed("gateway restarted"), 1);
+}
+
 TEST_P(JobStoreContract, ConcurrentClaimsTakeEveryJobExactlyOnce) {
   // Two gateways' stores on one database, each with a worker per cell, race for 24 jobs.
   auto a = Open();
