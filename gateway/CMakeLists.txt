@@ -20,6 +20,7 @@ add_library(behact_gateway
   job_run.cc
   job_store.cc
   job_store_pg.cc
+  knowledge_request.cc
   metrics.cc
   orchestrator.cc
   request_policy.cc

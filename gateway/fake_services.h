@@ -85,15 +85,75 @@ class FakeBrain final : public v1::Brain::Service {
     resp->set_latency_ms(0.01);
     return grpc::Status::OK;
   }
+  /// The library: the three behaviors of every plan, then those added with AddDocument.
   grpc::Status ListBehaviors(grpc::ServerContext*, const v1::ListBehaviorsRequest*,
                              v1::ListBehaviorsResponse* resp) override {
-    for (const char* b : {"get poker", "pull up", "drop box"}) {
+    std::lock_guard<std::mutex> l(mu);
+    for (const v1::Document& d : documents) {
+      if (d.kind() != "behavior") continue;
       auto* x = resp->add_behaviors();
-      x->set_name(b);
-      x->set_effect(std::string("does ") + b);
+      const size_t r = d.text().find(" Restrictions: ");
+      x->set_name(d.command());
+      x->set_effect(d.text().substr(0, r));
+      if (r != std::string::npos) x->set_restrictions(d.text().substr(r + 15));
     }
     return grpc::Status::OK;
   }
+  /// Keeps the document; a behavior name already in the library is ALREADY_EXISTS, as the brain
+  /// answers it.
+  grpc::Status AddDocument(grpc::ServerContext*, const v1::AddDocumentRequest* req,
+                           v1::AddDocumentResponse* resp) override {
+    std::lock_guard<std::mutex> l(mu);
+    v1::Document d = req->document();
+    if (d.kind().empty()) return {grpc::StatusCode::INVALID_ARGUMENT, "unknown document kind ''"};
+    for (const v1::Document& e : documents) {
+      if (d.kind() == "behavior" && e.kind() == "behavior" && e.command() == d.command()) {
+        return {grpc::StatusCode::ALREADY_EXISTS, "behavior '" + d.command() + "' is already in the library"};
+      }
+    }
+    if (d.id().empty()) d.set_id(d.kind() + "/admin-" + std::to_string(++added));
+    resp->set_id(d.id());
+    documents.push_back(std::move(d));
+    return grpc::Status::OK;
+  }
+  grpc::Status ListDocuments(grpc::ServerContext*, const v1::ListDocumentsRequest* req,
+                             v1::ListDocumentsResponse* resp) override {
+    std::lock_guard<std::mutex> l(mu);
+    for (const v1::Document& d : documents) {
+      if (req->kind().empty() || d.kind() == req->kind()) *resp->add_documents() = d;
+    }
+    return grpc::Status::OK;
+  }
+  grpc::Status RemoveDocument(grpc::ServerContext*, const v1::RemoveDocumentRequest* req,
+                              v1::RemoveDocumentResponse*) override {
+    std::lock_guard<std::mutex> l(mu);
+    for (auto it = documents.begin(); it != documents.end(); ++it) {
+      if (it->id() == req->id()) {
+        documents.erase(it);
+        return grpc::Status::OK;
+      }
+    }
+    return {grpc::StatusCode::NOT_FOUND, "no document '" + req->id() + "'"};
+  }
+  static std::vector<v1::Document> DefaultDocuments() {
+    std::vector<v1::Document> out;
+    int index = 0;
+    for (const char* b : {"get poker", "pull up", "drop box"}) {
+      v1::Document d;
+      std::string slug(b);
+      for (char& c : slug) c = c == ' ' ? '_' : c;
+      d.set_id("behavior/" + std::to_string(index++) + "/" + slug);
+      d.set_kind("behavior");
+      d.set_command(b);
+      d.set_text(std::string("does ") + b);
+      out.push_back(std::move(d));
+    }
+    return out;
+  }
+
+  std::mutex mu;  // guards documents, added
+  std::vector<v1::Document> documents = DefaultDocuments();
+  int added = 0;
   std::atomic<int> plans{0};
 };
 

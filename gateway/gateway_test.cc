@@ -12,10 +12,12 @@
 #include <string>
 #include <vector>
 #include <thread>
+#include <tuple>
 
 #include "gateway/fake_services.h"
 #include "gateway/http_api.h"
 #include "gateway/job_store.h"
+#include "gateway/knowledge_request.h"
 #include "gateway/orchestrator.h"
 #include "gateway/raw_http_client.h"
 #include "services/demos/demo_format.h"
@@ -731,6 +733,214 @@ TEST(Gateway, BadInputGetsClear4xxAndWritesNothing) {
   auto list = h.store->List(10);
   ASSERT_TRUE(list.ok());
   EXPECT_TRUE(list->empty());
+}
+
+// Teaching over REST: a behavior added with POST /v1/behaviors is in the library and the
+// knowledge base, a second one of that name is refused naming `name`, and it can be removed
+// once.
+TEST(Knowledge, ABehaviorIsAddedListedRefusedTwiceAndRemovedOnce) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("knowledge"), {.token = "s3cret"});
+  const json behavior = {{"name", "get pink block"},
+                         {"description", "Lowers the suction cup onto the pink toy block and switches suction on."},
+                         {"restrictions", "The block must be free on top."}};
+  auto r = h.client->Post("/v1/behaviors", behavior.dump(), "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 201) << r->body;
+  const std::string id = json::parse(r->body)["id"];
+  EXPECT_EQ(json::parse(r->body)["name"], "get pink block");
+  EXPECT_EQ(r->get_header_value("Location"), "/v1/knowledge/" + id);
+  {
+    // What the brain received: its behavior document (name in `command`, effect then restrictions).
+    std::lock_guard<std::mutex> l(fakes.brain.mu);
+    const v1::Document& d = fakes.brain.documents.back();
+    EXPECT_EQ(d.kind(), "behavior");
+    EXPECT_EQ(d.command(), "get pink block");
+    EXPECT_EQ(d.text(),
+              "Lowers the suction cup onto the pink toy block and switches suction on. Restrictions: The block must "
+              "be free on top.");
+  }
+
+  r = h.client->Get("/v1/behaviors");
+  ASSERT_TRUE(r);
+  const json library = json::parse(r->body)["behaviors"];
+  ASSERT_EQ(library.size(), 4u) << r->body;
+  EXPECT_EQ(library.back()["name"], "get pink block");
+  EXPECT_EQ(library.back()["restrictions"], "The block must be free on top.");
+
+  r = h.client->Get("/v1/knowledge?kind=behavior");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200) << r->body;
+  const json docs = json::parse(r->body)["documents"];
+  ASSERT_EQ(docs.size(), 4u);
+  EXPECT_EQ(docs.back()["id"], id);
+  EXPECT_EQ(docs.back()["name"], "get pink block");
+  EXPECT_EQ(docs.back()["effect"], "Lowers the suction cup onto the pink toy block and switches suction on.");
+  r = h.client->Get(("/v1/knowledge/" + id).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200) << r->body;
+  EXPECT_EQ(json::parse(r->body)["command"], "get pink block");
+
+  // The same name again: 400 (not 409) naming the field and the behavior the library has.
+  r = h.client->Post("/v1/behaviors", behavior.dump(), "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400) << r->body;
+  json err = json::parse(r->body)["error"];
+  EXPECT_EQ(err["code"], "already_exists");
+  EXPECT_EQ(err["field"], "name");
+  EXPECT_NE(err["message"].get<std::string>().find("'get pink block'"), std::string::npos) << err;
+  // Through the general route the name is the document's `command`.
+  r = h.client->Post("/v1/knowledge",
+                     json{{"kind", "behavior"}, {"command", "get pink block"}, {"text", "again"}}.dump(),
+                     "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400);
+  EXPECT_EQ(json::parse(r->body)["error"]["field"], "command");
+
+  r = h.client->Post("/v1/behaviors", json{{"name", "get blue block"}, {"description", " "}}.dump(),
+                     "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400);
+  EXPECT_EQ(json::parse(r->body)["error"]["field"], "description") << r->body;
+
+  // Other kinds, through POST /v1/knowledge.
+  r = h.client->Post("/v1/knowledge",
+                     json{{"kind", "example"}, {"command", "pick up the pink block"},
+                          {"behaviors", {"get pink block", "pull up"}}}.dump(),
+                     "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 201) << r->body;
+  const std::string example_id = json::parse(r->body)["id"];
+  r = h.client->Get("/v1/knowledge?kind=example");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(json::parse(r->body)["documents"].size(), 1u);
+  EXPECT_EQ(json::parse(r->body)["documents"][0]["behaviors"], json({"get pink block", "pull up"}));
+  r = h.client->Get("/v1/knowledge?kind=recipe");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400);
+  EXPECT_EQ(json::parse(r->body)["error"]["field"], "kind");
+
+  // Ids hold slashes; the route takes them as they are and percent-encoded.
+  r = h.client->Delete(("/v1/knowledge/" + id).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 204) << r->body;
+  r = h.client->Delete(("/v1/knowledge/" + id).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404) << r->body;
+  EXPECT_EQ(json::parse(r->body)["error"]["code"], "not_found");
+  std::string encoded = example_id;
+  encoded.replace(encoded.find('/'), 1, "%2F");
+  r = h.client->Delete(("/v1/knowledge/" + encoded).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 204) << r->body;
+  r = h.client->Get(("/v1/knowledge/" + id).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 404);
+  r = h.client->Get("/v1/behaviors");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(json::parse(r->body)["behaviors"].size(), 3u);
+
+  // The routes need the token like every /v1 route.
+  httplib::Client anon("127.0.0.1", h.port);
+  r = anon.Post("/v1/behaviors", behavior.dump(), "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 401);
+  r = anon.Delete(("/v1/knowledge/" + fakes.brain.DefaultDocuments()[0].id()).c_str());
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 401);
+  r = anon.Get("/v1/knowledge");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 401);
+  std::lock_guard<std::mutex> l(fakes.brain.mu);
+  EXPECT_EQ(fakes.brain.documents.size(), 3u) << "a refused request must not reach the brain";
+}
+
+// The brain's failures on the knowledge routes: 503 naming the brain when it is gone.
+TEST(Knowledge, AGoneBrainIs503NamingIt) {
+  FakeStack fakes;
+  Harness h(&fakes, TempDb("knowledge_gone"));
+  fakes.brain_server.Shutdown();
+  for (const auto& [method, path, body] : std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"POST", "/v1/behaviors", R"({"name": "get pink block", "description": "Picks up the pink block."})"},
+           {"POST", "/v1/knowledge", R"({"kind": "scene", "text": "The table is white."})"},
+           {"GET", "/v1/knowledge", ""},
+           {"DELETE", "/v1/knowledge/behavior/0/get_poker", ""}}) {
+    httplib::Result r = method == "POST"  ? h.client->Post(path.c_str(), body, "application/json")
+                        : method == "GET" ? h.client->Get(path.c_str())
+                                          : h.client->Delete(path.c_str());
+    ASSERT_TRUE(r) << method << " " << path;
+    EXPECT_EQ(r->status, 503) << method << " " << path << " -> " << r->body;
+    const json err = json::parse(r->body)["error"];
+    EXPECT_EQ(err["code"], "unavailable");
+    EXPECT_EQ(err["message"].get<std::string>().rfind("brain: ", 0), 0u) << err;
+  }
+}
+
+// The bodies' rules, one refusal each, naming the field.
+TEST(Knowledge, BodiesAreValidatedNamingTheField) {
+  struct Case {
+    std::string body;
+    std::string field;
+    std::string needle;
+  };
+  const std::string long_name(kMaxKnowledgeNameBytes + 1, 'a');
+  const std::vector<Case> behaviors = {
+      {"{not json", "", "malformed JSON"},
+      {"[]", "", "JSON object"},
+      {R"({"description": "x"})", "name", "missing required field 'name'"},
+      {R"({"name": "", "description": "x"})", "name", "must not be empty"},
+      {R"({"name": 7, "description": "x"})", "name", "must be a string"},
+      {R"({"name": ")" + long_name + R"(", "description": "x"})", "name", "at most 200"},
+      {R"({"name": "a\nb", "description": "x"})", "name", "control characters"},
+      {R"({"name": "get cup"})", "description", "missing required field 'description'"},
+      {R"({"name": "get cup", "description": ""})", "description", "must not be empty"},
+      {R"({"name": "get cup", "description": ["x"]})", "description", "must be a string"},
+      {R"({"name": "get cup", "description": "x Restrictions: y"})", "description", "'restrictions'"},
+      {R"({"name": "get cup", "description": "x", "restrictions": false})", "restrictions", "must be a string"},
+      {R"({"name": "get cup", "description": "x", "effect": "y"})", "effect", "unknown field 'effect'"},
+  };
+  for (const Case& c : behaviors) {
+    auto p = ParseBehaviorRequest(c.body);
+    ASSERT_FALSE(p.ok()) << c.body.substr(0, 60);
+    EXPECT_EQ(p.error.field, c.field) << c.body.substr(0, 60);
+    EXPECT_NE(p.error.message.find(c.needle), std::string::npos) << c.body.substr(0, 60) << " -> " << p.error.message;
+  }
+  auto ok = ParseBehaviorRequest(R"({"name": "get cup", "description": "Picks the cup.", "restrictions": ""})");
+  ASSERT_TRUE(ok.ok()) << ok.error.message;
+  EXPECT_EQ(ok.value->kind, "behavior");
+  EXPECT_EQ(ok.value->command, "get cup");
+  EXPECT_EQ(ok.value->text, "Picks the cup.");
+
+  const std::vector<Case> documents = {
+      {R"({"text": "x"})", "kind", "missing required field 'kind'"},
+      {R"({"kind": "recipe", "text": "x"})", "kind", "unknown kind 'recipe'"},
+      {R"({"kind": 3, "text": "x"})", "kind", "must be a string"},
+      {R"({"kind": "scene"})", "text", "must not be empty"},
+      {R"({"kind": "scene", "text": ""})", "text", "must not be empty"},
+      {R"({"kind": "scene", "text": "x", "behaviors": ["pull up"]})", "behaviors", "no 'behaviors'"},
+      {R"({"kind": "behavior", "text": "x"})", "command", "missing required field 'command'"},
+      {R"({"kind": "behavior", "text": "x", "command": ")" + long_name + R"("})", "command", "at most 200"},
+      {R"({"kind": "object", "command": "cup"})", "text", "must not be empty"},
+      {R"({"kind": "example", "command": "grab the cup"})", "behaviors", "1 to 10 behaviors, got 0"},
+      {R"({"kind": "example", "command": "grab the cup", "behaviors": "get cup"})", "behaviors", "array of strings"},
+      {R"({"kind": "example", "command": "grab the cup", "behaviors": [1]})", "behaviors", "array of strings"},
+      {R"({"kind": "example", "command": "", "behaviors": ["pull up"]})", "command", "must not be empty"},
+      {R"({"kind": "scene", "text": "x", "id": ""})", "id", "1 to 200 bytes"},
+      {R"({"kind": "scene", "text": "x", "name": "y"})", "name", "unknown field 'name'"},
+  };
+  for (const Case& c : documents) {
+    auto p = ParseKnowledgeDocument(c.body);
+    ASSERT_FALSE(p.ok()) << c.body.substr(0, 60);
+    EXPECT_EQ(p.error.field, c.field) << c.body.substr(0, 60);
+    EXPECT_NE(p.error.message.find(c.needle), std::string::npos) << c.body.substr(0, 60) << " -> " << p.error.message;
+  }
+  auto example = ParseKnowledgeDocument(
+      R"({"kind": "example", "command": "grab the cup", "behaviors": ["get cup", "pull up"], "id": "example/cup"})");
+  ASSERT_TRUE(example.ok()) << example.error.message;
+  EXPECT_EQ(example.value->id, "example/cup");
+  EXPECT_EQ(example.value->behaviors, (std::vector<std::string>{"get cup", "pull up"}));
+  EXPECT_TRUE(ParseKnowledgeDocument(R"({"kind": "object", "command": "cup", "text": "A mug.", "behaviors": ["mug"]})")
+                  .ok());
 }
 
 TEST(Gateway, EventsStreamEveryStateChangeUntilTheEnd) {

@@ -9,6 +9,7 @@
 
 #include "gateway/command_request.h"
 #include "gateway/http_server.h"
+#include "gateway/knowledge_request.h"
 #include "services/common/config.h"
 #include "services/common/log.h"
 
@@ -84,6 +85,24 @@ bool GetText(const nlohmann::json& body, Response& res, std::string* text) {
   }
   *text = std::move(*field);
   return true;
+}
+
+/// A knowledge-base refusal: 400 with the offending field beside the code and message.
+void SendFieldError(Response& res, const std::string& code, const KnowledgeError& e) {
+  nlohmann::json err = {{"code", code}, {"message", e.message}};
+  if (!e.field.empty()) err["field"] = e.field;
+  SendJson(res, 400, {{"error", err}});
+}
+
+/// The brain's answer to a knowledge-base change: a taken behavior name is the caller's
+/// mistake in `name_field` (400 already_exists, as the contract has it, not 409), other
+/// refusals and failures as SendStatus maps them.
+void SendKnowledgeStatus(Response& res, const Status& s, const std::string& name_field) {
+  if (s.code() == StatusCode::kAlreadyExists) {
+    SendFieldError(res, "already_exists", {name_field, "'" + name_field + "': " + s.message()});
+    return;
+  }
+  SendStatus(res, s);
 }
 
 /// The head of `req` as the RequestPolicy reads it.
@@ -515,6 +534,73 @@ http::Router HttpApi::Routes() {
       return;
     }
     SendJson(res, 200, {{"behaviors", *list}});
+  });
+  // The knowledge base: the brain's documents (behaviors, objects, scene, examples), taught at
+  // run time; the brain persists them and plans with them at once.
+  const auto add_document = [this](Response& res, const KnowledgeDocument& d, const std::string& name_field) {
+    auto id = orch_->AddDocument(d);
+    if (!id.ok()) {
+      SendKnowledgeStatus(res, id.status(), name_field);
+      return;
+    }
+    res.headers.Set("Location", "/v1/knowledge/" + *id);
+    nlohmann::json out = {{"id", *id}, {"kind", d.kind}};
+    if (d.kind == "behavior") out["name"] = d.command;
+    SendJson(res, 201, out);
+  };
+  svr.Post("/v1/behaviors", [add_document](const Request& req, Response& res) {
+    KnowledgeParse<KnowledgeDocument> parsed = ParseBehaviorRequest(req.body);
+    if (!parsed.ok()) {
+      SendFieldError(res, "invalid_argument", parsed.error);
+      return;
+    }
+    add_document(res, *parsed.value, "name");
+  });
+  svr.Post("/v1/knowledge", [add_document](const Request& req, Response& res) {
+    KnowledgeParse<KnowledgeDocument> parsed = ParseKnowledgeDocument(req.body);
+    if (!parsed.ok()) {
+      SendFieldError(res, "invalid_argument", parsed.error);
+      return;
+    }
+    add_document(res, *parsed.value, "command");
+  });
+  svr.Get("/v1/knowledge", [this](const Request& req, Response& res) {
+    const std::string kind = req.HasParam("kind") ? req.Param("kind") : std::string();
+    if (auto e = CheckKnowledgeKind(kind)) {
+      SendFieldError(res, "invalid_argument", *e);
+      return;
+    }
+    auto docs = orch_->ListDocuments(kind);
+    if (!docs.ok()) {
+      SendStatus(res, docs.status());
+      return;
+    }
+    nlohmann::json out = nlohmann::json::array();
+    for (const KnowledgeDocument& d : *docs) out.push_back(KnowledgeDocumentToJson(d));
+    SendJson(res, 200, {{"documents", out}});
+  });
+  // Ids have slashes ("behavior/41/get_pink_block"), sent as they are or percent-encoded.
+  svr.Get(R"(/v1/knowledge/(.+))", [this](const Request& req, Response& res) {
+    const std::string id = req.matches[1];
+    auto docs = orch_->ListDocuments("");
+    if (!docs.ok()) {
+      SendStatus(res, docs.status());
+      return;
+    }
+    for (const KnowledgeDocument& d : *docs) {
+      if (d.id == id) {
+        SendJson(res, 200, KnowledgeDocumentToJson(d));
+        return;
+      }
+    }
+    SendError(res, 404, "not_found", "no document '" + id + "' in the knowledge base");
+  });
+  svr.Delete(R"(/v1/knowledge/(.+))", [this](const Request& req, Response& res) {
+    if (Status s = orch_->RemoveDocument(req.matches[1]); !s.ok()) {
+      SendStatus(res, s);
+      return;
+    }
+    res.status = 204;
   });
   svr.Get("/v1/cells", [this](const Request&, Response& res) {
     auto cells = orch_->ListCells();

@@ -733,6 +733,74 @@ StatusOr<nlohmann::json> Orchestrator::ListBehaviors() {
   return out;
 }
 
+namespace {
+
+/// The brain's answers about the caller's document (a malformed one, a taken name, an unknown
+/// id) keep their code and message; anything else is the brain failing, named as such.
+bool IsCallersError(const grpc::Status& s) {
+  return s.error_code() == grpc::StatusCode::INVALID_ARGUMENT || s.error_code() == grpc::StatusCode::ALREADY_EXISTS ||
+         s.error_code() == grpc::StatusCode::NOT_FOUND;
+}
+
+}  // namespace
+
+StatusOr<std::string> Orchestrator::AddDocument(const KnowledgeDocument& document) {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, options_.plan_deadline_ms);
+  v1::AddDocumentRequest req;
+  v1::Document* d = req.mutable_document();
+  d->set_id(document.id);
+  d->set_kind(document.kind);
+  d->set_text(document.text);
+  d->set_command(document.command);
+  for (const std::string& b : document.behaviors) d->add_behaviors(b);
+  v1::AddDocumentResponse resp;
+  grpc::Status s = cells_.front()->clients->brain->AddDocument(&ctx, req, &resp);
+  if (!s.ok()) {
+    if (IsCallersError(s)) return Status(static_cast<StatusCode>(s.error_code()), s.error_message());
+    metrics_->CountServiceFailure("brain");
+    return ServiceError("brain", "AddDocument", s, options_.plan_deadline_ms);
+  }
+  log::Info("knowledge_added", {{"id", resp.id()}, {"kind", document.kind}, {"command", document.command}});
+  return resp.id();
+}
+
+StatusOr<std::vector<KnowledgeDocument>> Orchestrator::ListDocuments(const std::string& kind) {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, options_.plan_deadline_ms);
+  v1::ListDocumentsRequest req;
+  req.set_kind(kind);
+  v1::ListDocumentsResponse resp;
+  grpc::Status s = cells_.front()->clients->brain->ListDocuments(&ctx, req, &resp);
+  if (!s.ok()) {
+    if (s.error_code() == grpc::StatusCode::INVALID_ARGUMENT) return InvalidArgumentError(s.error_message());
+    metrics_->CountServiceFailure("brain");
+    return ServiceError("brain", "ListDocuments", s, options_.plan_deadline_ms);
+  }
+  std::vector<KnowledgeDocument> out;
+  out.reserve(resp.documents_size());
+  for (const v1::Document& d : resp.documents()) {
+    out.push_back({d.id(), d.kind(), d.text(), d.command(), {d.behaviors().begin(), d.behaviors().end()}});
+  }
+  return out;
+}
+
+Status Orchestrator::RemoveDocument(const std::string& id) {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, options_.plan_deadline_ms);
+  v1::RemoveDocumentRequest req;
+  req.set_id(id);
+  v1::RemoveDocumentResponse resp;
+  grpc::Status s = cells_.front()->clients->brain->RemoveDocument(&ctx, req, &resp);
+  if (!s.ok()) {
+    if (IsCallersError(s)) return Status(static_cast<StatusCode>(s.error_code()), s.error_message());
+    metrics_->CountServiceFailure("brain");
+    return ServiceError("brain", "RemoveDocument", s, options_.plan_deadline_ms);
+  }
+  log::Info("knowledge_removed", {{"id", id}});
+  return Status::Ok();
+}
+
 StatusOr<CameraImage> Orchestrator::LatestCamera(const std::string& cell_name) {
   Cell* cell = FindCell(cell_name);
   if (cell == nullptr) return NotFoundError("this gateway drives no cell named '" + cell_name + "'");

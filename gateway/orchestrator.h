@@ -28,6 +28,7 @@
 
 #include "gateway/job.h"
 #include "gateway/job_store.h"
+#include "gateway/knowledge_request.h"
 #include "gateway/metrics.h"
 #include "services/common/grpc_security.h"
 #include "services/common/status.h"
@@ -205,6 +206,16 @@ class Orchestrator {
   StatusOr<PlanResult> Plan(const std::string& text);
   /// The brain's behavior library as [{name, effect, restrictions}].
   StatusOr<nlohmann::json> ListBehaviors();
+  /// Adds `document` to the brain's knowledge base (persisted by the brain; plans use it at
+  /// once) and returns its id. The brain's refusals keep their code and message:
+  /// INVALID_ARGUMENT (a malformed document, an example naming a behavior the library lacks),
+  /// ALREADY_EXISTS (a behavior name the library has); its other errors name it ("brain:
+  /// AddDocument ..."). Deadline: plan_deadline_ms.
+  StatusOr<std::string> AddDocument(const KnowledgeDocument& document);
+  /// The brain's documents of `kind` ("" for every kind), in the brain's order.
+  StatusOr<std::vector<KnowledgeDocument>> ListDocuments(const std::string& kind);
+  /// Removes document `id` from the brain's knowledge base; NOT_FOUND for an unknown id.
+  Status RemoveDocument(const std::string& id);
   /// The latest camera frame of `cell`'s bridge ("": this gateway's first cell) as PNG (cached
   /// for 200 ms). NOT_FOUND for a cell this gateway does not drive.
   StatusOr<CameraImage> LatestCamera(const std::string& cell = "");
