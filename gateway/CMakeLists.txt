@@ -75,3 +75,10 @@ behact_benchmark(bench_fleet
   SOURCES bench_fleet.cc
   LIBS behact_gateway behact_actor_training behact_wire behact_httplib)
 add_dependencies(bench_fleet behact-actor)
+
+# The knowledge-base routes against the real brain (a child process on a SQLite file).
+behact_test(gateway_knowledge_test
+  SOURCES knowledge_test.cc
+  LIBS behact_gateway behact_gateway_fakes behact_common behact_httplib
+  TIMEOUT 60)
+add_dependencies(gateway_knowledge_test behact-brain)
