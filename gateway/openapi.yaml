@@ -350,6 +350,129 @@ paths:
                         restrictions: {type: string}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '503': {$ref: '#/components/responses/Unavailable'}
+    post:
+      summary: Teach the brain a behavior
+      description: >
+        Adds a behavior to the brain's library at run time as its behavior document (`command`
+        the name, `text` the description followed by " Restrictions: " and the restrictions when
+        given). The brain persists it in its database and plans with it from its answer on. A
+        command of a shape no example has also needs an example (POST /v1/knowledge).
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [name, description]
+              additionalProperties: false
+              properties:
+                name: {type: string, minLength: 1, maxLength: 200, example: get pink block, description: 'the behavior, as the planner names it and the actor reads it (bytes, one line)'}
+                description: {type: string, minLength: 1, maxLength: 4096, example: 'Lowers the suction cup onto the pink toy block and switches suction on, so the block is held.', description: "what it does (its effect); may not contain ' Restrictions: '"}
+                restrictions: {type: string, maxLength: 4096, example: The pink block must be free on top.}
+      responses:
+        '201':
+          description: Added; Location is /v1/knowledge/{id}
+          headers:
+            Location: {schema: {type: string}, description: '/v1/knowledge/{id}'}
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string, example: behavior/admin-924335}
+                  kind: {type: string, example: behavior}
+                  name: {type: string, example: get pink block}
+        '400': {$ref: '#/components/responses/KnowledgeRefused'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '504': {$ref: '#/components/responses/Timeout'}
+  /v1/knowledge:
+    get:
+      summary: The brain's knowledge-base documents
+      parameters:
+        - {name: kind, in: query, schema: {type: string, enum: [behavior, object, scene, example]}, description: 'only this kind (absent: every kind)'}
+      responses:
+        '200':
+          description: The documents, in the brain's order
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  documents: {type: array, items: {$ref: '#/components/schemas/KnowledgeDocument'}}
+        '400': {$ref: '#/components/responses/KnowledgeRefused'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+    post:
+      summary: Add a document of any kind to the brain's knowledge base
+      description: >
+        The brain's document as its contract has it (proto/behact/v1/brain.proto Document). The
+        brain checks it against its library (an example's behaviors must all be in it) and
+        persists it; plans use it from its answer on.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/KnowledgeDocumentIn'}
+            examples:
+              example:
+                value: {kind: example, command: pick up the pink block, behaviors: [get pink block, pull up]}
+              behavior:
+                value: {kind: behavior, command: get pink block, text: 'Lowers the suction cup onto the pink toy block. Restrictions: The pink block must be free on top.'}
+              object:
+                value: {kind: object, command: cup, text: A white mug., behaviors: [mug, coffee cup]}
+              scene:
+                value: {kind: scene, text: The table is white and 1.2 m wide.}
+      responses:
+        '201':
+          description: Added; Location is /v1/knowledge/{id}
+          headers:
+            Location: {schema: {type: string}, description: '/v1/knowledge/{id}'}
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string, example: example/admin-817469}
+                  kind: {type: string, example: example}
+                  name: {type: string, description: a behavior's name}
+        '400': {$ref: '#/components/responses/KnowledgeRefused'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '413': {$ref: '#/components/responses/TooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '504': {$ref: '#/components/responses/Timeout'}
+  /v1/knowledge/{id}:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        schema: {type: string}
+        description: a document's id; ids hold slashes (behavior/41/left_of_blue_block), sent as they are or percent-encoded
+    get:
+      summary: One document of the knowledge base
+      responses:
+        '200':
+          description: The document
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/KnowledgeDocument'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+    delete:
+      summary: Remove a document from the knowledge base
+      description: >
+        The brain removes it from its database; a document of its KB file leaves a tombstone, so it
+        stays removed across restarts.
+      responses:
+        '204': {description: Removed}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '504': {$ref: '#/components/responses/Timeout'}
   /v1/cells:
     get:
       summary: The cell registry, shared by every gateway on the database
@@ -443,6 +566,42 @@ components:
           properties:
             code: {type: string, example: invalid_argument}
             message: {type: string}
+            field:
+              type: string
+              example: name
+              description: on the knowledge-base routes' 400 answers, the body field (or query parameter) refused
+    KnowledgeDocumentIn:
+      type: object
+      required: [kind]
+      additionalProperties: false
+      description: >
+        `behavior`: `command` its name (at most 200 bytes), `text` its effect, optionally followed by
+        " Restrictions: " and its restrictions (both required). `object`: `command` its name, `text`
+        its description (both required), `behaviors` its aliases. `example`: `command` and
+        `behaviors` (1..10 library behavior names, required), `text` an optional note. `scene`:
+        `text` (required). Texts are at most 4096 bytes; no control characters (texts may hold line
+        breaks).
+      properties:
+        kind: {type: string, enum: [behavior, object, scene, example]}
+        text: {type: string, maxLength: 4096}
+        command: {type: string}
+        behaviors: {type: array, items: {type: string}}
+        id: {type: string, minLength: 1, maxLength: 200, description: 'absent: the brain assigns KIND/admin-N'}
+    KnowledgeDocument:
+      type: object
+      description: >
+        A document as the brain holds it (the KnowledgeDocumentIn shape with its id), plus `name`,
+        `effect` and `restrictions` for a behavior and `name` and `aliases` for an object.
+      properties:
+        id: {type: string, example: behavior/admin-924335}
+        kind: {type: string, enum: [behavior, object, scene, example]}
+        text: {type: string}
+        command: {type: string}
+        behaviors: {type: array, items: {type: string}}
+        name: {type: string, example: get pink block}
+        effect: {type: string}
+        restrictions: {type: string}
+        aliases: {type: array, items: {type: string}}
     StepError:
       type: object
       nullable: true
@@ -585,6 +744,18 @@ components:
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
+    KnowledgeRefused:
+      description: >
+        A refused document; `field` names the field: missing, blank or not a string, a name over 200
+        bytes, a text over 4096 bytes, control characters, an unknown kind or field
+        (invalid_argument); a behavior name the library already has (already_exists, field `name`
+        or, on POST /v1/knowledge, `command`; the message names the behavior). The brain's own
+        refusals (an example naming a behavior the library lacks) are invalid_argument with its
+        message and no field.
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+          example: {error: {code: already_exists, field: name, message: "'name': behavior 'get pink block' is already in the library"}}
     Unauthorized:
       description: Missing or wrong bearer token (WWW-Authenticate Bearer)
       content:
@@ -612,6 +783,11 @@ components:
           schema: {$ref: '#/components/schemas/Error'}
     TooLarge:
       description: Body over 64 KB
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Timeout:
+      description: The brain did not answer within the plan deadline (deadline_exceeded)
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
