@@ -316,10 +316,15 @@ TEST_F(Fleet, AnActorReplicaKilledMidJobLeavesLaterJobsToTheOther) {
     const json j = WaitTerminal(gw, SubmitOk(gw, {{"text", "put the poker in the box"}}));
     ASSERT_TRUE(j["steps"].is_array() && !j["steps"].empty()) << j.dump();
     EXPECT_EQ(j["error"].dump().find("actor:"), std::string::npos) << "a job went to the dead replica: " << j.dump();
+    // Every step that ran acted on the actor's prediction (a step may still fail at the arm).
+    int ran = 0;
     for (const json& step : j["steps"]) {
+      if (step["status"] == "skipped") continue;
+      ++ran;
       ASSERT_TRUE(step["action"].is_object()) << j.dump();
       EXPECT_EQ(step["action"]["source"], "actor") << j.dump();
     }
+    EXPECT_GT(ran, 0) << j.dump();
   }
 }
 
