@@ -137,7 +137,7 @@ PolicyDecision RequestPolicy::Check(const RequestHead& head) const {
         pass.kind = PolicyDecision::Kind::kPreflight;
         pass.http_status = 204;
         pass.headers.emplace_back("Access-Control-Allow-Headers", "Authorization, Content-Type");
-        pass.headers.emplace_back("Access-Control-Allow-Methods", "GET, POST, OPTIONS");
+        pass.headers.emplace_back("Access-Control-Allow-Methods", "GET, POST, DELETE, OPTIONS");
         pass.headers.emplace_back("Access-Control-Max-Age", "600");
         return pass;
       }
