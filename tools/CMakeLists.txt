@@ -1,5 +1,5 @@
 # The `behact` command-line tool: subcommands that compose the services (plan, train, up, eval,
-# report, record-demos, expert-eval, probe). tools/ may depend on any library of the project;
+# report, record-demos, expert-eval, probe, reload-actor). tools/ may depend on any library of the project;
 # nothing depends on tools/.
 add_library(behact_tools
   episodes.cc
@@ -7,6 +7,7 @@ add_library(behact_tools
   eval_report.cc
   plan_cli.cc
   probe.cc
+  reload_cli.cc
   report_cli.cc
   soak_cli.cc
   train_cli.cc
@@ -15,7 +16,7 @@ add_library(behact_tools
 target_link_libraries(behact_tools
   PUBLIC behact_common nlohmann_json::nlohmann_json
   PRIVATE behact_grpc_security behact_brain behact_actor_training behact_sim behact_demos behact_charts behact_wire behact_dds_runtime
-          behact_sim_proto behact_bridge_proto behact_health_proto
+          behact_sim_proto behact_bridge_proto behact_health_proto behact_actor_proto
           behact_httplib SQLite::SQLite3 gRPC::grpc++ ${OpenCV_LIBS})
 
 add_executable(behact main.cc)

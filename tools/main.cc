@@ -5,6 +5,7 @@
 #include "tools/eval_cli.h"
 #include "tools/plan_cli.h"
 #include "tools/probe.h"
+#include "tools/reload_cli.h"
 #include "tools/report_cli.h"
 #include "tools/soak_cli.h"
 #include "tools/train_cli.h"
@@ -30,6 +31,8 @@ constexpr Subcommand kSubcommands[] = {
      behact::tools::ExpertEvalMain},
     {"soak", "the whole stack under load while services are killed; checks that no job is lost",
      behact::tools::SoakMain},
+    {"reload-actor", "load a checkpoint into a running behact-actor, swapped in between batches",
+     behact::tools::ReloadActorMain},
     {"probe", "health probe: grpc://HOST:PORT or http://HOST:PORT/PATH (exit 0 = healthy)", behact::tools::ProbeMain},
 };
 

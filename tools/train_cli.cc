@@ -49,6 +49,12 @@ int TrainMain(int argc, char** argv) {
   app.add_option("--append-corrections", o.append_corrections,
                  "HG-DAgger: add corrected keyframes (dataset or episode dir), continue")
       ->type_name("PATH");
+  app.add_option("--correction-weight", o.correction_weight,
+                 "a correction keyframe (RUN_DIR/corrections/; in a mixed episode the ones marked correction) is "
+                 "drawn W times as often as a base keyframe")
+      ->type_name("W")
+      ->check(cli::Positive())
+      ->capture_default_str();
   app.add_option("--extra-steps", o.extra_steps, "steps to add with --append-corrections (default preset steps / 4)")
       ->check(cli::Positive());
   app.add_option("--batch", o.batch_size, "batch size (default: the preset's)")->check(cli::Positive());

@@ -11,6 +11,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <thread>
 #include <vector>
@@ -42,7 +43,8 @@ double Percentile(std::vector<double> v, double q) {
   return v[i];
 }
 
-RunResult Run(Policy* policy, int max_batch, int callers, int per_caller, const v1::PredictRequest& req) {
+RunResult Run(const std::shared_ptr<Policy>& policy, int max_batch, int callers, int per_caller,
+              const v1::PredictRequest& req) {
   BatcherOptions o;
   o.max_batch_size = max_batch;
   o.max_queue_delay_ms = 2.0;
@@ -122,11 +124,12 @@ int main(int argc, char** argv) {
     return 1;
   }
   Policy::SetThreads(threads);
-  auto policy = Policy::Create(*cfg, *cell, {"get red box", "get green box", "get blue box"}, 1);
-  if (!policy.ok()) {
-    std::fprintf(stderr, "bench_actor: %s\n", policy.status().ToString().c_str());
+  auto created = Policy::Create(*cfg, *cell, {"get red box", "get green box", "get blue box"}, 1);
+  if (!created.ok()) {
+    std::fprintf(stderr, "bench_actor: %s\n", created.status().ToString().c_str());
     return 1;
   }
+  const std::shared_ptr<Policy> policy = std::move(*created);
   std::vector<Eigen::Vector3d> tops;
   const Observation obs = RenderSyntheticScene(*cell, SyntheticOptions{}, 9, &tops);
   v1::PredictRequest req;
@@ -138,26 +141,26 @@ int main(int argc, char** argv) {
   std::printf(
       "preset %s: %.3f GFLOP per forward (layer shapes), %lld parameters, torch threads %d, "
       "OpenBLAS threads 1\n",
-      cfg->name.c_str(), (*policy)->forward_flops_per_sample() / 1e9,
-      static_cast<long long>((*policy)->parameter_count()), threads);
+      cfg->name.c_str(), policy->forward_flops_per_sample() / 1e9, static_cast<long long>(policy->parameter_count()),
+      threads);
   std::printf(
       "torch::mm 1024^3: %.1f GFLOP/s on one thread; %d at once (one per thread): %.1f GFLOP/s together "
       "(%.2fx)\n",
       mm_alone / 1e9, threads, mm_flops / 1e9, mm_flops / mm_alone);
   // Batched: the actor's default largest batch (BatcherOptions), and for reference twice that.
   const int max_batch = BatcherOptions{}.max_batch_size;
-  const RunResult single = Run(policy->get(), max_batch, 1, 8, req);
+  const RunResult single = Run(policy, max_batch, 1, 8, req);
   std::printf("single caller: p50 %.1f ms, p99 %.1f ms\n", single.p50_ms, single.p99_ms);
-  const RunResult unb = Run(policy->get(), 1, callers, per_caller, req);
+  const RunResult unb = Run(policy, 1, callers, per_caller, req);
   std::printf("unbatched, %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
               callers, unb.throughput, unb.p50_ms, unb.p99_ms, unb.mean_batch, unb.model_flops / 1e9);
-  const RunResult wide = Run(policy->get(), 2 * max_batch, callers, per_caller, req);
+  const RunResult wide = Run(policy, 2 * max_batch, callers, per_caller, req);
   std::printf(
       "for reference, batched (max %d), %d callers: %.2f req/s (%.2fx), p50 %.1f ms, p99 %.1f ms (%.2fx), mean "
       "batch %.1f, model %.1f GFLOP/s\n",
       2 * max_batch, callers, wide.throughput, wide.throughput / unb.throughput, wide.p50_ms, wide.p99_ms,
       wide.p99_ms / unb.p99_ms, wide.mean_batch, wide.model_flops / 1e9);
-  const RunResult bat = Run(policy->get(), max_batch, callers, per_caller, req);
+  const RunResult bat = Run(policy, max_batch, callers, per_caller, req);
   std::printf(
       "batched (max %d), %d callers: %.2f req/s, p50 %.1f ms, p99 %.1f ms, mean batch %.1f, model %.1f GFLOP/s\n",
       max_batch, callers, bat.throughput, bat.p50_ms, bat.p99_ms, bat.mean_batch, bat.model_flops / 1e9);

@@ -30,6 +30,22 @@ int Fail(const std::string& m) {
   return 2;
 }
 
+// SIGHUP taken by a thread a library started before its mask was set (as process.h does for
+// SIGINT and SIGTERM): recorded here instead of ending the process.
+std::atomic<bool> hup_caught{false};
+static_assert(std::atomic<bool>::is_always_lock_free);
+void OnHangup(int) { hup_caught.store(true); }
+
+// A SIGHUP pending or caught since the last call.
+bool TakeHangup() {
+  sigset_t s;
+  sigemptyset(&s);
+  sigaddset(&s, SIGHUP);
+  const timespec zero{0, 0};
+  const bool pending = sigtimedwait(&s, nullptr, &zero) == SIGHUP;
+  return hup_caught.exchange(false) || pending;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -82,8 +98,8 @@ int main(int argc, char** argv) {
   auto cell = behact::LoadCellConfig(behact::ResolveProjectPath(cell_path));
   if (!cell.ok()) return Fail(cell.status().ToString());
   behact::actor::Policy::SetThreads(threads);
-  std::unique_ptr<behact::actor::Policy> policy;
-  std::string model_name;
+  std::shared_ptr<behact::actor::Policy> policy;
+  std::string model_name, model_path;
   if (random_weights) {
     auto cfg = behact::actor::LoadActorConfig(preset);
     if (!cfg.ok()) return Fail(cfg.status().ToString());
@@ -100,15 +116,21 @@ int main(int argc, char** argv) {
       return 1;
     }
     policy = std::move(*p);
-    model_name = model;
+    model_name = model_path = model;
   }
 
   policy->set_translation_decode(*decode);
 
   // Signals are taken synchronously by this thread; block them before any other thread starts.
-  behact::process::BlockShutdownSignals();
+  // SIGHUP reloads --model.
+  struct sigaction hup {};
+  hup.sa_handler = OnHangup;
+  sigemptyset(&hup.sa_mask);
+  sigaction(SIGHUP, &hup, nullptr);
+  behact::process::BlockShutdownSignals(SIGHUP);
 
-  behact::actor::ActorService service(policy.get(), bo, model_name);
+  // The service owns the served policy from here; a reload frees it once no batch holds it.
+  behact::actor::ActorService service(std::move(policy), bo, model_name, model_path);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   int port = 0;
@@ -142,17 +164,25 @@ int main(int argc, char** argv) {
     behact::log::Info("metrics_listening", {{"address", host + ":" + std::to_string(mp)}});
   }
   behact::log::Info("actor_serving", {{"model", model_name},
-                                      {"preset", policy->config().name},
-                                      {"params", policy->parameter_count()},
-                                      {"ensemble_members", policy->ensemble_extra_members() + 1},
+                                      {"preset", service.policy()->config().name},
+                                      {"params", service.policy()->parameter_count()},
+                                      {"ensemble_members", service.policy()->ensemble_extra_members() + 1},
                                       {"max_batch", bo.max_batch_size},
                                       {"max_queue_delay_ms", bo.max_queue_delay_ms},
                                       {"threads", threads},
                                       {"translation_decode", TranslationDecodeName(*decode)}});
   behact::process::AnnounceListening("127.0.0.1", port);
 
-  const int sig = behact::process::WaitForShutdownSignal();
-  behact::log::Info("actor_shutdown", {{"signal", sig}});
+  while (!behact::process::ShutdownSignalWithin(100)) {
+    if (!TakeHangup()) continue;
+    if (random_weights) {
+      behact::log::Warn("actor_reload_refused", {{"reason", "SIGHUP: the actor serves random weights, not --model"}});
+      continue;
+    }
+    // The service logs the outcome; a failed load keeps the served model.
+    (void)service.Reload(model_path);
+  }
+  behact::log::Info("actor_shutdown");
   server->GetHealthCheckService()->SetServingStatus(false);
   const auto deadline = std::chrono::system_clock::now() + std::chrono::seconds(5);
   service.batcher().Shutdown(std::chrono::steady_clock::now() + std::chrono::seconds(5));

@@ -1,11 +1,14 @@
 #include "services/actor/policy.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <thread>
+#include <vector>
 
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
@@ -679,7 +682,7 @@ TEST_F(PolicyTest, ServesOverGrpcWithPerItemErrors) {
   auto p = Make(TinyConfig());
   BatcherOptions o;
   o.max_batch_size = 4;
-  ActorService service(p.get(), o, "tiny");
+  ActorService service(std::move(p), o, "tiny");
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   int port = 0;
@@ -744,6 +747,133 @@ TEST_F(PolicyTest, ServesOverGrpcWithPerItemErrors) {
   const std::string metrics = service.metrics().Render();
   EXPECT_NE(metrics.find("behact_actor_requests_total 7"), std::string::npos) << metrics;
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  service.Shutdown(std::chrono::steady_clock::now() + std::chrono::seconds(5));
+}
+
+// A server on port 0 over `service`, and a stub to it.
+struct TestServer {
+  explicit TestServer(ActorService& service) {
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(service.grpc_service());
+    server = builder.BuildAndStart();
+    stub = v1::Actor::NewStub(
+        grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  }
+  v1::ModelInfo Info() {
+    grpc::ClientContext ctx;
+    v1::ModelInfo info;
+    EXPECT_TRUE(stub->GetModelInfo(&ctx, v1::GetModelInfoRequest(), &info).ok());
+    return info;
+  }
+  grpc::Status Reload(const std::string& path, v1::ModelInfo* info) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    v1::ReloadModelRequest req;
+    req.set_path(path);
+    return stub->ReloadModel(&ctx, req, info);
+  }
+  std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<v1::Actor::Stub> stub;
+};
+
+TEST_F(PolicyTest, ReloadSwapsTheModelWhileEightCallersPredict) {
+  ActorConfig other = TinyConfig();
+  other.name = "tiny_reloaded";
+  const std::string path = dir_ + "/reload_b.pt";
+  ASSERT_TRUE(Make(other)->Save(path).ok());
+  BatcherOptions o;
+  o.max_batch_size = 4;
+  ActorService service(Make(TinyConfig()), o, "tiny_a");
+  TestServer ts(service);
+  ASSERT_TRUE(ts.server);
+  EXPECT_EQ(ts.Info().name(), "tiny_a");
+
+  v1::PredictRequest good;
+  wire::ToProto(obs_, good.mutable_observation());
+  good.set_instruction("get red box");
+  // Each caller predicts until the reload has answered, then twice more (on the loaded model).
+  std::atomic<bool> reloaded{false};
+  std::atomic<int> ok{0}, after{0};
+  std::vector<std::string> failures(8);
+  std::vector<std::thread> callers;
+  for (int c = 0; c < 8; ++c) {
+    callers.emplace_back([&, c] {
+      for (int extra = 0; extra < 2;) {
+        const bool was_reloaded = reloaded.load();
+        grpc::ClientContext ctx;
+        ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+        v1::PredictResponse resp;
+        const grpc::Status s = ts.stub->Predict(&ctx, good, &resp);
+        if (!s.ok() || !resp.has_action()) {
+          failures[size_t(c)] = s.error_message();
+          return;
+        }
+        ++ok;
+        if (was_reloaded) ++extra, ++after;
+      }
+    });
+  }
+  v1::ModelInfo info;
+  const grpc::Status s = ts.Reload(path, &info);
+  reloaded = true;
+  for (auto& t : callers) t.join();
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_EQ(info.name(), path);
+  EXPECT_EQ(info.preset(), "tiny_reloaded");
+  EXPECT_EQ(info.grid().dims().x(), 100);
+  const v1::ModelInfo now = ts.Info();
+  EXPECT_EQ(now.name(), path);
+  EXPECT_EQ(now.preset(), "tiny_reloaded");
+  EXPECT_EQ(service.policy()->config().name, "tiny_reloaded");
+  for (const std::string& f : failures) EXPECT_EQ(f, "");
+  EXPECT_EQ(after.load(), 16);
+  std::printf("reload under load: %d predictions, %d after the swap\n", ok.load(), after.load());
+  // An empty path reloads the path served.
+  ASSERT_TRUE(ts.Reload("", &info).ok());
+  EXPECT_EQ(info.name(), path);
+  ts.server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  service.Shutdown(std::chrono::steady_clock::now() + std::chrono::seconds(5));
+}
+
+TEST_F(PolicyTest, AFailedReloadKeepsTheModelAndNamesThePath) {
+  CellConfig moved = cell_;
+  moved.bounds.max_m.x() += 0.1;
+  auto elsewhere = Policy::Create(TinyConfig(), moved, {"get red box"}, 3);
+  ASSERT_TRUE(elsewhere.ok());
+  const std::string other_cell = dir_ + "/reload_other_cell.pt";
+  ASSERT_TRUE((*elsewhere)->Save(other_cell).ok());
+  const std::string corrupt = dir_ + "/reload_corrupt.pt";
+  std::ofstream(corrupt) << "not a checkpoint";
+  const std::string missing = dir_ + "/reload_missing.pt";
+  std::filesystem::remove(missing);
+
+  ActorService service(Make(TinyConfig()), BatcherOptions{}, "tiny_a");
+  TestServer ts(service);
+  ASSERT_TRUE(ts.server);
+  v1::ModelInfo info;
+  grpc::Status s = ts.Reload(missing, &info);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_NE(s.error_message().find(missing), std::string::npos) << s.error_message();
+  s = ts.Reload(other_cell, &info);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find(other_cell), std::string::npos) << s.error_message();
+  EXPECT_NE(s.error_message().find("cell_bounds_max_m"), std::string::npos) << s.error_message();
+  s = ts.Reload(corrupt, &info);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DATA_LOSS);
+  EXPECT_NE(s.error_message().find(corrupt), std::string::npos) << s.error_message();
+  // No --model to fall back on: an empty path is refused.
+  EXPECT_EQ(service.Reload("").code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(ts.Info().name(), "tiny_a");
+
+  v1::PredictRequest good;
+  wire::ToProto(obs_, good.mutable_observation());
+  good.set_instruction("get red box");
+  grpc::ClientContext ctx;
+  v1::PredictResponse resp;
+  EXPECT_TRUE(ts.stub->Predict(&ctx, good, &resp).ok());
+  ts.server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
   service.Shutdown(std::chrono::steady_clock::now() + std::chrono::seconds(5));
 }
 

@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 #include <numeric>
+#include <random>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -215,6 +216,46 @@ TEST_F(TrainTest, ResumeIsRepeatableAndCorrectionsContinue) {
   auto bad = Train(e, log);
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("corrupt checkpoint"), std::string::npos) << bad.status().message();
+}
+
+TEST(WeightedSamplerTest, CorrectionsAreDrawnWeightTimesAsOften) {
+  // 10 base keyframes (weight 1) and 2 corrections (weight 4): a correction is drawn 4 times as
+  // often as a base keyframe, the corrections together 8/18 of the draws.
+  std::vector<double> w(10, 1.0);
+  w.push_back(4.0);
+  w.push_back(4.0);
+  auto s = WeightedSampler::Create(w);
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  std::mt19937_64 rng(7);
+  std::vector<int> counts(w.size(), 0);
+  const int draws = 180000;
+  for (int i = 0; i < draws; ++i) ++counts[s->Draw(rng)];
+  const double base = double(std::accumulate(counts.begin(), counts.begin() + 10, 0)) / 10.0;
+  for (size_t i = 10; i < w.size(); ++i) EXPECT_NEAR(double(counts[i]) / base, 4.0, 0.15) << i;
+  for (size_t i = 0; i < 10; ++i) EXPECT_NEAR(double(counts[i]) / (draws / 18.0), 1.0, 0.05) << i;
+  EXPECT_NEAR(double(counts[10] + counts[11]) / draws, 8.0 / 18.0, 0.01);
+}
+
+TEST(WeightedSamplerTest, EqualWeightsDrawAsTheUniformPick) {
+  auto s = WeightedSampler::Create(std::vector<double>(13, 2.5));
+  ASSERT_TRUE(s.ok());
+  std::mt19937_64 a(3), b(3);
+  std::uniform_int_distribution<size_t> pick(0, 12);
+  for (int i = 0; i < 1000; ++i) ASSERT_EQ(s->Draw(a), pick(b));
+}
+
+TEST(WeightedSamplerTest, RefusesWeightsThatAreNotPositive) {
+  EXPECT_EQ(WeightedSampler::Create({}).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(WeightedSampler::Create({1.0, 0.0}).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(WeightedSampler::Create({1.0, -2.0}).status().code(), StatusCode::kInvalidArgument);
+  TrainOptions o;
+  o.out_dir = ::testing::TempDir() + "/behact_weight_refused";
+  o.correction_weight = 0;
+  std::ostringstream log;
+  auto r = Train(o, log);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("--correction-weight"), std::string::npos) << r.status().message();
 }
 
 }  // namespace

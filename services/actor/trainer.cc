@@ -11,6 +11,7 @@
 #include <fstream>
 #include <iomanip>
 #include <map>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -43,6 +44,7 @@ struct Sample {
   bool augment_yaw = true;  // false for the behaviors of augment_no_yaw
   torch::Tensor text;       // encoded instruction
   int episode = 0;
+  bool correction = false;  // drawn correction_weight times as often (TrainOptions)
 };
 
 struct Labels {
@@ -180,6 +182,7 @@ class TrainerImpl {
   PolicyImpl* m_ = nullptr;
   std::vector<Sample> samples_;
   std::vector<int> train_idx_, val_idx_;
+  std::optional<WeightedSampler> sampler_;  // over train_idx_, corrections weighted
   fs::path run_, model_path_;
   json run_json_;
   bool resume_ = false;
@@ -220,9 +223,14 @@ Status TrainerImpl::LoadSamples(const std::vector<std::string>& dirs) {
   crop.min_m -= grow;
   crop.max_m += grow;
   int episode_counter = 0;
+  const std::string corrections_root = fs::absolute(run_ / "corrections").lexically_normal().string() + "/";
   for (const std::string& dir : dirs) {
     BEHACT_ASSIGN_OR_RETURN(std::vector<Episode> eps, demos::LoadDataset(dir));
+    const bool correction_set = fs::absolute(dir).lexically_normal().string().rfind(corrections_root, 0) == 0;
     for (const Episode& e : eps) {
+      // An episode that mixes accepted and corrected steps marks the corrected ones.
+      const bool marked =
+          std::any_of(e.keyframes.begin(), e.keyframes.end(), [](const Keyframe& k) { return k.correction; });
       for (const Keyframe& k : e.keyframes) {
         Sample s;
         for (const RgbdFrame& f : k.observation.frames) {
@@ -242,6 +250,7 @@ Status TrainerImpl::LoadSamples(const std::vector<std::string>& dirs) {
         s.instruction = o_.condition == "command" ? e.command : k.behavior;
         s.behavior = k.behavior;
         s.episode = episode_counter;
+        s.correction = correction_set && (!marked || k.correction);
         samples_.push_back(std::move(s));
       }
       ++episode_counter;
@@ -404,6 +413,10 @@ Status TrainerImpl::OpenRun() {
   if (o_.condition != "behavior" && o_.condition != "command") {
     return InvalidArgumentError("--condition must be behavior or command");
   }
+  if (!(o_.correction_weight > 0) || !std::isfinite(o_.correction_weight)) {
+    return InvalidArgumentError("--correction-weight must be a finite number > 0, got " +
+                                std::to_string(o_.correction_weight));
+  }
   run_ = o_.out_dir;
   std::error_code ec;
   fs::create_directories(run_, ec);
@@ -457,6 +470,7 @@ Status TrainerImpl::ResolveConfig() {
   if (!o_.augment_no_yaw.empty()) run_json_["augment_no_yaw"] = o_.augment_no_yaw;
   run_json_["preset"] = o_.preset;
   run_json_["seed"] = o_.seed;
+  run_json_["correction_weight"] = o_.correction_weight;
   BEHACT_ASSIGN_OR_RETURN(tool_, ToolStateEncoder::Create(cell_, cfg_.tool_state));
   return Status::Ok();
 }
@@ -499,6 +513,25 @@ Status TrainerImpl::PrepareSamples() {
     (held ? val_idx_ : train_idx_).push_back(int(i));
   }
   if (o_.validate_on_train || val_idx_.empty()) val_idx_ = train_idx_;
+  std::vector<double> weights;
+  int64_t corrections = 0;
+  for (int i : train_idx_) {
+    const bool c = samples_[size_t(i)].correction;
+    corrections += c ? 1 : 0;
+    weights.push_back(c ? o_.correction_weight : 1.0);
+  }
+  BEHACT_ASSIGN_OR_RETURN(sampler_, WeightedSampler::Create(std::move(weights)));
+  const int64_t base = int64_t(train_idx_.size()) - corrections;
+  if (corrections > 0 || o_.correction_weight != 1.0) {
+    const double mass = o_.correction_weight * double(corrections);
+    log::Info("actor_train_corrections", {{"correction_keyframes", corrections},
+                                          {"base_keyframes", base},
+                                          {"correction_weight", o_.correction_weight},
+                                          {"correction_draw_share", mass / (mass + double(base))}});
+  }
+  if (corrections == 0 && o_.correction_weight != 1.0) {
+    log::Warn("actor_train_correction_weight_unused", {{"reason", "no correction keyframes in the training split"}});
+  }
   return Status::Ok();
 }
 
@@ -574,9 +607,8 @@ StatusOr<TrainReport> TrainerImpl::TrainLoop(torch::optim::Optimizer& opt) {
 TrainerImpl::StepLosses TrainerImpl::TrainStep(torch::optim::Optimizer& opt, int64_t step, int64_t schedule_start) {
   // The step's RNG depends on the seed and the step only, so that a resumed run repeats a straight one.
   std::mt19937_64 rng(o_.seed * 0x9E3779B97F4A7C15ull + uint64_t(step) * 0xBF58476D1CE4E5B9ull);
-  std::uniform_int_distribution<size_t> pick(0, train_idx_.size() - 1);
   std::vector<int> idx;
-  for (int b = 0; b < cfg_.training.batch_size; ++b) idx.push_back(train_idx_[pick(rng)]);
+  for (int b = 0; b < cfg_.training.batch_size; ++b) idx.push_back(train_idx_[sampler_->Draw(rng)]);
   Batch b;
   BuildBatch(idx, cfg_.training.augment, rng, &b);
   const double lr_now = LearningRate(cfg_.training, step - schedule_start, target_steps_ - schedule_start);
@@ -680,6 +712,27 @@ void TrainerImpl::WriteReport(const TrainReport& rep) const {
 }
 
 }  // namespace
+
+StatusOr<WeightedSampler> WeightedSampler::Create(std::vector<double> weights) {
+  if (weights.empty()) return InvalidArgumentError("nothing to sample from");
+  WeightedSampler w;
+  double sum = 0;
+  for (double x : weights) {
+    if (!(x > 0) || !std::isfinite(x)) return InvalidArgumentError("sampling weights must be finite and > 0");
+    w.uniform_ = w.uniform_ && x == weights.front();
+    sum += x;
+    w.cumulative_.push_back(sum);
+  }
+  return w;
+}
+
+size_t WeightedSampler::Draw(std::mt19937_64& rng) const {
+  const size_t n = cumulative_.size();
+  if (uniform_) return std::uniform_int_distribution<size_t>(0, n - 1)(rng);
+  const double u = std::uniform_real_distribution<double>(0.0, cumulative_.back())(rng);
+  const size_t i = size_t(std::upper_bound(cumulative_.begin(), cumulative_.end(), u) - cumulative_.begin());
+  return std::min(i, n - 1);
+}
 
 StatusOr<TrainReport> Train(const TrainOptions& options, std::ostream& log) {
   try {

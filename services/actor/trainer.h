@@ -12,6 +12,7 @@
 
 #include <cstdint>
 #include <iosfwd>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -42,7 +43,12 @@ struct TrainOptions {
   /// HG-DAgger: a dataset dir (index.json) or an episode dir (episode.json) of corrected
   /// keyframes; copied into RUN_DIR/corrections/ and training resumes from RUN_DIR/model.pt.
   std::string append_corrections;
-  int extra_steps = -1;            ///< with append_corrections: steps to add (-1: preset steps / 4)
+  int extra_steps = -1;  ///< with append_corrections: steps to add (-1: preset steps / 4)
+  /// How many times as often a correction keyframe is drawn as a base keyframe (> 0; 1: all
+  /// alike). Corrections are the keyframes of RUN_DIR/corrections/ (every appended set): in an
+  /// episode with keyframes marked `correction` only those, the accepted steps counting as base
+  /// data; in an episode without marks all of them.
+  double correction_weight = 1.0;
   bool validate_on_train = false;  ///< validate on the training samples instead of held-out episodes
   int threads = 2;
   /// Stop early once validation translation accuracy reaches this (0: never); validation then
@@ -63,5 +69,20 @@ struct TrainReport {
 };
 
 StatusOr<TrainReport> Train(const TrainOptions& options, std::ostream& log);
+
+/// Draws item indices with replacement, each with probability weight / total weight. With all
+/// weights equal it is a uniform draw (std::uniform_int_distribution, so the same draws as a
+/// trainer without weights for a seed). Not thread-safe only through the caller's RNG.
+class WeightedSampler {
+ public:
+  /// One weight per item, each > 0 and finite; INVALID_ARGUMENT otherwise, or for no items.
+  static StatusOr<WeightedSampler> Create(std::vector<double> weights);
+  size_t Draw(std::mt19937_64& rng) const;
+  size_t size() const { return cumulative_.size(); }
+
+ private:
+  std::vector<double> cumulative_;  // running sums; empty weights never reach here
+  bool uniform_ = true;
+};
 
 }  // namespace behact::actor
