@@ -271,7 +271,7 @@ int UpMain(int argc, char** argv) {
   cli::AddDdsDomain(app, &dds_domain, "DDS domain shared by sim and bridge");
   app.add_option("--token", token, "API token for the gateway (or BEHACT_API_TOKEN)");
   app.add_option("--db", db, "the gateway's job database (default behact-gateway.db)");
-  app.add_option("--corrections-dir", corrections, "the gateway records expert-sourced jobs there (HG-DAgger)");
+  app.add_option("--corrections-dir", corrections, "the gateway records expert-sourced jobs and supervised runs there (HG-DAgger)");
   app.add_option("--record-dir", record_dir, "record every executed job as an MCAP file DIR/<job id>.mcap");
   cli::AddCell(app, &cell, "cell config passed to every service");
   cli::AddLogLevel(app, &log_level, "passed to every service");
