@@ -45,7 +45,7 @@ behact_test(gateway_test
 # The job store's contract over SQLite and a private PostgreSQL server, and PostgreSQL's own cases.
 behact_test(job_store_pg_test
   SOURCES job_store_pg_test.cc
-  LIBS behact_gateway PostgreSQL::PostgreSQL
+  LIBS behact_gateway behact_postgres
   TIMEOUT 120)
 
 behact_test(gateway_request_policy_test

@@ -2,7 +2,6 @@
 // server), and what only PostgreSQL has: migrations, stores sharing a database, connection
 // errors. The PostgreSQL cases skip when the server binaries (Debian: postgresql) are missing.
 #include <arpa/inet.h>
-#include <libpq-fe.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -21,11 +20,14 @@
 #include "gateway/job_store.h"
 #include "gateway/job_store_pg.h"
 #include "services/common/testing/postgres_server.h"
+#include "services/common/testing/postgres_testing.h"
 
 namespace behact::gateway {
 namespace {
 
+using behact::testing::ClosedPort;
 using behact::testing::PostgresServer;
+using behact::testing::Query;
 using Clock = std::chrono::steady_clock;
 
 JobRecord MakeJob(const std::string& id, JobStatus status) {
@@ -76,57 +78,8 @@ SharedServer& Shared() {
   return shared;
 }
 
-// The rows `sql` returns on `url`, as text; for set-up and inspection, with SQL of our own.
-std::vector<std::vector<std::string>> Query(const std::string& url, const std::string& sql) {
-  std::vector<std::vector<std::string>> rows;
-  PGconn* conn = PQconnectdb(url.c_str());
-  if (PQstatus(conn) != CONNECTION_OK) {
-    ADD_FAILURE() << "connect " << url << ": " << PQerrorMessage(conn);
-    PQfinish(conn);
-    return rows;
-  }
-  PGresult* r = PQexec(conn, sql.c_str());
-  if (PQresultStatus(r) == PGRES_TUPLES_OK || PQresultStatus(r) == PGRES_COMMAND_OK) {
-    for (int i = 0; i < PQntuples(r); ++i) {
-      rows.emplace_back();
-      for (int c = 0; c < PQnfields(r); ++c) rows.back().push_back(PQgetvalue(r, i, c));
-    }
-  } else {
-    ADD_FAILURE() << sql << ": " << PQresultErrorMessage(r);
-  }
-  PQclear(r);
-  PQfinish(conn);
-  return rows;
-}
 
-// A new, empty database on `server`: its URL.
-std::string FreshDatabase(const PostgresServer& server) {
-  static int count = 0;
-  const std::string name = "jobs_" + std::to_string(++count);
-  Query(server.url(), "CREATE DATABASE " + name);  // a name of ours: identifiers cannot be parameters
-  return server.url(name);
-}
 
-// A loopback port with a socket bound to it but not listening: connecting is refused at once,
-// and no other process can take the port while this lives.
-class ClosedPort {
- public:
-  ClosedPort() : fd_(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0)) {
-    sockaddr_in address{};
-    address.sin_family = AF_INET;
-    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    socklen_t length = sizeof(address);
-    EXPECT_EQ(::bind(fd_, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
-    EXPECT_EQ(::getsockname(fd_, reinterpret_cast<sockaddr*>(&address), &length), 0);
-    port_ = ntohs(address.sin_port);
-  }
-  ~ClosedPort() { ::close(fd_); }
-  int port() const { return port_; }
-
- private:
-  int fd_;
-  int port_ = 0;
-};
 
 // ---------------------------------------------------------------------------------------------
 // The contract, over both backends.
@@ -144,7 +97,7 @@ class JobStoreContract : public ::testing::TestWithParam<Backend> {
     SharedServer& shared = Shared();
     if (shared.status.code() == StatusCode::kNotFound) GTEST_SKIP() << shared.status.message();
     ASSERT_TRUE(shared.server) << shared.status.ToString();
-    location_ = FreshDatabase(*shared.server);
+    location_ = FreshDatabase(*shared.server, "jobs_");
   }
 
   // The store at this case's location; a second call is a restart on the same data.
@@ -535,7 +488,7 @@ class PgJobStoreTest : public ::testing::Test {
     SharedServer& shared = Shared();
     if (shared.status.code() == StatusCode::kNotFound) GTEST_SKIP() << shared.status.message();
     ASSERT_TRUE(shared.server) << shared.status.ToString();
-    url_ = FreshDatabase(*shared.server);
+    url_ = FreshDatabase(*shared.server, "jobs_");
   }
   std::string url_;
 };

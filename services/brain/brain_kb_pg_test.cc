@@ -25,11 +25,14 @@
 #include "services/brain/document_store_pg.h"
 #include "services/common/postgres.h"
 #include "services/common/testing/postgres_server.h"
+#include "services/common/testing/postgres_testing.h"
 
 namespace behact::brain {
 namespace {
 
+using behact::testing::ClosedPort;
 using behact::testing::PostgresServer;
+using behact::testing::Query;
 using Clock = std::chrono::steady_clock;
 
 // Short, so that a change reaches the other brain well inside the waits below.
@@ -55,59 +58,13 @@ SharedServer& Shared() {
   return shared;
 }
 
-// The rows `sql` returns on `url`, as text; for set-up and inspection.
-std::vector<std::vector<std::string>> Query(const std::string& url, const std::string& sql) {
-  std::vector<std::vector<std::string>> rows;
-  auto conn = pg::Connection::Open(url, "test");
-  if (!conn.ok()) {
-    ADD_FAILURE() << conn.status().ToString();
-    return rows;
-  }
-  auto r = (*conn)->Exec("query", sql);
-  if (!r.ok()) {
-    ADD_FAILURE() << sql << ": " << r.status().ToString();
-    return rows;
-  }
-  for (int i = 0; i < r->rows(); ++i) {
-    rows.emplace_back();
-    for (int c = 0; c < r->columns(); ++c) rows.back().push_back(r->Text(i, c));
-  }
-  return rows;
-}
 
 std::string Count(const std::string& url, const std::string& sql) {
   const auto rows = Query(url, sql);
   return rows.size() == 1 && rows[0].size() == 1 ? rows[0][0] : "(no single value)";
 }
 
-// A new, empty database on `server`: its URL.
-std::string FreshDatabase(const PostgresServer& server) {
-  static int count = 0;
-  const std::string name = "kb_" + std::to_string(++count);
-  Query(server.url(), "CREATE DATABASE " + name);  // a name of ours: identifiers cannot be parameters
-  return server.url(name);
-}
 
-// A loopback port with a socket bound to it but not listening: connecting is refused at once,
-// and no other process can take the port while this lives.
-class ClosedPort {
- public:
-  ClosedPort() : fd_(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0)) {
-    sockaddr_in address{};
-    address.sin_family = AF_INET;
-    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    socklen_t length = sizeof(address);
-    EXPECT_EQ(::bind(fd_, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
-    EXPECT_EQ(::getsockname(fd_, reinterpret_cast<sockaddr*>(&address), &length), 0);
-    port_ = ntohs(address.sin_port);
-  }
-  ~ClosedPort() { ::close(fd_); }
-  int port() const { return port_; }
-
- private:
-  int fd_;
-  int port_ = 0;
-};
 
 StatusOr<std::unique_ptr<Brain>> Open(const std::string& url) {
   BrainOptions o;
@@ -156,7 +113,7 @@ class BrainKbPgTest : public ::testing::Test {
     SharedServer& shared = Shared();
     if (shared.status.code() == StatusCode::kNotFound) GTEST_SKIP() << shared.status.message();
     ASSERT_TRUE(shared.server) << shared.status.ToString();
-    url_ = FreshDatabase(*shared.server);
+    url_ = FreshDatabase(*shared.server, "kb_");
   }
   std::string url_;
 };
