@@ -20,21 +20,16 @@
 #include "gateway/job_store.h"
 #include "gateway/orchestrator.h"
 #include "services/common/child_process.h"
+#include "services/common/testing/service_process.h"
 
 namespace behact::gateway {
 namespace {
 
 using nlohmann::json;
 
-std::string BinDir() {
-  const char* b = std::getenv("BEHACT_BIN");
-  return b ? b : "build/bin";
-}
+using behact::testing::BinDir;
 
-std::string Root() {
-  const char* r = std::getenv("BEHACT_ROOT");
-  return r ? r : ".";
-}
+std::string Root() { return behact::testing::ProjectRoot(); }
 
 std::string TempDir() {
   std::string dir = ::testing::TempDir() + "/behact_knowledge_test_" + std::to_string(::getpid());
@@ -45,27 +40,15 @@ std::string TempDir() {
 
 /// behact-brain on 127.0.0.1:0 with the shipped knowledge base and `db`.
 struct BrainProcess {
-  process::ChildProcess child;
+  behact::testing::ServiceProcess service{"brain"};
   std::string address;
 
   bool Start(const std::string& db, std::string* why) {
-    process::ChildOptions o;
-    o.name = "brain";
-    o.forward_output = false;
-    o.keep_output = true;
-    o.merge_stderr = true;
-    const std::vector<std::string> argv = {BinDir() + "/behact-brain", "--listen", "127.0.0.1:0", "--db", db, "--kb",
-                                           Root() + "/configs/knowledge_base.json", "--log-level", "warn"};
-    if (Status s = child.Start(argv, o); !s.ok()) {
-      *why = s.ToString();
+    if (!service.Start("behact-brain", {"--db", db, "--kb", Root() + "/configs/knowledge_base.json"}, why,
+                       std::chrono::seconds(20))) {
       return false;
     }
-    auto listening = child.WaitForListening(std::chrono::seconds(20));
-    if (!listening.ok()) {
-      *why = listening.status().ToString() + "\n" + child.Output();
-      return false;
-    }
-    address = *listening;
+    address = service.address;
     return true;
   }
 };
@@ -186,7 +169,7 @@ TEST(GatewayKnowledge, ATaughtBehaviorIsPlannedAtOnceAndSurvivesABrainRestart) {
         gw.Post("/v1/knowledge", {{"kind", "example"}, {"command", "fly"}, {"behaviors", {"take off"}}});
     EXPECT_EQ(status, 400) << body;
     EXPECT_NE(body["error"]["message"].get<std::string>().find("'take off'"), std::string::npos) << body;
-    brain.child.Stop(std::chrono::seconds(10));
+    brain.service.process.Stop(std::chrono::seconds(10));
   }
   {
     BrainProcess brain;

@@ -23,6 +23,7 @@
 
 #include "services/common/child_process.h"
 #include "services/common/testing/postgres_server.h"
+#include "services/common/testing/service_process.h"
 
 namespace {
 
@@ -32,44 +33,10 @@ using behact::testing::PostgresServer;
 
 constexpr int kLeaseTimeoutMs = 3000;
 
-std::string BinDir() {
-  const char* b = std::getenv("BEHACT_BIN");
-  return b ? b : "build/bin";
-}
+using behact::testing::BinDir;
+using Service = behact::testing::ServiceProcess;
 
-std::string Root() {
-  const char* r = std::getenv("BEHACT_ROOT");
-  return r ? r : ".";
-}
-
-// One service of the fleet, started on an ephemeral loopback port.
-struct Service {
-  std::string name;
-  behact::process::ChildProcess process;
-  std::string address;  // HOST:PORT from its LISTENING line
-
-  bool Start(const std::string& binary, std::vector<std::string> args, std::string* why) {
-    std::vector<std::string> argv = {BinDir() + "/" + binary, "--listen", "127.0.0.1:0", "--log-level", "warn"};
-    argv.insert(argv.end(), args.begin(), args.end());
-    behact::process::ChildOptions o;
-    o.name = name;
-    o.forward_output = false;
-    o.keep_output = true;
-    o.merge_stderr = true;
-    if (auto s = process.Start(argv, o); !s.ok()) {
-      *why = name + ": " + s.ToString();
-      return false;
-    }
-    auto listening = process.WaitForListening(std::chrono::seconds(60));
-    if (!listening.ok()) {
-      *why = name + ": " + listening.status().ToString() + "\n" + process.Output();
-      return false;
-    }
-    address = *listening;
-    return true;
-  }
-  int port() const { return std::atoi(address.c_str() + address.rfind(':') + 1); }
-};
+std::string Root() { return behact::testing::ProjectRoot(); }
 
 class Fleet : public ::testing::Test {
  protected:
