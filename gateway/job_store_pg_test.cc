@@ -28,6 +28,8 @@ namespace {
 using behact::testing::ClosedPort;
 using behact::testing::PostgresServer;
 using behact::testing::Query;
+using behact::testing::Shared;
+using behact::testing::SharedServer;
 using Clock = std::chrono::steady_clock;
 
 JobRecord MakeJob(const std::string& id, JobStatus status) {
@@ -58,25 +60,6 @@ std::string TempDb(const std::string& name) {
   return path;
 }
 
-// The server the cases that do not stop it share, started on first use and stopped at exit.
-struct SharedServer {
-  std::unique_ptr<PostgresServer> server;
-  Status status;
-};
-
-SharedServer& Shared() {
-  static SharedServer shared = [] {
-    SharedServer s;
-    auto started = PostgresServer::Start();
-    if (started.ok()) {
-      s.server = std::move(*started);
-    } else {
-      s.status = started.status();
-    }
-    return s;
-  }();
-  return shared;
-}
 
 
 

@@ -33,30 +33,13 @@ namespace {
 using behact::testing::ClosedPort;
 using behact::testing::PostgresServer;
 using behact::testing::Query;
+using behact::testing::Shared;
+using behact::testing::SharedServer;
 using Clock = std::chrono::steady_clock;
 
 // Short, so that a change reaches the other brain well inside the waits below.
 constexpr int kRefreshMs = 20;
 
-// The server the cases that do not stop it share, started on first use and stopped at exit.
-struct SharedServer {
-  std::unique_ptr<PostgresServer> server;
-  Status status;
-};
-
-SharedServer& Shared() {
-  static SharedServer shared = [] {
-    SharedServer s;
-    auto started = PostgresServer::Start();
-    if (started.ok()) {
-      s.server = std::move(*started);
-    } else {
-      s.status = started.status();
-    }
-    return s;
-  }();
-  return shared;
-}
 
 
 std::string Count(const std::string& url, const std::string& sql) {

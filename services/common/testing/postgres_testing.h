@@ -1,7 +1,7 @@
 #pragma once
-/// What the tests on a private PostgreSQL server (postgres_server.h) share: SQL of the test's own
-/// for set-up and inspection, a fresh database per case, and a loopback port that refuses
-/// connections. Header-only; needs behact_postgres and GoogleTest at link time.
+/// What the tests on a private PostgreSQL server (postgres_server.h) share: one server per test
+/// binary, SQL of the test's own for set-up and inspection, a fresh database per case, and a
+/// loopback port that refuses connections. Header-only; needs behact_postgres and GoogleTest at link time.
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,27 @@
 #include "services/common/testing/postgres_server.h"
 
 namespace behact::testing {
+
+/// One server for the cases of a test binary that do not stop it: started on first use, stopped at
+/// exit; `status` says why there is none (NOT_FOUND: PostgreSQL's server is not installed).
+struct SharedServer {
+  std::unique_ptr<PostgresServer> server;
+  Status status;
+};
+
+inline SharedServer& Shared() {
+  static SharedServer shared = [] {
+    SharedServer s;
+    auto started = PostgresServer::Start();
+    if (started.ok()) {
+      s.server = std::move(*started);
+    } else {
+      s.status = started.status();
+    }
+    return s;
+  }();
+  return shared;
+}
 
 /// The rows `sql` returns on `url`, as text (a failure is the test's); for set-up and inspection.
 inline std::vector<std::vector<std::string>> Query(const std::string& url, const std::string& sql) {
