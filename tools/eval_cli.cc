@@ -18,13 +18,17 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "behact/v1/robot_bridge.grpc.pb.h"
 #include "behact/v1/sim.grpc.pb.h"
+#include "services/common/cell_config.h"
 #include "services/common/cli.h"
+#include "services/common/rotation.h"
+#include "services/common/voxel_grid.h"
 #include "tools/eval_report.h"
 #include "tools/up_cli.h"
 
@@ -48,10 +52,17 @@ struct Flags {
   bool failures = true;
   bool expert_actions = false;
   std::string tasks = "configs/tasks.json";
-  std::string kb, cell, log_level = "warn", bin_dir;
+  std::string kb, teach, cell, log_level = "warn", bin_dir;
   std::string record_dir;  // every episode's job recorded there as <job id>.mcap
   int dds_domain = -1;
   int startup_timeout_s = 180;
+  // --supervise expert: supervised jobs; the sim's expert judges each proposed step and replaces it
+  // when it is off by more than the tolerances (HG-DAgger collection).
+  std::string supervise;
+  double judge_cm = 3.0;
+  double judge_deg = 0;  // 0: rotation not judged
+  int max_corrections = -1;
+  std::string corrections_dir;
 };
 
 // Defines the flags of `behact eval` on `app`, bound to `f`.
@@ -99,6 +110,32 @@ void AddFlags(CLI::App& app, Flags* f) {
                "(BehAct's brain still plans); reported as policy \"expert_check\"");
   app.add_option("--tasks", f->tasks, "task variations")->type_name("PATH")->capture_default_str();
   app.add_option("--kb", f->kb, "the brain's knowledge base (default: the brain's default)")->type_name("PATH");
+  app.add_option("--teach", f->teach,
+                 "before the episodes, POST each entry of FILE's \"behaviors\" to /v1/behaviors and of its "
+                 "\"knowledge\" to /v1/knowledge (teaching through the REST API)")
+      ->type_name("FILE")
+      ->check(CLI::ExistingFile);
+  cli::OneOf(app.add_option("--supervise", f->supervise,
+                            "expert: every job is supervised and the sim's scripted expert judges each proposed step, "
+                            "replacing it (decision \"expert\") when it is wrong and accepting it otherwise "
+                            "(HG-DAgger collection)"),
+             {"expert"});
+  app.add_option("--judge-cm", f->judge_cm,
+                 "with --supervise: a proposal whose voxel centre is farther than this from the expert's is wrong")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--judge-deg", f->judge_deg,
+                 "with --supervise: a proposal whose rotation differs from the expert's by more than this on an "
+                 "axis is wrong (0: rotation is not judged)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--max-corrections", f->max_corrections,
+                 "with --supervise: after N replaced steps, accept every later proposal (a correction budget)")
+      ->check(cli::NonNegative());
+  app.add_option("--corrections-dir", f->corrections_dir,
+                 "with --supervise: the gateway records every supervised episode there (behact-demos/1; replaced "
+                 "steps marked correction), for `behact train --append-corrections`")
+      ->type_name("DIR");
   cli::AddCell(app, &f->cell, "cell config passed to every service");
   cli::AddDdsDomain(app, &f->dds_domain, "DDS domain of sim and bridge (default 200 + pid % 30)");
   cli::AddLogLevel(app, &f->log_level, "the services' log level");
@@ -183,6 +220,15 @@ SceneChange Diff(const v1::SceneState& before, const v1::SceneState& after) {
   return c;
 }
 
+/// `--supervise expert`: the judge's settings and its counts over the run.
+struct Supervision {
+  bool on = false;
+  double judge_m = 0.03, judge_deg = 0;
+  int max_corrections = -1;  // < 0: no budget
+  std::optional<CellConfig> cell;
+  int corrected = 0, accepted = 0, unjudged = 0;
+};
+
 struct Context {
   std::unique_ptr<v1::SimControl::Stub> sim;
   std::unique_ptr<v1::RobotBridge::Stub> bridge;
@@ -190,6 +236,7 @@ struct Context {
   const std::vector<EvalVariation>* all = nullptr;
   bool command_conditioned = false;
   int timeout_s = 120;
+  Supervision supervision;
 };
 
 std::string HttpFailure(const char* what, const httplib::Result& r) {
@@ -199,6 +246,82 @@ std::string HttpFailure(const char* what, const httplib::Result& r) {
                         ? body["error"].value("message", r->body)
                         : r->body;
   return std::string("gateway: ") + what + " answered HTTP " + std::to_string(r->status) + ": " + msg;
+}
+
+/// Why the sim's expert judges the pending proposal wrong: empty when it is right; NOT_FOUND or
+/// another error when the expert cannot act for that behavior in this scene.
+StatusOr<std::string> ExpertVerdict(Context& ctx, const json& pending) {
+  v1::ExpertActionRequest req;
+  req.set_behavior(pending.value("behavior", ""));
+  v1::ExpertActionResponse resp;
+  grpc::ClientContext c;
+  SetDeadline(&c, 10000);
+  if (grpc::Status s = ctx.sim->ExpertAction(&c, req, &resp); !s.ok()) {
+    return Status(static_cast<StatusCode>(static_cast<int>(s.error_code())), s.error_message());
+  }
+  const json& p = pending.value("proposed", json::object());
+  const json& v = p.value("voxel", json::array());
+  const json& rot = p.value("rotation", json::array());
+  if (!v.is_array() || v.size() != 3 || !rot.is_array() || rot.size() != 3) {
+    return InvalidArgumentError("the pending step has no proposed voxel and rotation");
+  }
+  const VoxelGrid grid = ctx.supervision.cell->grid();
+  const v1::Action& e = resp.action();
+  auto proposed = grid.IndexToCenter({v[0].get<int>(), v[1].get<int>(), v[2].get<int>()});
+  auto expert = grid.IndexToCenter({e.voxel().x(), e.voxel().y(), e.voxel().z()});
+  if (!proposed.ok()) return proposed.status();
+  if (!expert.ok()) return expert.status();
+  char why[160];
+  const double d = (*proposed - *expert).norm();
+  if (d > ctx.supervision.judge_m) {
+    std::snprintf(why, sizeof(why), "target %.1f cm from the expert's", d * 100);
+    return std::string(why);
+  }
+  if (p.value("suction_on", false) != e.suction_on()) return std::string("suction differs from the expert's");
+  if (ctx.supervision.judge_deg > 0) {
+    const RotationBinner binner = ctx.supervision.cell->rotation_binner();
+    const int n = binner.bins_per_axis();
+    const int expert_bins[3] = {e.rotation().roll(), e.rotation().pitch(), e.rotation().yaw()};
+    for (int axis = 0; axis < 3; ++axis) {
+      const int diff = std::abs(rot[axis].get<int>() - expert_bins[axis]) % n;
+      const double deg = std::min(diff, n - diff) * 360.0 / n;
+      if (deg > ctx.supervision.judge_deg) {
+        std::snprintf(why, sizeof(why), "rotation %.0f deg from the expert's on axis %d", deg, axis);
+        return std::string(why);
+      }
+    }
+  }
+  return std::string();
+}
+
+/// Decides pending step `step` of job `path` the way the expert judges it; counts the decision in
+/// ctx.supervision and *corrected. An error is the gateway's answer to the decision.
+Status DecideWithExpert(Context& ctx, const std::string& path, const json& pending, int* corrected) {
+  Supervision& sv = ctx.supervision;
+  const int step = pending.value("step", 0);
+  std::string verdict;
+  if (sv.max_corrections >= 0 && sv.corrected >= sv.max_corrections) {
+    ++sv.accepted;  // the budget is spent: the proposal stands
+  } else if (auto judged = ExpertVerdict(ctx, pending); !judged.ok()) {
+    std::fprintf(stderr, "  step %d (\"%s\"): the expert cannot judge it (%s); accepted\n", step,
+                 pending.value("behavior", "").c_str(), judged.status().message().c_str());
+    ++sv.unjudged;
+  } else {
+    verdict = *judged;
+  }
+  const json body = verdict.empty() ? json{{"accept", true}} : json{{"expert", true}};
+  const std::string url = path + "/steps/" + std::to_string(step) + "/decision";
+  auto r = ctx.http->Post(url.c_str(), body.dump(), "application/json");
+  if (!r || r->status / 100 != 2) return UnavailableError(HttpFailure(("POST " + url).c_str(), r));
+  if (verdict.empty()) {
+    ++sv.accepted;
+    return Status::Ok();
+  }
+  std::fprintf(stderr, "  step %d (\"%s\"): replaced by the expert: %s\n", step,
+               pending.value("behavior", "").c_str(), verdict.c_str());
+  ++sv.corrected;
+  ++*corrected;
+  return Status::Ok();
 }
 
 /// One episode; sets *interrupted when SIGINT/SIGTERM arrived (the episode is then dropped).
@@ -243,6 +366,7 @@ EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bo
   }
 
   json body = {{"text", v.command}};
+  if (ctx.supervision.on) body["supervised"] = true;
   if (ctx.command_conditioned) {
     body["conditioning"] = "command";
     body["steps"] = CommandSteps(v, *ctx.all);
@@ -257,6 +381,7 @@ EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bo
   const auto deadline = t0 + std::chrono::seconds(ctx.timeout_s);
   json job;
   std::string last_status = "queued";
+  int decided_step = 0;
   for (;;) {
     auto got = ctx.http->Get(path.c_str());
     if (got && got->status == 200) {
@@ -266,6 +391,16 @@ EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bo
         if (last_status == "succeeded" || last_status == "executed" || last_status == "failed" ||
             last_status == "cancelled") {
           break;
+        }
+        const json pending = job.value("pending", json());
+        if (ctx.supervision.on && last_status == "awaiting_operator" && pending.is_object() &&
+            pending.value("step", 0) > decided_step) {
+          if (Status s = DecideWithExpert(ctx, path, pending, &r.corrected_steps); !s.ok()) {
+            ctx.http->Post((path + "/cancel").c_str(), "", "application/json");
+            return done(s.message(), "service error");
+          }
+          decided_step = pending.value("step", 0);
+          continue;
         }
       }
     }
@@ -314,7 +449,7 @@ EpisodeResult RunEpisode(Context& ctx, const EvalVariation& v, uint64_t seed, bo
 
 /// Every episode of the selection, appended to run->episodes. False when interrupted.
 bool RunEpisodes(Stack& stack, const std::vector<EvalVariation>& all, const std::vector<EvalVariation>& selected,
-                 const Flags& f, EvalRun* run) {
+                 const Flags& f, Supervision* supervision, EvalRun* run) {
   const StackAddresses& addr = stack.addresses();
   Context ctx;
   ctx.sim = v1::SimControl::NewStub(grpc::CreateChannel(addr.sim, grpc::InsecureChannelCredentials()));
@@ -327,6 +462,12 @@ bool RunEpisodes(Stack& stack, const std::vector<EvalVariation>& all, const std:
   ctx.all = &all;
   ctx.command_conditioned = f.policy != "behact";
   ctx.timeout_s = f.episode_timeout_s;
+  ctx.supervision = *supervision;
+  struct CopyBack {
+    Context& ctx;
+    Supervision* out;
+    ~CopyBack() { *out = ctx.supervision; }
+  } copy_back{ctx, supervision};
 
   const size_t total = selected.size() * static_cast<size_t>(f.episodes);
   size_t n = 0;
@@ -338,13 +479,42 @@ bool RunEpisodes(Stack& stack, const std::vector<EvalVariation>& all, const std:
       EpisodeResult r = RunEpisode(ctx, v, seed, &interrupted);
       if (interrupted) return false;
       ++n;
-      std::fprintf(stderr, "[%zu/%zu] %s seed=%llu %s steps=%d %.1f s%s%s\n", n, total, v.id.c_str(),
-                   static_cast<unsigned long long>(seed), r.success ? "success" : "FAILURE", r.steps, r.seconds,
-                   r.success ? "" : (" [" + r.category + "] ").c_str(), r.success ? "" : r.reason.c_str());
+      const std::string corrected =
+          ctx.supervision.on ? " corrected=" + std::to_string(r.corrected_steps) : std::string();
+      std::fprintf(stderr, "[%zu/%zu] %s seed=%llu %s steps=%d%s %.1f s%s%s\n", n, total, v.id.c_str(),
+                   static_cast<unsigned long long>(seed), r.success ? "success" : "FAILURE", r.steps,
+                   corrected.c_str(), r.seconds, r.success ? "" : (" [" + r.category + "] ").c_str(),
+                   r.success ? "" : r.reason.c_str());
       run->episodes.push_back(std::move(r));
     }
   }
   return true;
+}
+
+/// `--teach FILE`: POSTs FILE's "behaviors" to /v1/behaviors and its "knowledge" to /v1/knowledge.
+Status Teach(const std::string& gateway, const std::string& file) {
+  BEHACT_ASSIGN_OR_RETURN(json doc, LoadJsonFile(file));
+  if (!doc.is_object()) return InvalidArgumentError(file + ": expected an object with \"behaviors\" and/or \"knowledge\"");
+  for (const auto& [key, value] : doc.items()) {
+    if (key != "behaviors" && key != "knowledge" && key != "//") {
+      return InvalidArgumentError(file + ": unknown key '" + key + "' (\"behaviors\" or \"knowledge\")");
+    }
+    if (key != "//" && !value.is_array()) return InvalidArgumentError(file + ": '" + key + "' must be an array");
+  }
+  const size_t colon = gateway.rfind(':');
+  httplib::Client http(gateway.substr(0, colon), std::atoi(gateway.c_str() + colon + 1));
+  http.set_read_timeout(30, 0);
+  for (const char* key : {"behaviors", "knowledge"}) {
+    for (const json& entry : doc.value(key, json::array())) {
+      const std::string url = std::string("/v1/") + key;
+      auto r = http.Post(url.c_str(), entry.dump(), "application/json");
+      if (!r || r->status / 100 != 2) {
+        return InvalidArgumentError(file + ": " + HttpFailure(("POST " + url).c_str(), r));
+      }
+      std::fprintf(stderr, "eval: taught %s %s\n", key, entry.value("name", entry.value("title", "")).c_str());
+    }
+  }
+  return Status::Ok();
 }
 
 bool WriteFile(const std::filesystem::path& p, const std::string& text) {
@@ -405,6 +575,25 @@ int EvalMain(int argc, char** argv) {
   }
   const std::string model = JoinPathList(*models);
 
+  Supervision supervision;
+  if (!f.supervise.empty()) {
+    if (f.policy != "behact" || f.expert_actions) {
+      return cli::BadFlag(app.get_name(), "--supervise goes with --policy behact and the actor acting");
+    }
+    auto cell = LoadCellConfig(ResolveProjectPath(f.cell.empty() ? "configs/cell.json" : f.cell));
+    if (!cell.ok()) {
+      std::fprintf(stderr, "eval: %s\n", cell.status().message().c_str());
+      return 1;
+    }
+    supervision.on = true;
+    supervision.cell = *cell;
+    supervision.judge_m = f.judge_cm / 100.0;
+    supervision.judge_deg = f.judge_deg;
+    supervision.max_corrections = f.max_corrections;
+  } else if (!f.corrections_dir.empty() || f.max_corrections >= 0) {
+    return cli::BadFlag(app.get_name(), "--corrections-dir and --max-corrections go with --supervise expert");
+  }
+
   // The stack.
   const std::string db =
       (std::filesystem::temp_directory_path() / ("behact-eval-" + std::to_string(getpid()) + ".db")).string();
@@ -420,6 +609,10 @@ int EvalMain(int argc, char** argv) {
     const std::string dir = std::filesystem::absolute(f.record_dir).lexically_normal().string();
     o.gateway_args.insert(o.gateway_args.end(), {"--record-dir", dir});
     o.bridge_args.insert(o.bridge_args.end(), {"--record-dir", dir});
+  }
+  if (!f.corrections_dir.empty()) {
+    o.gateway_args.insert(o.gateway_args.end(),
+                          {"--corrections-dir", std::filesystem::absolute(f.corrections_dir).lexically_normal().string()});
   }
 
   BlockStopSignals();
@@ -454,7 +647,15 @@ int EvalMain(int argc, char** argv) {
                  std::chrono::duration<double>(Clock::now() - t_start).count(), addr.gateway.c_str());
     // The clients (inside RunEpisodes) close before the services stop: an open channel
     // slows the sim's and the bridge's graceful shutdown.
-    interrupted = !RunEpisodes(stack, *all, *selected, f, &run);
+    if (!f.teach.empty()) {
+      if (Status taught = Teach(addr.gateway, f.teach); !taught.ok()) {
+        std::fprintf(stderr, "eval: --teach: %s\n", taught.message().c_str());
+        stack.Stop();
+        for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(db + suffix);
+        return 1;
+      }
+    }
+    interrupted = !RunEpisodes(stack, *all, *selected, f, &supervision, &run);
     std::fprintf(stderr, "eval: stopping the stack\n");
     stack.Stop();
   }
@@ -467,7 +668,13 @@ int EvalMain(int argc, char** argv) {
 
   const std::string table = RenderTable(run);
   const std::string failures = RenderFailures(run.episodes);
-  const std::string contract = ContractLine(run.episodes);
+  std::string contract = ContractLine(run.episodes);
+  if (supervision.on) {
+    // After the contract line's fields, so that parsers of `seen_success=...` keep working.
+    contract += " corrected_steps=" + std::to_string(supervision.corrected) +
+                " accepted_steps=" + std::to_string(supervision.accepted) +
+                " unjudged_steps=" + std::to_string(supervision.unjudged);
+  }
   std::string cmdline = "build/bin/behact eval";
   for (int i = 1; i < argc; ++i) cmdline += std::string(" ") + argv[i];
 
@@ -493,6 +700,15 @@ int EvalMain(int argc, char** argv) {
     json summary = RenderSummary(run);
     summary["command"] = cmdline;
     summary["translation_decode"] = f.translation_decode;
+    if (supervision.on) {
+      summary["supervision"] = {{"judge", "expert"},
+                                {"judge_cm", f.judge_cm},
+                                {"judge_deg", f.judge_deg},
+                                {"max_corrections", f.max_corrections},
+                                {"corrected_steps", supervision.corrected},
+                                {"accepted_steps", supervision.accepted},
+                                {"unjudged_steps", supervision.unjudged}};
+    }
     bool ok = WriteFile(dir / (run.policy + "_episodes.csv"), RenderCsv(run)) &&
               WriteFile(dir / (run.policy + "_table.md"), md) &&
               WriteFile(dir / (run.policy + "_summary.json"), summary.dump(2) + "\n");

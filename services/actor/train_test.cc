@@ -40,6 +40,9 @@ class TrainTest : public ::testing::Test {
     so.episodes = 1;
     so.seed = 11;
     ASSERT_TRUE(WriteSyntheticDataset(root_ + "/corrections", *c, so).ok());
+    so.behaviors = {"get red box", "get purple box"};  // "purple" is in neither set above
+    so.seed = 13;
+    ASSERT_TRUE(WriteSyntheticDataset(root_ + "/new_word", *c, so).ok());
   }
   TrainOptions Base(const std::string& run) {
     TrainOptions o;
@@ -216,6 +219,51 @@ TEST_F(TrainTest, ResumeIsRepeatableAndCorrectionsContinue) {
   auto bad = Train(e, log);
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("corrupt checkpoint"), std::string::npos) << bad.status().message();
+}
+
+TEST_F(TrainTest, ContinuingOnANewWordGrowsTheVocabularyAndKeepsTheOldIds) {
+  std::ostringstream log;
+  TrainOptions a = Base("vocabulary");
+  a.steps = 2;
+  ASSERT_TRUE(Train(a, log).ok()) << log.str();
+  auto cell = LoadCellConfig(ResolveProjectPath("configs/cell.json"));
+  ASSERT_TRUE(cell.ok());
+  auto before = Policy::Load(a.out_dir, *cell);
+  ASSERT_TRUE(before.ok()) << before.status().ToString();
+  TextEncoder& old_text = *(*before)->impl()->text;
+  auto refused = old_text.Encode("get purple box");
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("unknown word 'purple'"), std::string::npos) << refused.status().message();
+  auto red_before = old_text.Encode("get red box");
+  ASSERT_TRUE(red_before.ok());
+  const std::vector<std::string> old_vocab = dynamic_cast<TokenTextEncoder&>(old_text).vocab();
+
+  TrainOptions d = Base("vocabulary");
+  d.data_dirs.clear();
+  d.append_corrections = root_ + "/new_word";
+  d.extra_steps = 2;
+  auto r = Train(d, log);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  auto after = Policy::Load(a.out_dir, *cell);
+  ASSERT_TRUE(after.ok()) << after.status().ToString();
+  auto& new_text = dynamic_cast<TokenTextEncoder&>(*(*after)->impl()->text);
+  std::vector<std::string> expected = old_vocab;
+  expected.push_back("purple");
+  EXPECT_EQ(new_text.vocab(), expected);
+  auto red_after = new_text.Encode("get red box");
+  ASSERT_TRUE(red_after.ok());
+  EXPECT_TRUE(torch::equal(*red_before, *red_after));
+  EXPECT_TRUE(new_text.Encode("get purple box").ok());
+  EXPECT_FALSE(new_text.Encode("get orange box").ok());  // still a closed vocabulary
+  EXPECT_EQ((*after)->training_steps(), 4);
+  // The grown model serves the new instruction and still refuses a word it never trained on.
+  SyntheticOptions so;
+  std::vector<Eigen::Vector3d> tops;
+  const Observation obs = RenderSyntheticScene(*cell, so, 7, &tops);
+  auto predictions = (*after)->Predict({{&obs, "get purple box"}, {&obs, "get orange box"}});
+  ASSERT_EQ(predictions.size(), 2u);
+  EXPECT_TRUE(predictions[0].ok()) << predictions[0].status().ToString();
+  EXPECT_FALSE(predictions[1].ok());
 }
 
 TEST(WeightedSamplerTest, CorrectionsAreDrawnWeightTimesAsOften) {

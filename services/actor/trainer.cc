@@ -13,6 +13,7 @@
 #include <map>
 #include <optional>
 #include <random>
+#include <set>
 #include <sstream>
 
 #include "services/actor/augmentation.h"
@@ -114,6 +115,49 @@ void WritePlots(const fs::path& run, const std::vector<std::array<double, 3>>& l
   }
 }
 
+/// Continuing a trained token encoder on instructions with words it never saw: the words are
+/// appended to its vocabulary (every known word keeps its id and its trained embedding row, so
+/// every instruction it already served encodes and predicts as before), each new row starting at
+/// the mean of the trained rows. The new words get their meaning from the demonstrations that
+/// use them. Returns the words added (none for a frozen TorchScript encoder, which takes any text).
+StatusOr<std::vector<std::string>> GrowVocabulary(PolicyImpl* m, const std::vector<std::string>& texts) {
+  auto* tok = dynamic_cast<TokenTextEncoder*>(m->text.get());
+  if (tok == nullptr) return std::vector<std::string>{};
+  std::vector<std::string> vocab = tok->vocab(), added;
+  const std::set<std::string> known(vocab.begin(), vocab.end());
+  for (const std::string& w : TokenTextEncoder::BuildVocab(texts)) {
+    if (!known.count(w)) added.push_back(w);
+  }
+  if (added.empty()) return added;
+  torch::nn::Embedding* embed = m->net ? &m->net->lang_embed : m->c2f ? &m->c2f->lang_embed : nullptr;
+  if (embed == nullptr || !*embed) {
+    return FailedPreconditionError("the network has no token embedding to grow (trained without language?)");
+  }
+  const torch::Tensor old = (*embed)->weight.detach();
+  const int64_t old_rows = old.size(0), dim = old.size(1);
+  if (old_rows != tok->vocab_size()) {
+    return InternalError("token embedding has " + std::to_string(old_rows) + " rows for a vocabulary of " +
+                         std::to_string(tok->vocab_size()));
+  }
+  vocab.insert(vocab.end(), added.begin(), added.end());
+  torch::nn::Embedding grown(int64_t(vocab.size()) + 2, dim);
+  {
+    torch::NoGradGuard no_grad;
+    grown->weight.narrow(0, 0, old_rows).copy_(old);
+    // Rows 0 and 1 are <pad> and <unk>; the mean is over the trained words.
+    const torch::Tensor mean = old_rows > 2 ? old.narrow(0, 2, old_rows - 2).mean(0) : torch::zeros({dim});
+    grown->weight.narrow(0, old_rows, int64_t(added.size())).copy_(mean.unsqueeze(0).expand({int64_t(added.size()), dim}));
+  }
+  if (m->net) {
+    m->net->lang_embed = m->net->replace_module("lang_embed", grown);
+  } else {
+    m->c2f->lang_embed = m->c2f->replace_module("lang_embed", grown);
+  }
+  const bool closed = tok->ToJson().value("closed", true);
+  m->text = std::make_unique<TokenTextEncoder>(std::move(vocab), tok->tokens(), tok->dim(), closed);
+  return added;
+}
+
 /// The preset's learning rate at `step` of a schedule `total` steps long.
 double LearningRate(const TrainingConfig& t, int64_t step, int64_t total) {
   if (t.lr_schedule != "cosine") return t.learning_rate;
@@ -186,6 +230,7 @@ class TrainerImpl {
   fs::path run_, model_path_;
   json run_json_;
   bool resume_ = false;
+  bool vocabulary_grew_ = false;  // new words appended to a trained token encoder
   std::vector<std::string> dirs_;
   int64_t start_step_ = 0, target_steps_ = 0;
   PointCloud scratch_;
@@ -497,11 +542,20 @@ Status TrainerImpl::PrepareSamples() {
       log::Info("actor_train_augment_no_yaw", {{"behavior", b}, {"keyframes", n}});
     }
   }
+  if (start_step_ > 0) {
+    std::vector<std::string> texts;
+    for (auto& s : samples_) texts.push_back(s.instruction);
+    BEHACT_ASSIGN_OR_RETURN(const std::vector<std::string> added, GrowVocabulary(m_, texts));
+    if (!added.empty()) {
+      vocabulary_grew_ = true;
+      std::string words;
+      for (const auto& w : added) words += (words.empty() ? "" : ",") + w;
+      log::Info("actor_train_vocabulary_grown", {{"words", words}, {"vocabulary", m_->text->vocab_size() - 2}});
+    }
+  }
   for (auto& s : samples_) {
     auto t = m_->text->Encode(s.instruction);
-    if (!t.ok()) {
-      return t.status().WithContext("instruction outside the trained model's vocabulary (train a new run)");
-    }
+    if (!t.ok()) return t.status();
     s.text = *t;
   }
   // Held-out episodes: every k-th episode, k from val_fraction.
@@ -537,6 +591,11 @@ Status TrainerImpl::PrepareSamples() {
 
 Status TrainerImpl::RestoreOptimizer(torch::optim::Optimizer& opt) {
   if (start_step_ == 0 || m_->optimizer_bytes.empty()) return Status::Ok();
+  if (vocabulary_grew_) {
+    // The saved moments are shaped for the old embedding: start the optimizer afresh.
+    log::Info("actor_train_optimizer_reset", {{"reason", "the vocabulary grew"}});
+    return Status::Ok();
+  }
   try {
     torch::serialize::InputArchive ar;
     std::istringstream is(m_->optimizer_bytes);
