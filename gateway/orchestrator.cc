@@ -439,12 +439,16 @@ void Orchestrator::WorkerLoop(Cell* cell) {
       log::Error("job_exception", {{"id", id}, {"what", e.what()}});
       Fail(id, InternalError(std::string("gateway: internal error: ") + e.what()), -1);
     }
+    {
+      // Before the release: a renewal in flight for this job then sees that it is over (RenewLeases).
+      std::lock_guard<std::mutex> lock(mu_);
+      cell->running_id.clear();
+    }
     if (Status released = store_->Release(name, options_.gateway_id, id); !released.ok()) {
       log::Warn("cell_release_failed", {{"cell", name}, {"id", id}, {"error", released.message()}});
     }
     {
       std::lock_guard<std::mutex> lock(mu_);
-      cell->running_id.clear();
       auto it = live_.find(id);
       if (it != live_.end()) {
         it->second.cell = nullptr;
@@ -531,6 +535,12 @@ void Orchestrator::RenewLeases() {
       auto it = live_.find(id);
       if (it != live_.end() && it->second.store_error.empty()) it->second.store_error = lease.status().message();
       continue;
+    }
+    {
+      // The job ended while its renewal was in flight: its release, not another gateway, took the
+      // lease, and the cell may already run the next job, whose arm must not be stopped.
+      std::lock_guard<std::mutex> lock(mu_);
+      if (cell->running_id != id) continue;
     }
     if (!lease->held) {
       log::Error("job_lease_lost", {{"id", id}, {"cell", cell->endpoint.name}});

@@ -1,4 +1,5 @@
 // behact-sim: the simulated cell. Serves SimControl over gRPC and the arm over DDS.
+#include <algorithm>
 #include <cstdio>
 #include <string>
 
@@ -37,7 +38,9 @@ int main(int argc, char** argv) {
                             "encoding of the published depth images (16UC1: millimetres, 32FC1: metres)"),
              {"16UC1", "32FC1"})
       ->capture_default_str();
-  app.add_option("--variation", variation, "initial scene")->capture_default_str();
+  CLI::Option* variation_flag =
+      app.add_option("--variation", variation, "initial scene (default: put_in/poker_box, else the tasks' first)")
+          ->capture_default_str();
   app.add_option("--seed", seed, "scene seed")->check(cli::NonNegative())->capture_default_str();
   app.add_option("--distractors", distractors, "distractor objects per scene")
       ->check(CLI::Range(0, 8))
@@ -58,6 +61,10 @@ int main(int argc, char** argv) {
   if (!ros.ok()) return fail(ros.status());
   auto variations = sim::LoadTaskVariations(ResolveProjectPath(tasks_path));
   if (!variations.ok()) return fail(variations.status());
+  if (variations->empty()) return fail(InvalidArgumentError(tasks_path + " has no variations"));
+  const bool has_default = std::any_of(variations->begin(), variations->end(),
+                                       [&](const sim::TaskVariation& v) { return v.id == variation; });
+  if (variation_flag->count() == 0 && !has_default) variation = variations->front().id;
   auto core = sim::SimCore::Create(*cell, *variations);
   if (!core.ok()) return fail(core.status());
   if (auto r = (*core)->ResetScene(variation, seed, distractors); !r.ok()) return fail(r.status());

@@ -299,28 +299,35 @@ StatusOr<std::string> ExpertVerdict(Context& ctx, const json& pending) {
 Status DecideWithExpert(Context& ctx, const std::string& path, const json& pending, int* corrected) {
   Supervision& sv = ctx.supervision;
   const int step = pending.value("step", 0);
-  std::string verdict;
-  if (sv.max_corrections >= 0 && sv.corrected >= sv.max_corrections) {
-    ++sv.accepted;  // the budget is spent: the proposal stands
-  } else if (auto judged = ExpertVerdict(ctx, pending); !judged.ok()) {
-    std::fprintf(stderr, "  step %d (\"%s\"): the expert cannot judge it (%s); accepted\n", step,
-                 pending.value("behavior", "").c_str(), judged.status().message().c_str());
-    ++sv.unjudged;
+  const std::string behavior = pending.value("behavior", "");
+  std::string verdict;  // why the expert replaces the step; empty: the proposal stands
+  bool judged = false;
+  if (sv.max_corrections < 0 || sv.corrected < sv.max_corrections) {
+    auto v = ExpertVerdict(ctx, pending);
+    if (v.ok()) {
+      judged = true;
+      verdict = *v;
+    } else {
+      std::fprintf(stderr, "  step %d (\"%s\"): the expert cannot judge it (%s); accepted\n", step,
+                   behavior.c_str(), v.status().message().c_str());
+    }
   } else {
-    verdict = *judged;
+    judged = true;  // the budget is spent: every later proposal stands
   }
   const json body = verdict.empty() ? json{{"accept", true}} : json{{"expert", true}};
   const std::string url = path + "/steps/" + std::to_string(step) + "/decision";
   auto r = ctx.http->Post(url.c_str(), body.dump(), "application/json");
   if (!r || r->status / 100 != 2) return UnavailableError(HttpFailure(("POST " + url).c_str(), r));
-  if (verdict.empty()) {
+  if (!judged) {
+    ++sv.unjudged;
+  } else if (verdict.empty()) {
     ++sv.accepted;
-    return Status::Ok();
+  } else {
+    std::fprintf(stderr, "  step %d (\"%s\"): replaced by the expert: %s\n", step, behavior.c_str(),
+                 verdict.c_str());
+    ++sv.corrected;
+    ++*corrected;
   }
-  std::fprintf(stderr, "  step %d (\"%s\"): replaced by the expert: %s\n", step,
-               pending.value("behavior", "").c_str(), verdict.c_str());
-  ++sv.corrected;
-  ++*corrected;
   return Status::Ok();
 }
 

@@ -47,8 +47,10 @@ int TrainMain(int argc, char** argv) {
                             "the tool pose (from the joint positions) as input (default: the preset's)"),
              {"on", "off"});
   app.add_option("--append-corrections", o.append_corrections,
-                 "HG-DAgger: add corrected keyframes (dataset or episode dir), continue")
-      ->type_name("PATH");
+                 "HG-DAgger and teaching: add corrected keyframes or new demonstrations (a dataset or episode "
+                 "dir; repeatable) to the run's data and continue from RUN_DIR/model.pt")
+      ->type_name("PATH")
+      ->allow_extra_args(false);
   app.add_option("--correction-weight", o.correction_weight,
                  "a correction keyframe (RUN_DIR/corrections/; in a mixed episode the ones marked correction) is "
                  "drawn W times as often as a base keyframe")

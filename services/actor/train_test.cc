@@ -199,7 +199,7 @@ TEST_F(TrainTest, ResumeIsRepeatableAndCorrectionsContinue) {
 
   TrainOptions d = Base("resumed");
   d.data_dirs.clear();
-  d.append_corrections = root_ + "/corrections";
+  d.append_corrections = {root_ + "/corrections"};
   d.extra_steps = 2;
   auto r = Train(d, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
@@ -240,7 +240,7 @@ TEST_F(TrainTest, ContinuingOnANewWordGrowsTheVocabularyAndKeepsTheOldIds) {
 
   TrainOptions d = Base("vocabulary");
   d.data_dirs.clear();
-  d.append_corrections = root_ + "/new_word";
+  d.append_corrections = {root_ + "/new_word"};
   d.extra_steps = 2;
   auto r = Train(d, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();

@@ -46,6 +46,7 @@ struct Sample {
   torch::Tensor text;       // encoded instruction
   int episode = 0;
   bool correction = false;  // drawn correction_weight times as often (TrainOptions)
+  bool correction_set = false;  // from RUN_DIR/corrections/: always trained on, never held out
 };
 
 struct Labels {
@@ -296,6 +297,7 @@ Status TrainerImpl::LoadSamples(const std::vector<std::string>& dirs) {
         s.behavior = k.behavior;
         s.episode = episode_counter;
         s.correction = correction_set && (!marked || k.correction);
+        s.correction_set = correction_set;
         samples_.push_back(std::move(s));
       }
       ++episode_counter;
@@ -479,7 +481,7 @@ Status TrainerImpl::OpenRun() {
   }
   if (!o_.append_corrections.empty()) {
     if (!fs::exists(model_path_)) return FailedPreconditionError("--append-corrections needs " + model_path_.string());
-    BEHACT_RETURN_IF_ERROR(CopyCorrections(o_.append_corrections, run_, &dirs_));
+    for (const std::string& src : o_.append_corrections) BEHACT_RETURN_IF_ERROR(CopyCorrections(src, run_, &dirs_));
   }
   if (dirs_.empty()) return InvalidArgumentError("--data DIR is required");
   for (auto& d : dirs_) d = fs::absolute(d).string();
@@ -558,12 +560,15 @@ Status TrainerImpl::PrepareSamples() {
     if (!t.ok()) return t.status();
     s.text = *t;
   }
-  // Held-out episodes: every k-th episode, k from val_fraction.
+  // Held-out episodes: every k-th episode, k from val_fraction. Corrections and taught
+  // demonstrations are few and are what a continued run is for, so they are all trained on; the
+  // base data's split is the same with or without them.
   const int episodes = samples_.back().episode + 1;
   const double vf = cfg_.training.val_fraction;
   const int every = (vf > 0 && episodes > 1) ? std::max(2, int(std::round(1.0 / vf))) : 0;
   for (size_t i = 0; i < samples_.size(); ++i) {
-    const bool held = !o_.validate_on_train && every > 0 && (samples_[i].episode % every) == every - 1;
+    const bool held = !o_.validate_on_train && every > 0 && !samples_[i].correction_set &&
+                      (samples_[i].episode % every) == every - 1;
     (held ? val_idx_ : train_idx_).push_back(int(i));
   }
   if (o_.validate_on_train || val_idx_.empty()) val_idx_ = train_idx_;

@@ -40,9 +40,9 @@ struct TrainOptions {
   bool language = true;
   /// "on" / "off": override the preset's tool_state (the tool pose as input); "": the preset's.
   std::string tool_state;
-  /// HG-DAgger: a dataset dir (index.json) or an episode dir (episode.json) of corrected
-  /// keyframes; copied into RUN_DIR/corrections/ and training resumes from RUN_DIR/model.pt.
-  std::string append_corrections;
+  /// HG-DAgger: dataset dirs (index.json) or episode dirs (episode.json) of corrected
+  /// keyframes; each copied into RUN_DIR/corrections/setNNN and training resumes from RUN_DIR/model.pt.
+  std::vector<std::string> append_corrections;
   int extra_steps = -1;  ///< with append_corrections: steps to add (-1: preset steps / 4)
   /// How many times as often a correction keyframe is drawn as a base keyframe (> 0; 1: all
   /// alike). Corrections are the keyframes of RUN_DIR/corrections/ (every appended set): in an
