@@ -32,3 +32,11 @@ behact_test(tools_eval_test
   LIBS nlohmann_json::nlohmann_json
   LABELS e2e
   TIMEOUT 300)
+# Its supervised and teaching cases run as an entry of their own, so that each entry stays short.
+set(behact_eval_loop_cases "EvalCli.SupervisedByTheExpert*:EvalCli.TeachingABehavior*")
+add_test(NAME tools_eval_training_loop_test COMMAND tools_eval_test --gtest_filter=${behact_eval_loop_cases}
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set(behact_eval_env "BEHACT_ROOT=${CMAKE_SOURCE_DIR};BEHACT_BIN=${CMAKE_BINARY_DIR}/bin;OPENBLAS_NUM_THREADS=1")
+set_tests_properties(tools_eval_training_loop_test PROPERTIES TIMEOUT 300 LABELS e2e ENVIRONMENT "${behact_eval_env}")
+set_tests_properties(tools_eval_test PROPERTIES
+  ENVIRONMENT "${behact_eval_env};GTEST_FILTER=-${behact_eval_loop_cases}")

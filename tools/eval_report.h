@@ -82,8 +82,8 @@ struct EpisodeResult {
   std::string reason;
   std::string category;  ///< empty on success
   int steps = 0;         ///< steps executed to the end
-  int corrected_steps = 0;  ///< `behact eval --supervise`: steps the expert replaced
   double seconds = 0;    ///< reset to terminal state
+  int corrected_steps = 0;  ///< `behact eval --supervise`: steps the expert replaced
 };
 
 struct EvalRun {

@@ -60,6 +60,10 @@ int TrainMain(int argc, char** argv) {
   app.add_option("--extra-steps", o.extra_steps, "steps to add with --append-corrections (default preset steps / 4)")
       ->check(cli::Positive());
   app.add_option("--batch", o.batch_size, "batch size (default: the preset's)")->check(cli::Positive());
+  app.add_option("--learning-rate", o.learning_rate,
+                 "the schedule's peak learning rate (default: the preset's; a continued run: its checkpoint's)")
+      ->type_name("LR")
+      ->check(CLI::PositiveNumber);
   app.add_option("--snapshot-every", o.snapshot_every,
                  "keep RUN_DIR/snapshots/model_<step>.pt every N steps (default: the preset's)")
       ->check(cli::NonNegative());

@@ -242,8 +242,12 @@ TEST_F(TrainTest, ContinuingOnANewWordGrowsTheVocabularyAndKeepsTheOldIds) {
   d.data_dirs.clear();
   d.append_corrections = {root_ + "/new_word"};
   d.extra_steps = 2;
+  d.learning_rate = 3e-4;
   auto r = Train(d, log);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
+  auto run = LoadJsonFile(a.out_dir + "/run.json");
+  ASSERT_TRUE(run.ok());
+  EXPECT_DOUBLE_EQ((*run)["learning_rate"].get<double>(), 3e-4);
   auto after = Policy::Load(a.out_dir, *cell);
   ASSERT_TRUE(after.ok()) << after.status().ToString();
   auto& new_text = dynamic_cast<TokenTextEncoder&>(*(*after)->impl()->text);

@@ -507,6 +507,7 @@ Status TrainerImpl::ResolveConfig() {
     if (!o_.tool_state.empty()) cfg_.tool_state = o_.tool_state == "on";
   }
   if (o_.snapshot_every >= 0) cfg_.training.snapshot_every = o_.snapshot_every;
+  if (o_.learning_rate > 0) cfg_.training.learning_rate = o_.learning_rate;
   // The flag (or a resumed run's run.json) replaces the preset's list; the checkpoint records it.
   if (o_.augment_no_yaw.empty()) o_.augment_no_yaw = cfg_.training.augment_no_yaw;
   cfg_.training.augment_no_yaw = o_.augment_no_yaw;
@@ -518,6 +519,7 @@ Status TrainerImpl::ResolveConfig() {
   run_json_["preset"] = o_.preset;
   run_json_["seed"] = o_.seed;
   run_json_["correction_weight"] = o_.correction_weight;
+  run_json_["learning_rate"] = cfg_.training.learning_rate;
   BEHACT_ASSIGN_OR_RETURN(tool_, ToolStateEncoder::Create(cell_, cfg_.tool_state));
   return Status::Ok();
 }

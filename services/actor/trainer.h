@@ -27,6 +27,8 @@ struct TrainOptions {
   std::string out_dir;
   int steps = -1;           ///< total steps to reach; -1: the preset's
   int batch_size = -1;      ///< -1: the preset's
+  /// The schedule's peak learning rate (> 0); <= 0: the preset's (a continued run: its checkpoint's).
+  double learning_rate = -1;
   int snapshot_every = -1;  ///< -1: the preset's (training.snapshot_every)
   uint64_t seed = 1;
   bool resume = false;
