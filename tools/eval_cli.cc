@@ -262,7 +262,11 @@ StatusOr<std::string> ExpertVerdict(Context& ctx, const json& pending) {
   const json& p = pending.value("proposed", json::object());
   const json& v = p.value("voxel", json::array());
   const json& rot = p.value("rotation", json::array());
-  if (!v.is_array() || v.size() != 3 || !rot.is_array() || rot.size() != 3) {
+  const auto three_ints = [](const json& a) {
+    return a.is_array() && a.size() == 3 &&
+           std::all_of(a.begin(), a.end(), [](const json& x) { return x.is_number_integer(); });
+  };
+  if (!three_ints(v) || !three_ints(rot)) {
     return InvalidArgumentError("the pending step has no proposed voxel and rotation");
   }
   const VoxelGrid grid = ctx.supervision.cell->grid();
