@@ -32,6 +32,29 @@ std::string FindChromium() {
   return "";
 }
 
+/// Copies the shipped page into `web_dir` and adds `name`: index.html with `script` before
+/// </body> (a user's clicks; --dump-dom cannot click). False when the page has no </body>.
+bool WritePageWithScript(const std::string& web_dir, const std::string& name, const std::string& script) {
+  const std::string shipped = ResolveProjectPath("gateway/web");
+  std::filesystem::remove_all(web_dir);
+  std::filesystem::copy(shipped, web_dir, std::filesystem::copy_options::recursive);
+  std::stringstream index;
+  index << std::ifstream(shipped + "/index.html").rdbuf();
+  std::string page = index.str();
+  const size_t body_end = page.rfind("</body>");
+  if (body_end == std::string::npos) return false;
+  page.insert(body_end, script);
+  std::ofstream(web_dir + "/" + name) << page;
+  return true;
+}
+
+/// Headless Chromium's flags for these tests, with the page's virtual time budget.
+std::string ChromiumFlags(int virtual_time_ms) {
+  return " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking"
+         " --disable-component-update --disable-sync --disable-dev-shm-usage --virtual-time-budget=" +
+         std::to_string(virtual_time_ms);
+}
+
 std::string RunCommand(const std::string& cmd) {
   std::string out;
   std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(cmd.c_str(), "r"), pclose);
@@ -59,30 +82,20 @@ TEST(WebClient, RunsACommandAndShowsEachStepInHeadlessChromium) {
   opts.action_source = ActionSource::kExpert;
   Orchestrator orch(opts, store->get(), &metrics);
   ASSERT_TRUE(orch.Start().ok());
-  // The shipped page, plus click.html: the same page with a script that presses Run once loaded
-  // (a user's click; --dump-dom cannot click).
+  // The shipped page, plus click.html: the same page with a script that presses Run once loaded.
   const std::string shipped = ResolveProjectPath("gateway/web");
   ASSERT_TRUE(std::filesystem::exists(shipped + "/index.html")) << shipped;
   HttpOptions http;
   http.web_dir = dir + "/web";
-  std::filesystem::remove_all(http.web_dir);
-  std::filesystem::copy(shipped, http.web_dir, std::filesystem::copy_options::recursive);
-  std::stringstream index;
-  index << std::ifstream(shipped + "/index.html").rdbuf();
-  std::string click = index.str();
-  const size_t body_end = click.rfind("</body>");
-  ASSERT_NE(body_end, std::string::npos);
-  click.insert(body_end, "  <script>document.getElementById('run-btn').click();</script>\n");
-  std::ofstream(http.web_dir + "/click.html") << click;
+  ASSERT_TRUE(WritePageWithScript(http.web_dir, "click.html",
+                                  "  <script>document.getElementById('run-btn').click();</script>\n"));
   HttpApi api(&orch, &metrics, http);
   auto port = api.Bind("127.0.0.1", 0);
   ASSERT_TRUE(port.ok());
   std::thread serve([&] { api.Serve(); });
 
   const std::string base = "'http://127.0.0.1:" + std::to_string(*port);
-  const std::string flags =
-      " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking"
-      " --disable-component-update --disable-sync --disable-dev-shm-usage --virtual-time-budget=15000";
+  const std::string flags = ChromiumFlags(15000);
   // A crafted link, run=1 included, only fills the form: no plan, no job.
   std::string dom =
       RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + dir + "/profile-link --dump-dom " + base +
@@ -151,18 +164,10 @@ TEST(WebClient, SupervisesAJobAcceptingAndClickingOnTheObservation) {
   opts.cell_config = std::make_shared<const CellConfig>(cell);
   Orchestrator orch(opts, store->get(), &metrics);
   ASSERT_TRUE(orch.Start().ok());
-  const std::string shipped = ResolveProjectPath("gateway/web");
   HttpOptions http;
   http.web_dir = dir + "/web";
-  std::filesystem::remove_all(http.web_dir);
-  std::filesystem::copy(shipped, http.web_dir, std::filesystem::copy_options::recursive);
-  std::stringstream index;
-  index << std::ifstream(shipped + "/index.html").rdbuf();
-  std::string page = index.str();
-  const size_t body_end = page.rfind("</body>");
-  ASSERT_NE(body_end, std::string::npos);
   // The operator's clicks, as a user makes them once each step's image is shown.
-  page.insert(body_end, R"(  <script>
+  ASSERT_TRUE(WritePageWithScript(http.web_dir, "supervise.html", R"(  <script>
     document.getElementById('supervised').checked = true;
     document.getElementById('run-btn').click();
     let done = 0;
@@ -184,8 +189,7 @@ TEST(WebClient, SupervisesAJobAcceptingAndClickingOnTheObservation) {
     };
     tick();
   </script>
-)");
-  std::ofstream(http.web_dir + "/supervise.html") << page;
+)"));
   HttpApi api(&orch, &metrics, http);
   auto port = api.Bind("127.0.0.1", 0);
   ASSERT_TRUE(port.ok());
@@ -193,9 +197,7 @@ TEST(WebClient, SupervisesAJobAcceptingAndClickingOnTheObservation) {
 
   const std::string url =
       "'http://127.0.0.1:" + std::to_string(*port) + "/supervise.html?command=put%20the%20poker%20in%20the%20box'";
-  const std::string flags =
-      " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking"
-      " --disable-component-update --disable-sync --disable-dev-shm-usage --virtual-time-budget=20000";
+  const std::string flags = ChromiumFlags(20000);
   const std::string dom = RunCommand("timeout 90 " + chromium + flags + " --user-data-dir=" + dir +
                                      "/profile --dump-dom " + url + " 2>/dev/null");
   EXPECT_NE(dom.find("succeeded: put the poker in the box"), std::string::npos) << dom;
