@@ -745,11 +745,16 @@ StatusOr<nlohmann::json> Orchestrator::ListBehaviors() {
 
 namespace {
 
-/// The brain's answers about the caller's document (a malformed one, a taken name, an unknown
-/// id) keep their code and message; anything else is the brain failing, named as such.
-bool IsCallersError(const grpc::Status& s) {
-  return s.error_code() == grpc::StatusCode::INVALID_ARGUMENT || s.error_code() == grpc::StatusCode::ALREADY_EXISTS ||
-         s.error_code() == grpc::StatusCode::NOT_FOUND;
+/// A failed knowledge-base call `rpc`: the brain's answers about the caller's document (a
+/// malformed one, a taken name, an unknown id) keep their code and message; anything else is the
+/// brain failing, counted and named as such.
+Status KnowledgeCallError(const grpc::Status& s, const char* rpc, Metrics* metrics, int deadline_ms) {
+  if (s.error_code() == grpc::StatusCode::INVALID_ARGUMENT || s.error_code() == grpc::StatusCode::ALREADY_EXISTS ||
+      s.error_code() == grpc::StatusCode::NOT_FOUND) {
+    return Status(static_cast<StatusCode>(s.error_code()), s.error_message());
+  }
+  metrics->CountServiceFailure("brain");
+  return ServiceError("brain", rpc, s, deadline_ms);
 }
 
 }  // namespace
@@ -766,11 +771,7 @@ StatusOr<std::string> Orchestrator::AddDocument(const KnowledgeDocument& documen
   for (const std::string& b : document.behaviors) d->add_behaviors(b);
   v1::AddDocumentResponse resp;
   grpc::Status s = cells_.front()->clients->brain->AddDocument(&ctx, req, &resp);
-  if (!s.ok()) {
-    if (IsCallersError(s)) return Status(static_cast<StatusCode>(s.error_code()), s.error_message());
-    metrics_->CountServiceFailure("brain");
-    return ServiceError("brain", "AddDocument", s, options_.plan_deadline_ms);
-  }
+  if (!s.ok()) return KnowledgeCallError(s, "AddDocument", metrics_, options_.plan_deadline_ms);
   log::Info("knowledge_added", {{"id", resp.id()}, {"kind", document.kind}, {"command", document.command}});
   return resp.id();
 }
@@ -782,11 +783,7 @@ StatusOr<std::vector<KnowledgeDocument>> Orchestrator::ListDocuments(const std::
   req.set_kind(kind);
   v1::ListDocumentsResponse resp;
   grpc::Status s = cells_.front()->clients->brain->ListDocuments(&ctx, req, &resp);
-  if (!s.ok()) {
-    if (s.error_code() == grpc::StatusCode::INVALID_ARGUMENT) return InvalidArgumentError(s.error_message());
-    metrics_->CountServiceFailure("brain");
-    return ServiceError("brain", "ListDocuments", s, options_.plan_deadline_ms);
-  }
+  if (!s.ok()) return KnowledgeCallError(s, "ListDocuments", metrics_, options_.plan_deadline_ms);
   std::vector<KnowledgeDocument> out;
   out.reserve(resp.documents_size());
   for (const v1::Document& d : resp.documents()) {
@@ -802,11 +799,7 @@ Status Orchestrator::RemoveDocument(const std::string& id) {
   req.set_id(id);
   v1::RemoveDocumentResponse resp;
   grpc::Status s = cells_.front()->clients->brain->RemoveDocument(&ctx, req, &resp);
-  if (!s.ok()) {
-    if (IsCallersError(s)) return Status(static_cast<StatusCode>(s.error_code()), s.error_message());
-    metrics_->CountServiceFailure("brain");
-    return ServiceError("brain", "RemoveDocument", s, options_.plan_deadline_ms);
-  }
+  if (!s.ok()) return KnowledgeCallError(s, "RemoveDocument", metrics_, options_.plan_deadline_ms);
   log::Info("knowledge_removed", {{"id", id}});
   return Status::Ok();
 }
